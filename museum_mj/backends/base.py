@@ -1,0 +1,174 @@
+"""What both backends share: the batch layout, seeding, start poses, targets, saturation.
+
+A backend steps a batch of E episodes of one scenario; every state array has a leading
+episode axis. `Sim` is the single-episode view (a batch of one) with the public API of the
+README. Subclasses implement `_place_robots`, `_advance` and `robot_poses`.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from museum_mj.scenario import Scenario
+from museum_mj.seeding import EpisodeStreams, episode_streams
+from museum_mj.sensing import Readings, sense
+from museum_mj.targets import make_target_motion
+from museum_mj.world import start_poses
+
+
+class SimulationDiverged(RuntimeError):
+    """MuJoCo flagged a warning (bad accelerations, full contact buffer, ...) in an episode."""
+
+
+def saturate(wheel_speeds: np.ndarray, max_wheel_speed: np.ndarray) -> np.ndarray:
+    """Scale each robot's (left, right) pair so neither exceeds its maximum, keeping the ratio.
+
+    Args:
+        wheel_speeds: (..., R, 2) rad/s.
+        max_wheel_speed: (R,) rad/s.
+    Returns:
+        (..., R, 2) rad/s, the turn radius of every pair unchanged.
+    """
+    peak = np.abs(wheel_speeds).max(axis=-1)
+    scale = np.maximum(peak / max_wheel_speed, 1.0)
+    return wheel_speeds / scale[..., None]
+
+
+def _as_seeds(seeds: int | Sequence[int]) -> list[int]:
+    return [seeds] if isinstance(seeds, int | np.integer) else list(seeds)
+
+
+class BatchBackend:
+    """E episodes of one scenario stepped together. Arrays are (E, R, ...) or (E, M, ...)."""
+
+    name = "base"
+
+    def __init__(self, scenario: Scenario, seeds: int | Sequence[int] = 0):
+        self.scenario = scenario
+        self.seeds = _as_seeds(seeds)
+        self.n_episodes = len(self.seeds)
+        if self.n_episodes < 1:
+            raise ValueError("seeds: need at least one episode seed")
+        sc = scenario
+        self.wheel_radius = np.array([r.wheel_radius for r in sc.robots])
+        self.axle_length = np.array([r.axle_length for r in sc.robots])
+        self.max_wheel_speed = np.array([r.max_wheel_speed for r in sc.robots])
+        self.chassis_radius = np.array([r.chassis_radius for r in sc.robots])
+        self._targets = make_target_motion(sc)
+        self._target_positions = np.zeros((self.n_episodes, sc.n_targets, 2))
+        self.wheel_speeds = np.zeros((self.n_episodes, sc.n_robots, 2))
+        self.streams: list[EpisodeStreams] = []
+        self.step_count = 0
+        self.reset(self.seeds)
+
+    @property
+    def time(self) -> float:
+        """Simulated time since reset, s."""
+        return self.step_count * self.scenario.control_dt
+
+    def reset(self, seeds: int | Sequence[int] | None = None,
+              robot_poses: np.ndarray | None = None) -> None:
+        """Start new episodes: start poses and target motion drawn from each episode's seed.
+
+        Args:
+            seeds: one per episode (default: the current ones).
+            robot_poses: optional explicit start, (E, R, 3) x [m], y [m], yaw [rad].
+        """
+        if seeds is not None:
+            seeds = _as_seeds(seeds)
+            if len(seeds) != self.n_episodes:
+                raise ValueError(f"seeds: need {self.n_episodes} seeds, got {len(seeds)}")
+            self.seeds = seeds
+        self.streams = [episode_streams(s) for s in self.seeds]
+        sc = self.scenario
+        drawn = np.stack([start_poses(sc, st.start) for st in self.streams])
+        if robot_poses is not None:
+            robot_poses = np.asarray(robot_poses, dtype=float)
+            if robot_poses.shape != drawn.shape:
+                raise ValueError(f"robot_poses: expected shape {drawn.shape}, got {robot_poses.shape}")
+            drawn = robot_poses
+        self._target_positions = self._targets.reset([st.targets for st in self.streams])
+        self.wheel_speeds[:] = 0.0
+        self.step_count = 0
+        self._place_robots(drawn)
+
+    def set_wheel_speeds(self, wheel_speeds: np.ndarray) -> None:
+        """Command (E, R, 2) left/right wheel angular speeds, rad/s (saturated, ratio kept)."""
+        w = np.asarray(wheel_speeds, dtype=float)
+        if w.shape != self.wheel_speeds.shape:
+            raise ValueError(f"wheel_speeds: expected shape {self.wheel_speeds.shape}, got {w.shape}")
+        if not np.all(np.isfinite(w)):
+            raise ValueError("wheel_speeds: must be finite")
+        self.wheel_speeds = saturate(w, self.max_wheel_speed)
+
+    def step(self) -> None:
+        """Advance every episode by one control step of `scenario.control_dt` s."""
+        self._target_positions = self._targets.step()
+        self._advance()
+        self.step_count += 1
+
+    def target_positions(self) -> np.ndarray:
+        """(E, M, 2) target positions, m."""
+        return self._target_positions.copy()
+
+    def sense(self) -> Readings:
+        """Each robot's local readings (see `museum_mj.sensing`)."""
+        return sense(self.robot_poses(), self._target_positions, self.scenario)
+
+    def robot_poses(self) -> np.ndarray:
+        """(E, R, 3): x [m], y [m], yaw [rad] in the world frame."""
+        raise NotImplementedError
+
+    def robot_tilt(self) -> np.ndarray:
+        """(E, R) angle between each chassis' up axis and the world's, rad."""
+        return np.zeros((self.n_episodes, self.scenario.n_robots))
+
+    def _place_robots(self, poses: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _advance(self) -> None:
+        raise NotImplementedError
+
+
+class Sim:
+    """One episode: the single-episode view of a batch of one, with (R, ...) arrays."""
+
+    def __init__(self, batch: BatchBackend):
+        if batch.n_episodes != 1:
+            raise ValueError("Sim views a batch of exactly one episode")
+        self.batch = batch
+        self.scenario = batch.scenario
+
+    @property
+    def time(self) -> float:
+        return self.batch.time
+
+    def reset(self, seed: int | None = None, robot_poses: np.ndarray | None = None) -> None:
+        """New random start from `seed`, or the explicit (R, 3) `robot_poses`."""
+        poses = None if robot_poses is None else np.asarray(robot_poses, dtype=float)[None]
+        self.batch.reset(None if seed is None else [seed], poses)
+
+    def set_wheel_speeds(self, wheel_speeds: np.ndarray) -> None:
+        """(R, 2) left/right wheel angular speeds, rad/s."""
+        self.batch.set_wheel_speeds(np.asarray(wheel_speeds, dtype=float)[None])
+
+    def step(self) -> None:
+        self.batch.step()
+
+    def robot_poses(self) -> np.ndarray:
+        """(R, 3): x [m], y [m], yaw [rad]."""
+        return self.batch.robot_poses()[0]
+
+    def target_positions(self) -> np.ndarray:
+        """(M, 2) m."""
+        return self.batch.target_positions()[0]
+
+    def robot_tilt(self) -> np.ndarray:
+        """(R,) rad."""
+        return self.batch.robot_tilt()[0]
+
+    def sense(self) -> Readings:
+        """Readings of this episode (arrays keep a leading episode axis of length 1)."""
+        return self.batch.sense()

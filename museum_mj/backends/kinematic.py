@@ -1,0 +1,55 @@
+"""The ideal kinematic twin: a unicycle per robot driven by the same wheel speeds, in numpy.
+
+Forward speed v = r (wr + wl) / 2 and yaw rate w = r (wr - wl) / L are integrated exactly over
+each control step (a circular arc). Contacts are replaced by one documented rule applied after
+the arc: each pair of robots closer than the sum of their chassis radii is pushed apart along
+the line of centres, each by half the overlap; then every robot is clamped inside the walls
+(its centre at least one chassis radius from every wall face).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from museum_mj.backends.base import BatchBackend
+
+
+class KinematicBackend(BatchBackend):
+    name = "kinematic"
+
+    def _place_robots(self, poses: np.ndarray) -> None:
+        self._poses = poses.copy()
+
+    def robot_poses(self) -> np.ndarray:
+        return self._poses.copy()
+
+    def _advance(self) -> None:
+        dt = self.scenario.control_dt
+        r, axle = self.wheel_radius, self.axle_length
+        left, right = self.wheel_speeds[..., 0], self.wheel_speeds[..., 1]
+        v = r * (right + left) / 2
+        w = r * (right - left) / axle
+        x, y, yaw = self._poses[..., 0], self._poses[..., 1], self._poses[..., 2]
+        dyaw = w * dt
+        straight = np.abs(dyaw) < 1e-9
+        # chord of the arc: v dt sinc(dyaw/2) along the mean heading; exact for any dyaw
+        half = np.where(straight, 1.0, dyaw / 2)
+        chord = v * dt * np.where(straight, 1.0, np.sin(half) / half)
+        mid = yaw + dyaw / 2
+        poses = np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid),
+                          (yaw + dyaw + np.pi) % (2 * np.pi) - np.pi], axis=-1)
+        self._poses = self._separate(poses)
+
+    def _separate(self, poses: np.ndarray) -> np.ndarray:
+        xy = poses[..., :2]
+        n = xy.shape[-2]
+        if n > 1:
+            delta = xy[..., :, None, :] - xy[..., None, :, :]           # (E, R, R, 2)
+            dist = np.linalg.norm(delta, axis=-1)
+            reach = self.chassis_radius[:, None] + self.chassis_radius[None, :]
+            overlap = np.where(np.eye(n, dtype=bool), 0.0, np.maximum(reach - dist, 0.0))
+            direction = delta / np.maximum(dist, 1e-12)[..., None]
+            xy = xy + (0.5 * overlap[..., None] * direction).sum(axis=-2)
+        limit = self.scenario.half_size - self.chassis_radius[:, None]
+        xy = np.clip(xy, -limit, limit)
+        return np.concatenate([xy, poses[..., 2:]], axis=-1)

@@ -1,0 +1,115 @@
+"""Real physics: the museum compiled to MuJoCo and stepped with `mujoco.batch.Batch`.
+
+Robots move only because their wheel motors (velocity servos, rad/s) turn the wheels on the
+floor. Each control step writes the wheel commands and the targets' mocap positions through
+bound arrays and runs `scenario.substeps` physics steps of `physics_dt` on a C thread pool
+(GIL released). After each step MuJoCo's warning counters are compared with their previous
+values: any rise raises `SimulationDiverged` naming the warning and the episode. MuJoCo's
+own silent reset on divergence is never accepted as a result.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from museum_mj.backends.base import BatchBackend, SimulationDiverged
+from museum_mj.scenario import Scenario
+from museum_mj.world import compile_world
+
+
+def default_threads(n_episodes: int) -> int:
+    return max(1, min(n_episodes, os.cpu_count() or 1))
+
+
+class MujocoBackend(BatchBackend):
+    name = "mujoco"
+
+    def __init__(self, scenario: Scenario, seeds: int | Sequence[int] = 0,
+                 nthread: int | None = None):
+        self.model, self.index = compile_world(scenario)
+        n = len(seeds) if not isinstance(seeds, int | np.integer) else 1
+        self._batch = mujoco.batch.Batch(self.model, n, nthread or default_threads(n))
+        self._qpos = self._batch.bind("qpos")
+        self._qvel = self._batch.bind("qvel")
+        self._ctrl = self._batch.bind("ctrl")
+        self._mocap = self._batch.bind("mocap_pos")
+        self._warnings = self._batch.warning
+        self._warnings_seen = np.zeros(self._warnings.shape[:2], dtype=np.int64)
+        super().__init__(scenario, seeds)
+
+    @property
+    def nthread(self) -> int:
+        return self._batch.nthread
+
+    def _place_robots(self, poses: np.ndarray) -> None:
+        idx = self.index
+        self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        adr = idx.root_qpos
+        self._qpos[:, adr] = poses[..., 0]
+        self._qpos[:, adr + 1] = poses[..., 1]
+        self._qpos[:, adr + 2] = 0.0  # the body origin lies on the floor
+        self._qpos[:, adr + 3] = np.cos(poses[..., 2] / 2)
+        self._qpos[:, adr + 4] = 0.0
+        self._qpos[:, adr + 5] = 0.0
+        self._qpos[:, adr + 6] = np.sin(poses[..., 2] / 2)
+        self._ctrl[:] = 0.0
+        self._write_targets()
+        self._batch.forward()
+        self._warnings_seen[:] = self._warnings[..., 0]
+
+    def _write_targets(self) -> None:
+        self._mocap[:, self.index.target_mocap, :2] = self._target_positions
+        self._mocap[:, self.index.target_mocap, 2] = 0.0
+
+    def _advance(self) -> None:
+        self._ctrl[:, self.index.wheel_ctrl] = self.wheel_speeds
+        self._write_targets()
+        try:
+            self._batch.step(nstep=self.scenario.substeps)
+        except mujoco.batch.SimulationError as err:
+            raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
+        self._check_warnings()
+
+    def _check_warnings(self) -> None:
+        counts = self._warnings[..., 0]
+        risen = counts > self._warnings_seen
+        if risen.any():
+            episode, kind = map(int, np.argwhere(risen)[0])
+            name = mujoco.mjtWarning(kind).name
+            raise SimulationDiverged(
+                f"{name} in episode {episode} (seed {self.seeds[episode]}) at control step "
+                f"{self.step_count}, t = {self.time:.3f} s"
+            )
+
+    def robot_poses(self) -> np.ndarray:
+        adr = self.index.root_qpos
+        q = self._qpos
+        w, qx, qy, qz = q[:, adr + 3], q[:, adr + 4], q[:, adr + 5], q[:, adr + 6]
+        yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        return np.stack([q[:, adr], q[:, adr + 1], yaw], axis=-1)
+
+    def robot_tilt(self) -> np.ndarray:
+        adr = self.index.root_qpos
+        qx, qy = self._qpos[:, adr + 4], self._qpos[:, adr + 5]
+        return np.arccos(np.clip(1 - 2 * (qx * qx + qy * qy), -1.0, 1.0))
+
+    def chassis_velocity(self) -> np.ndarray:
+        """(E, R, 3): forward speed [m/s] and lateral speed [m/s] in the robot frame, yaw rate
+        [rad/s] (from the free joint's velocity)."""
+        adr = self.index.root_qvel
+        v = self._qvel
+        yaw = self.robot_poses()[..., 2]
+        vx, vy = v[:, adr], v[:, adr + 1]
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.stack([c * vx + s * vy, -s * vx + c * vy, v[:, adr + 5]], axis=-1)
+
+    def get_data(self, episode: int = 0, data: mujoco.MjData | None = None) -> mujoco.MjData:
+        """One episode's MjData with kinematics computed (for rendering)."""
+        data = self._batch.get_data(episode, data)
+        mujoco.mj_forward(self.model, data)
+        return data

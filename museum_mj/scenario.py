@@ -1,0 +1,421 @@
+"""What the museum is: frozen configuration, the paper's presets, TOML overrides, validation.
+
+Every physical quantity is in SI units (m, s, rad, rad/s, kg, N m). A `Scenario` is immutable;
+`Scenario.preset` builds the paper's four set-ups and `Scenario.from_toml` / `apply_overrides`
+change any field by name. Unknown keys and invalid values raise `ConfigError`, a one-line
+message naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+Group = Literal["homogeneous", "heterogeneous"]
+PRESETS = {"1t2r": (1, 2), "3t3r": (3, 3)}
+GROUPS = ("homogeneous", "heterogeneous")
+
+
+class ConfigError(ValueError):
+    """An invalid or unknown configuration value; the message names the field."""
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Physical parameters of one differential-drive robot: the one documented place.
+
+    The size is about twice an e-puck (0.0205 m wheels, 0.052 m track, 0.13 m/s), so that a
+    robot crosses the 4 m museum in about 13 s and a 20000-step episode holds many encounters,
+    while it stays small beside the 0.5 m sensing range.
+
+    Attributes:
+        wheel_radius: m.
+        axle_length: distance between the two wheels' contact points (the track), m.
+        max_wheel_speed: wheel angular speed limit, rad/s (10 rad/s gives 0.30 m/s top speed).
+        chassis_radius: radius of the cylindrical chassis, the robot's footprint, m.
+        chassis_mass: kg. wheel_mass: kg, each.
+        wheel_friction: sliding friction coefficient of the wheel-floor pair (dimensionless).
+        wheel_armature: reflected motor inertia of each wheel joint, kg m^2 (keeps small
+            wheels stable, see MUJOCO-NOTES).
+        motor_gain: velocity-servo gain kv, N m per rad/s.
+        motor_torque_limit: N m; bounds acceleration below the traction limit.
+        rgba: colour in videos and plots.
+    """
+
+    wheel_radius: float = 0.03
+    axle_length: float = 0.10
+    max_wheel_speed: float = 10.0
+    chassis_radius: float = 0.065
+    chassis_mass: float = 0.5
+    wheel_mass: float = 0.05
+    wheel_friction: float = 1.0
+    wheel_armature: float = 0.001
+    motor_gain: float = 0.05
+    motor_torque_limit: float = 0.1
+    rgba: tuple[float, float, float, float] = (0.2, 0.4, 0.8, 1.0)
+
+    @property
+    def max_speed(self) -> float:
+        """Top forward speed, m/s."""
+        return self.wheel_radius * self.max_wheel_speed
+
+
+@dataclass(frozen=True)
+class APFParams:
+    """Artificial potential field profiles (CMOMMT-like, Parker 2002). Distances in m.
+
+    Target attraction magnitude against distance d (times the attraction weight):
+      -1 at d = 0 rising linearly to 0 at `target_too_close`   (do not drive into it),
+       0 to +1 linearly up to `target_hold`,
+      +1 from `target_hold` to the sensing range.
+    Robot repulsion: -1 up to `robot_repulsion_full`, rising linearly to 0 at
+    `robot_repulsion_range`. Wall repulsion: the same shape with `wall_repulsion_full` and
+    `wall_repulsion_range`, measured from the wall face.
+    """
+
+    target_too_close: float = 0.15
+    target_hold: float = 0.30
+    robot_repulsion_full: float = 0.20
+    robot_repulsion_range: float = 0.40
+    robot_repulsion_gain: float = 1.0
+    wall_repulsion_full: float = 0.10
+    wall_repulsion_range: float = 0.30
+    wall_repulsion_gain: float = 1.5
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """The drive law from an APF vector to wheel speeds.
+
+    Attributes:
+        turn_gain: commanded yaw rate per rad of heading error, 1/s.
+        min_force: APF magnitude below which the robot stops (dimensionless).
+    """
+
+    turn_gain: float = 4.0
+    min_force: float = 0.05
+
+
+@dataclass(frozen=True)
+class WanderParams:
+    """Search behaviour when no target is sensed.
+
+    The robot keeps a desired heading relative to itself; each control step, with
+    probability `turn_probability`, it draws a new one uniformly in [-pi, pi) and turns until
+    it faces it (dead reckoning from its own commanded wheel speeds, no localization).
+    """
+
+    turn_probability: float = 0.01
+
+
+@dataclass(frozen=True)
+class AllAdjustParams:
+    """All-adjust heuristic (Parker's A-CMOMMT weighting, as the paper's Section 5.1).
+
+    Per control step in which a robot senses a target with another sensed robot within
+    `robot_near_target` m of it, its attraction weight is multiplied by `decrease_ratio`
+    (the paper's AWDR, 0.95), down to `min_weight`; in any other step it recovers by dividing
+    by the same ratio, up to 1.0.
+    """
+
+    decrease_ratio: float = 0.95
+    robot_near_target: float = 0.40
+    min_weight: float = 0.05
+
+
+@dataclass(frozen=True)
+class LearningParams:
+    """The paper's concurrent learner (Sections 4.2 and 5.2); the defaults are the paper's.
+
+    Attributes:
+        actions: the attraction weights to choose from.
+        initial_value: every state-action value starts here.
+        reward_track_target: Reward_TT, per step with a target in range.
+        reward_near_robot: Reward_NR, per step with another robot 'nearby'.
+        reward_state_change_targets, reward_state_change_robots: Reward_SC = (m-a)*first
+            - (n-b)*second on a change of state.
+        reselect_steps: N, steps without a state change after which the action is reselected.
+        exploration: half-width of the uniform noise added to each value at selection.
+        nearby: 'nearby' for Reward_NR, m (the paper leaves it open; default: within the
+            robot-repulsion range, closer than merely sensed).
+        max_count: sensed counts are clipped here to size the value table (states are
+            (robots, targets) counts 0..max_count).
+    """
+
+    actions: tuple[float, ...] = (0.5, 1.0, 1.5)
+    initial_value: float = 10.0
+    reward_track_target: float = 0.005
+    reward_near_robot: float = -0.01
+    reward_state_change_targets: float = 0.5
+    reward_state_change_robots: float = 2.0
+    reselect_steps: int = 100
+    exploration: float = 1.0
+    nearby: float = 0.40
+    max_count: int = 8
+
+
+@dataclass(frozen=True)
+class TargetParams:
+    """Target motion: a random-heading walk reflecting off the walls (`museum_mj.targets`).
+
+    Attributes:
+        speed: m/s, below the robots' top speed (0.30 m/s).
+        heading_noise: heading diffusion, rad/sqrt(s): the heading takes a Gaussian step of
+            `heading_noise * sqrt(dt)` each control step.
+        radius: m, the visual size; targets keep this far from the walls.
+    """
+
+    speed: float = 0.10
+    heading_noise: float = 0.6
+    radius: float = 0.05
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A museum set-up. Use `Scenario.preset(name, group)`; fields are documented here.
+
+    Attributes:
+        name: preset name, '1t2r' or '3t3r' (or a custom label).
+        n_targets: number of moving targets.
+        group: 'homogeneous', or 'heterogeneous' (robot 0 is `fast_factor` times faster).
+        robots: one `RobotSpec` per robot.
+        arena_size: side of the square museum, m.
+        sensing_range: radius of each robot's 360 deg sensor, m. At 0.5 m a robot senses
+            0.79 m^2: 2 robots cover 9.8 % and 3 robots 14.7 % of the 16 m^2 museum, "far less"
+            as the paper requires.
+        control_dt: one control ('simulation') step, s; 32 ms as Webots' usual basic step.
+        physics_dt: MuJoCo timestep, s; control_dt must be a whole multiple of it.
+        steps: episode length in control steps (the paper's 20000).
+        fast_factor: max-wheel-speed ratio of the fast robot in a heterogeneous group.
+        start_clearance: minimum free gap between robots' footprints at the start, m.
+    """
+
+    name: str = "1t2r"
+    n_targets: int = 1
+    group: str = "homogeneous"
+    robots: tuple[RobotSpec, ...] = (RobotSpec(), RobotSpec())
+    arena_size: float = 4.0
+    sensing_range: float = 0.5
+    control_dt: float = 0.032
+    physics_dt: float = 0.008
+    steps: int = 20000
+    fast_factor: float = 1.3
+    start_clearance: float = 0.10
+    targets: TargetParams = field(default_factory=TargetParams)
+    apf: APFParams = field(default_factory=APFParams)
+    drive: DriveParams = field(default_factory=DriveParams)
+    wander: WanderParams = field(default_factory=WanderParams)
+    all_adjust: AllAdjustParams = field(default_factory=AllAdjustParams)
+    learning: LearningParams = field(default_factory=LearningParams)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.robots)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return round(self.control_dt / self.physics_dt)
+
+    @property
+    def half_size(self) -> float:
+        """Distance from the centre to each wall face, m."""
+        return self.arena_size / 2
+
+    @classmethod
+    def preset(cls, name: str = "1t2r", group: str = "homogeneous", **overrides: Any) -> Scenario:
+        """The paper's set-ups: '1t2r' (1 target, 2 robots) or '3t3r'; either group."""
+        if name not in PRESETS:
+            raise ConfigError(f"scenario: unknown preset {name!r}; choose from {sorted(PRESETS)}")
+        n_targets, n_robots = PRESETS[name]
+        return cls.custom(n_robots, n_targets, group=group, name=name, **overrides)
+
+    @classmethod
+    def custom(
+        cls, n_robots: int, n_targets: int, group: str = "homogeneous", robot: RobotSpec | None = None,
+        **overrides: Any,
+    ) -> Scenario:
+        """A museum with `n_robots` robots of spec `robot` and `n_targets` targets."""
+        if not isinstance(n_robots, int) or n_robots < 1:
+            raise ConfigError(f"n_robots: must be an integer >= 1, got {n_robots!r}")
+        if group not in GROUPS:
+            raise ConfigError(f"group: must be one of {GROUPS}, got {group!r}")
+        base = robot or RobotSpec()
+        fast = float(overrides.get("fast_factor", cls.fast_factor))
+        robots = [replace(base, rgba=ROBOT_COLOURS[i % len(ROBOT_COLOURS)]) for i in range(n_robots)]
+        if group == "heterogeneous":
+            robots[0] = replace(robots[0], max_wheel_speed=base.max_wheel_speed * fast)
+        overrides.setdefault("name", f"{n_targets}t{n_robots}r")
+        return cls(n_targets=n_targets, group=group, robots=tuple(robots), **overrides)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, name: str = "1t2r", group: str = "homogeneous") -> Scenario:
+        """A preset with the overrides of a TOML file (see `apply_overrides` for the layout)."""
+        try:
+            table = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"config: file not found: {path}") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"config: {path} is not valid TOML: {err}") from None
+        return apply_overrides(table, name, group)
+
+    def capacity(self) -> int:
+        """How many robots fit at the start: cells of the start grid (see `world.start_poses`)."""
+        return start_grid_cells(self) ** 2
+
+
+def start_grid_cells(sc: Scenario) -> int:
+    """Cells per side of the grid that start poses are drawn from."""
+    cell = 2 * max(r.chassis_radius for r in sc.robots) + sc.start_clearance
+    return int(sc.arena_size // cell)
+
+
+ROBOT_COLOURS = (
+    (0.90, 0.33, 0.10, 1.0),
+    (0.12, 0.47, 0.85, 1.0),
+    (0.20, 0.65, 0.25, 1.0),
+    (0.60, 0.30, 0.75, 1.0),
+    (0.95, 0.75, 0.10, 1.0),
+    (0.10, 0.70, 0.70, 1.0),
+    (0.85, 0.35, 0.60, 1.0),
+    (0.45, 0.45, 0.45, 1.0),
+)
+
+_SECTIONS = {
+    "targets": TargetParams,
+    "apf": APFParams,
+    "drive": DriveParams,
+    "wander": WanderParams,
+    "all_adjust": AllAdjustParams,
+    "learning": LearningParams,
+}
+
+
+def apply_overrides(table: dict[str, Any], name: str, group: str) -> Scenario:
+    """Build a scenario from a preset and a nested dict of overrides.
+
+    Layout: top-level keys are `Scenario` fields, plus `preset` and `n_robots`/`n_targets`
+    for custom museums; tables `[robot]` (every robot's `RobotSpec`), `[targets]`, `[apf]`,
+    `[drive]`, `[wander]`, `[all_adjust]`, `[learning]`.
+    """
+    table = dict(table)
+    name = table.pop("preset", name)
+    group = table.pop("group", group)
+    n_targets, n_robots = PRESETS.get(name, (None, None))
+    n_targets = table.pop("n_targets", n_targets)
+    n_robots = table.pop("n_robots", n_robots)
+    if n_targets is None or n_robots is None:
+        raise ConfigError(f"preset: unknown preset {name!r}; choose from {sorted(PRESETS)}")
+    robot = _section(RobotSpec, table.pop("robot", {}), "robot")
+    kwargs: dict[str, Any] = {}
+    for key, cls in _SECTIONS.items():
+        if key in table:
+            kwargs[key] = _section(cls, table.pop(key), key)
+    scalar = {f.name for f in fields(Scenario)} - {"robots", "group", "n_targets", *_SECTIONS}
+    for key, value in table.items():
+        if key not in scalar:
+            known = sorted(scalar | {"preset", "group", "n_robots", "n_targets", "robot", *_SECTIONS})
+            raise ConfigError(f"config: unknown key {key!r}; known: {known}")
+        kwargs[key] = _coerce(Scenario, key, value, key)
+    return Scenario.custom(n_robots, n_targets, group=group, robot=robot, name=name, **kwargs)
+
+
+def _section(cls: type, values: Any, where: str) -> Any:
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}: expected a table, got {values!r}")
+    known = {f.name for f in fields(cls)}
+    for key in values:
+        if key not in known:
+            raise ConfigError(f"{where}.{key}: unknown key; known: {sorted(known)}")
+    return cls(**{k: _coerce(cls, k, v, f"{where}.{k}") for k, v in values.items()})
+
+
+def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
+    default = next(f for f in fields(cls) if f.name == key)
+    sample = default.default if default.default is not dataclasses.MISSING else None
+    if isinstance(sample, bool) or sample is None:
+        return value
+    if isinstance(sample, float) and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(sample, int) and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(sample, str) and isinstance(value, str):
+        return value
+    if isinstance(sample, tuple) and isinstance(value, list):
+        return tuple(float(v) for v in value)
+    raise ConfigError(f"{where}: expected {type(sample).__name__}, got {value!r}")
+
+
+def _positive(where: str, value: float) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"{where}: must be a positive number, got {value!r}")
+
+
+def _validate(sc: Scenario) -> None:
+    if sc.n_robots < 1:
+        raise ConfigError("n_robots: must be at least 1")
+    if not isinstance(sc.n_targets, int) or sc.n_targets < 1:
+        raise ConfigError(f"n_targets: must be an integer >= 1, got {sc.n_targets!r}")
+    if sc.group not in GROUPS:
+        raise ConfigError(f"group: must be one of {GROUPS}, got {sc.group!r}")
+    for name in ("arena_size", "sensing_range", "control_dt", "physics_dt", "fast_factor"):
+        _positive(name, getattr(sc, name))
+    if sc.start_clearance < 0:
+        raise ConfigError(f"start_clearance: must be >= 0, got {sc.start_clearance!r}")
+    if not isinstance(sc.steps, int) or sc.steps < 1:
+        raise ConfigError(f"steps: must be an integer >= 1, got {sc.steps!r}")
+    ratio = sc.control_dt / sc.physics_dt
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise ConfigError(
+            f"control_dt: {sc.control_dt} s is not a whole number of physics_dt "
+            f"{sc.physics_dt} s steps (ratio {ratio:.6g})"
+        )
+    if sc.sensing_range >= sc.arena_size / 2:
+        raise ConfigError(f"sensing_range: {sc.sensing_range} m must be below half the arena")
+    for i, robot in enumerate(sc.robots):
+        for f in fields(RobotSpec):
+            if f.name != "rgba":
+                _positive(f"robot.{f.name} (robot {i})", getattr(robot, f.name))
+        if robot.axle_length / 2 >= robot.chassis_radius:
+            raise ConfigError(f"robot.axle_length (robot {i}): wheels must sit inside the chassis")
+    if sc.n_robots > sc.capacity():
+        raise ConfigError(
+            f"n_robots: {sc.n_robots} robots do not fit in a {sc.arena_size} m museum "
+            f"(at most {sc.capacity()} with start_clearance {sc.start_clearance} m)"
+        )
+    for name in ("speed", "heading_noise", "radius"):
+        _positive(f"targets.{name}", getattr(sc.targets, name))
+    if sc.targets.speed >= min(r.max_speed for r in sc.robots):
+        raise ConfigError("targets.speed: must be below the robots' top speed")
+    for f in fields(APFParams):
+        _positive(f"apf.{f.name}", getattr(sc.apf, f.name))
+    if not sc.apf.target_too_close < sc.apf.target_hold <= sc.sensing_range:
+        raise ConfigError("apf.target_hold: need target_too_close < target_hold <= sensing_range")
+    if not sc.apf.robot_repulsion_full < sc.apf.robot_repulsion_range:
+        raise ConfigError("apf.robot_repulsion_range: must exceed robot_repulsion_full")
+    if not sc.apf.wall_repulsion_full < sc.apf.wall_repulsion_range:
+        raise ConfigError("apf.wall_repulsion_range: must exceed wall_repulsion_full")
+    _positive("drive.turn_gain", sc.drive.turn_gain)
+    if not 0 <= sc.wander.turn_probability <= 1:
+        raise ConfigError("wander.turn_probability: must lie in [0, 1]")
+    if not 0 < sc.all_adjust.decrease_ratio < 1:
+        raise ConfigError("all_adjust.decrease_ratio: must lie in (0, 1)")
+    _positive("all_adjust.robot_near_target", sc.all_adjust.robot_near_target)
+    _positive("all_adjust.min_weight", sc.all_adjust.min_weight)
+    lp = sc.learning
+    if len(lp.actions) < 1 or any(a <= 0 for a in lp.actions):
+        raise ConfigError(f"learning.actions: need positive weights, got {lp.actions!r}")
+    if not isinstance(lp.reselect_steps, int) or lp.reselect_steps < 1:
+        raise ConfigError("learning.reselect_steps: must be an integer >= 1")
+    if lp.exploration < 0:
+        raise ConfigError("learning.exploration: must be >= 0")
+    _positive("learning.nearby", lp.nearby)
+    if not isinstance(lp.max_count, int) or lp.max_count < 1:
+        raise ConfigError("learning.max_count: must be an integer >= 1")

@@ -1,0 +1,93 @@
+"""The local 360 deg range sensor: what each robot perceives, in its own frame.
+
+A robot senses every target, every other robot and every wall point within
+`scenario.sensing_range` metres (centre to centre; for walls, the nearest point of each wall
+face), boundary included, and tells them apart by kind. Readings are relative positions in
+the robot's frame (x forward, y left), with a mask of what is in range. Controllers receive
+only these: no global positions, no identities beyond the array slot, no communication.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from museum_mj.scenario import Scenario
+
+WALLS = ("north", "south", "east", "west")
+
+
+@dataclass(frozen=True)
+class Readings:
+    """Sensor readings of a batch of episodes. E episodes, R robots, M targets, 4 walls.
+
+    Attributes:
+        target_xy: (E, R, M, 2) m, each target in each robot's frame.
+        target_seen: (E, R, M) bool, within range.
+        robot_xy: (E, R, R, 2) m, robot j in robot i's frame (diagonal: zero).
+        robot_seen: (E, R, R) bool, within range (the diagonal is False).
+        wall_xy: (E, R, 4, 2) m, the nearest point of each wall face (north, south, east, west).
+        wall_seen: (E, R, 4) bool, within range.
+    Positions of unseen objects are zeroed: a controller cannot read what it cannot sense.
+    """
+
+    target_xy: np.ndarray
+    target_seen: np.ndarray
+    robot_xy: np.ndarray
+    robot_seen: np.ndarray
+    wall_xy: np.ndarray
+    wall_seen: np.ndarray
+
+    @property
+    def n_targets_seen(self) -> np.ndarray:
+        """(E, R) int: targets in range."""
+        return self.target_seen.sum(axis=-1)
+
+    @property
+    def n_robots_seen(self) -> np.ndarray:
+        """(E, R) int: other robots in range."""
+        return self.robot_seen.sum(axis=-1)
+
+
+def _rotate_into(delta: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """World-frame offsets (E, R, K, 2) from each robot, expressed in its frame."""
+    c = np.cos(poses[..., 2])[..., None]
+    s = np.sin(poses[..., 2])[..., None]
+    return np.stack([c * delta[..., 0] + s * delta[..., 1],
+                     -s * delta[..., 0] + c * delta[..., 1]], axis=-1)
+
+
+def to_robot_frame(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """World points (E, K, 2) seen from each robot (E, R, 3): returns (E, R, K, 2), m."""
+    return _rotate_into(points[:, None, :, :] - poses[:, :, None, :2], poses)
+
+
+def wall_points(poses: np.ndarray, half_size: float) -> np.ndarray:
+    """(E, R, 4, 2) world positions of each robot's nearest point on each wall face, m."""
+    x, y = poses[..., 0], poses[..., 1]
+    h = np.full_like(x, half_size)
+    return np.stack([np.stack([x, h], -1), np.stack([x, -h], -1),
+                     np.stack([h, y], -1), np.stack([-h, y], -1)], axis=-2)
+
+
+def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
+    """Readings of robots at `poses` (E, R, 3) among `targets` (E, M, 2)."""
+    reach = sc.sensing_range
+    target_xy = to_robot_frame(targets, poses)
+    robot_xy = to_robot_frame(poses[..., :2], poses)
+    walls_world = wall_points(poses, sc.half_size)                   # (E, R, 4, 2)
+    wall_delta = walls_world - poses[:, :, None, :2]
+    wall_xy = _rotate_into(wall_delta, poses)
+    target_seen = np.linalg.norm(target_xy, axis=-1) <= reach
+    n = poses.shape[1]
+    robot_seen = (np.linalg.norm(robot_xy, axis=-1) <= reach) & ~np.eye(n, dtype=bool)
+    wall_seen = np.abs(wall_delta).sum(axis=-1) <= reach
+    return Readings(
+        target_xy=np.where(target_seen[..., None], target_xy, 0.0),
+        target_seen=target_seen,
+        robot_xy=np.where(robot_seen[..., None], robot_xy, 0.0),
+        robot_seen=robot_seen,
+        wall_xy=np.where(wall_seen[..., None], wall_xy, 0.0),
+        wall_seen=wall_seen,
+    )
