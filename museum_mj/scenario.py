@@ -71,16 +71,20 @@ class APFParams:
     Target attraction magnitude against distance d (times the attraction weight):
       -1 at d = 0 rising linearly to 0 at `target_too_close`   (do not drive into it),
        0 to +1 linearly up to `target_hold`,
-      +1 from `target_hold` to the sensing range.
-    Robot repulsion: -1 up to `robot_repulsion_full`, rising linearly to 0 at
-    `robot_repulsion_range`. Wall repulsion: the same shape with `wall_repulsion_full` and
+      +1 from `target_hold` to `target_fade`,
+      +1 falling linearly to 0 at the sensing range, as in CMOMMT: near the edge of its range
+      a robot lets go easily, so a small repulsion from another robot can push it off a
+      shared target, and how easily depends on its attraction weight.
+    Robot repulsion: -`robot_repulsion_gain` up to `robot_repulsion_full`, rising linearly to
+    0 at `robot_repulsion_range` (default: the sensing range, the farthest a robot is seen). Wall repulsion: the same shape with `wall_repulsion_full` and
     `wall_repulsion_range`, measured from the wall face.
     """
 
     target_too_close: float = 0.15
-    target_hold: float = 0.30
+    target_hold: float = 0.25
+    target_fade: float = 0.35
     robot_repulsion_full: float = 0.20
-    robot_repulsion_range: float = 0.40
+    robot_repulsion_range: float = 0.50
     robot_repulsion_gain: float = 1.0
     wall_repulsion_full: float = 0.10
     wall_repulsion_range: float = 0.30
@@ -396,8 +400,10 @@ def _validate(sc: Scenario) -> None:
         raise ConfigError("targets.speed: must be below the robots' top speed")
     for f in fields(APFParams):
         _positive(f"apf.{f.name}", getattr(sc.apf, f.name))
-    if not sc.apf.target_too_close < sc.apf.target_hold <= sc.sensing_range:
-        raise ConfigError("apf.target_hold: need target_too_close < target_hold <= sensing_range")
+    a = sc.apf
+    if not a.target_too_close < a.target_hold <= a.target_fade < sc.sensing_range:
+        raise ConfigError("apf.target_hold: need target_too_close < target_hold <= target_fade "
+                          "< sensing_range")
     if not sc.apf.robot_repulsion_full < sc.apf.robot_repulsion_range:
         raise ConfigError("apf.robot_repulsion_range: must exceed robot_repulsion_full")
     if not sc.apf.wall_repulsion_full < sc.apf.wall_repulsion_range:

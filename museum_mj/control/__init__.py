@@ -1,0 +1,71 @@
+"""Controllers: weight policy -> APF vector -> drive law -> wheel speeds, for a batch.
+
+`Controller.act(readings)` is the whole decision of every robot in every episode of a batch,
+from its local readings only.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from museum_mj.control.apf import APFForces, apf_forces
+from museum_mj.control.drive import drive
+from museum_mj.control.wander import Wander
+from museum_mj.control.weighting import (
+    MODES,
+    AllAdjust,
+    ConcurrentLearner,
+    FixedWeight,
+    WeightPolicy,
+)
+from museum_mj.scenario import ConfigError, Scenario
+from museum_mj.seeding import EpisodeStreams
+from museum_mj.sensing import Readings
+
+
+def make_policy(mode: str, sc: Scenario, streams: Sequence[EpisodeStreams]) -> WeightPolicy:
+    """The weight policy of `mode` ('apf', 'all-adjust', 'learning') for len(streams) episodes."""
+    n, r = len(streams), sc.n_robots
+    if mode == "apf":
+        return FixedWeight(n, r)
+    if mode == "all-adjust":
+        return AllAdjust(n, r, sc.all_adjust)
+    if mode == "learning":
+        return ConcurrentLearner(n, r, sc.learning, [s.learner for s in streams])
+    raise ConfigError(f"mode: unknown mode {mode!r}; choose from {MODES}")
+
+
+class Controller:
+    """Every robot's controller for a batch of episodes of one scenario."""
+
+    def __init__(self, mode: str, sc: Scenario, streams: Sequence[EpisodeStreams]):
+        self.sc = sc
+        self.mode = mode
+        self.policy = make_policy(mode, sc, streams)
+        self.wander = Wander(len(streams), sc.n_robots, sc.wander, [s.wander for s in streams])
+        self.wheel_radius = np.array([r.wheel_radius for r in sc.robots])
+        self.axle_length = np.array([r.axle_length for r in sc.robots])
+        self.max_wheel_speed = np.array([r.max_wheel_speed for r in sc.robots])
+        self.forces: APFForces | None = None
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(E, R) attraction weights in force."""
+        return self.policy.weights
+
+    def act(self, readings: Readings) -> np.ndarray:
+        """(E, R, 2) left/right wheel speeds, rad/s, from (E, R, ...) readings."""
+        weights = self.policy.update(readings)
+        self.forces = apf_forces(readings, weights, self.sc.apf, self.sc.sensing_range)
+        searching = ~readings.target_seen.any(axis=-1)
+        force = self.forces.total + self.wander.vector(searching)
+        wheels = drive(force, self.sc.drive, self.wheel_radius, self.axle_length,
+                       self.max_wheel_speed)
+        yaw_rate = self.wheel_radius * (wheels[..., 1] - wheels[..., 0]) / self.axle_length
+        self.wander.turned(yaw_rate, self.sc.control_dt)
+        return wheels
+
+
+__all__ = ["MODES", "Controller", "make_policy"]

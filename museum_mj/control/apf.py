@@ -1,0 +1,79 @@
+"""Artificial potential fields in the robot's frame, after Parker's CMOMMT.
+
+Force profiles (magnitude against distance d, m; parameters in `scenario.APFParams`):
+
+- target attraction, times the robot's attraction weight: -1 at d = 0 rising linearly to 0 at
+  `target_too_close`, then to +1 at `target_hold`, +1 out to `target_fade`, then falling
+  linearly to 0 at the sensing range. A tracked target is held between `target_too_close` and
+  the sensing range instead of being driven into, and a robot near the edge of its range lets
+  go under a repulsion that a higher attraction weight would resist.
+- robot repulsion: `robot_repulsion_gain` at d <= `robot_repulsion_full`, falling linearly to 0
+  at `robot_repulsion_range`.
+- wall repulsion: the same shape with the `wall_repulsion_*` parameters, d from the wall face.
+
+Vectors point along the unit direction to the object (attraction) or away from it
+(repulsion); contributions add. All arrays are (E, R, ...) as in `museum_mj.sensing.Readings`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from museum_mj.scenario import APFParams
+from museum_mj.sensing import Readings
+
+
+def target_attraction_profile(d: np.ndarray, p: APFParams, sensing_range: float) -> np.ndarray:
+    """Signed attraction magnitude (dimensionless) at distance d [m]; negative repels."""
+    near = d / p.target_too_close - 1.0
+    ramp = (d - p.target_too_close) / (p.target_hold - p.target_too_close)
+    fade = (sensing_range - d) / (sensing_range - p.target_fade)
+    return np.where(d < p.target_too_close, near, np.clip(np.minimum(ramp, fade), 0.0, 1.0))
+
+
+def repulsion_profile(d: np.ndarray, full: float, reach: float, gain: float) -> np.ndarray:
+    """Repulsion magnitude (>= 0): `gain` up to `full` m, linearly to 0 at `reach` m."""
+    return gain * np.clip((reach - d) / (reach - full), 0.0, 1.0)
+
+
+def _directions(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = np.linalg.norm(xy, axis=-1)
+    unit = xy / np.maximum(d, 1e-9)[..., None]
+    return d, unit
+
+
+@dataclass(frozen=True)
+class APFForces:
+    """The parts of the APF vector, each (E, R, 2) in the robot frame (dimensionless)."""
+
+    attraction: np.ndarray
+    robot_repulsion: np.ndarray
+    wall_repulsion: np.ndarray
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.attraction + self.robot_repulsion + self.wall_repulsion
+
+
+def apf_forces(readings: Readings, attraction_weight: np.ndarray, p: APFParams,
+               sensing_range: float) -> APFForces:
+    """APF vector parts for every robot from its own readings.
+
+    Args:
+        readings: local sensing, (E, R, ...).
+        attraction_weight: (E, R) weight on the target attraction.
+    """
+    d, unit = _directions(readings.target_xy)
+    pull = np.where(readings.target_seen, target_attraction_profile(d, p, sensing_range), 0.0)
+    attraction = (pull[..., None] * unit).sum(axis=-2) * attraction_weight[..., None]
+    d, unit = _directions(readings.robot_xy)
+    push = repulsion_profile(d, p.robot_repulsion_full, p.robot_repulsion_range,
+                             p.robot_repulsion_gain)
+    robots = -(np.where(readings.robot_seen, push, 0.0)[..., None] * unit).sum(axis=-2)
+    d, unit = _directions(readings.wall_xy)
+    push = repulsion_profile(d, p.wall_repulsion_full, p.wall_repulsion_range,
+                             p.wall_repulsion_gain)
+    walls = -(np.where(readings.wall_seen, push, 0.0)[..., None] * unit).sum(axis=-2)
+    return APFForces(attraction, robots, walls)

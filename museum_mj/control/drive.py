@@ -1,0 +1,39 @@
+"""The drive law: an APF vector in the robot frame to left/right wheel speeds.
+
+Heading error phi = atan2(Fy, Fx). The robot turns towards the vector at yaw rate
+`turn_gain * phi` and moves forward at `v_max * min(|F|, 1) * max(cos phi, 0)`, so it slows
+down when the heading error is large and does not drive backwards. v_max = r * max_wheel_speed
+is each robot's own top speed, so a faster robot really is faster under the same control.
+Below `min_force` the robot stands still. Wheel speeds beyond the maximum are saturated
+keeping their ratio (the turn radius), as the backends also do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from museum_mj.backends.base import saturate
+from museum_mj.scenario import DriveParams
+
+
+def body_to_wheels(v: np.ndarray, yaw_rate: np.ndarray, wheel_radius: np.ndarray,
+                   axle_length: np.ndarray) -> np.ndarray:
+    """Unicycle speeds (m/s, rad/s), (E, R), to (E, R, 2) left/right wheel speeds, rad/s."""
+    half = yaw_rate * axle_length / 2
+    return np.stack([(v - half) / wheel_radius, (v + half) / wheel_radius], axis=-1)
+
+
+def drive(force: np.ndarray, p: DriveParams, wheel_radius: np.ndarray, axle_length: np.ndarray,
+          max_wheel_speed: np.ndarray) -> np.ndarray:
+    """Wheel speeds (E, R, 2) rad/s for APF vectors `force` (E, R, 2) in the robot frame.
+
+    wheel_radius, axle_length [m] and max_wheel_speed [rad/s] are (R,) per robot.
+    """
+    magnitude = np.linalg.norm(force, axis=-1)
+    phi = np.arctan2(force[..., 1], force[..., 0])
+    moving = magnitude >= p.min_force
+    v_max = wheel_radius * max_wheel_speed
+    v = np.where(moving, v_max * np.minimum(magnitude, 1.0) * np.maximum(np.cos(phi), 0.0), 0.0)
+    yaw_rate = np.where(moving, p.turn_gain * phi, 0.0)
+    wheels = body_to_wheels(v, yaw_rate, wheel_radius, axle_length)
+    return saturate(wheels, max_wheel_speed)
