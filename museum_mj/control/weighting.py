@@ -152,6 +152,8 @@ class ConcurrentLearner:
 
     def preferred_weights(self) -> np.ndarray:
         """(E, R, S, S) the weight each robot prefers in each state (highest value, no noise);
-        NaN for states never visited."""
-        best = self.actions[self.state_action_value.argmax(axis=-1)]
-        return np.where(self.visits > 0, best, np.nan)
+        NaN for states never visited or whose highest value is shared by several actions."""
+        values = self.state_action_value
+        best = self.actions[values.argmax(axis=-1)]
+        unique = (values == values.max(axis=-1, keepdims=True)).sum(axis=-1) == 1
+        return np.where((self.visits > 0) & unique, best, np.nan)
