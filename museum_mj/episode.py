@@ -68,9 +68,8 @@ class EpisodeResult:
         return out
 
 
-def _learned(policy: ConcurrentLearner, e: int) -> tuple[list[dict[str, float]], float | None,
-                                                          bool | None]:
-    preferred = policy.preferred_weights()[e]                        # (R, S, S)
+def _learned(preferred: np.ndarray) -> tuple[list[dict[str, float]], float | None, bool | None]:
+    """Per-robot tables of preferred weights and the (1, 1) difference, from (R, S, S)."""
     learned = []
     for r in range(preferred.shape[0]):
         visited = np.argwhere(~np.isnan(preferred[r]))
@@ -113,16 +112,18 @@ def run_episodes(scenario: Scenario, mode: str, backend: str | BatchBackend, see
         if on_step is not None:
             on_step(StepView(k, sim.time, sim.robot_poses(), sim.target_positions(),
                              controller.weights, observers))
-    return [_result(scenario, mode, sim, controller, metrics, trace, e, steps)
+    policy = controller.policy
+    preferred = policy.preferred_weights() if isinstance(policy, ConcurrentLearner) else None
+    return [_result(scenario, mode, sim, policy, preferred, metrics, trace, e, steps)
             for e in range(sim.n_episodes)]
 
 
-def _result(sc: Scenario, mode: str, sim: BatchBackend, controller: Controller,
-            metrics: EpisodeMetrics, trace: np.ndarray | None, e: int, steps: int) -> EpisodeResult:
-    policy = controller.policy
+def _result(sc: Scenario, mode: str, sim: BatchBackend, policy: object,
+            preferred: np.ndarray | None, metrics: EpisodeMetrics, trace: np.ndarray | None,
+            e: int, steps: int) -> EpisodeResult:
     learned = diff = draw = values = None
-    if isinstance(policy, ConcurrentLearner):
-        learned, diff, draw = _learned(policy, e)
+    if isinstance(policy, ConcurrentLearner) and preferred is not None:
+        learned, diff, draw = _learned(preferred[e])
         values = policy.state_action_value[e].copy()
     result = EpisodeResult(
         mode=mode, backend=sim.name, scenario=sc.name, group=sc.group, seed=int(sim.seeds[e]),

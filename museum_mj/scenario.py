@@ -192,7 +192,10 @@ class Scenario:
             0.79 m^2: 2 robots cover 9.8 % and 3 robots 14.7 % of the 16 m^2 museum, "far less"
             as the paper requires.
         control_dt: one control ('simulation') step, s; 32 ms as Webots' usual basic step.
-        physics_dt: MuJoCo timestep, s; control_dt must be a whole multiple of it.
+        physics_dt: MuJoCo timestep, s; control_dt must be a whole multiple of it. 16 ms (2
+            substeps) is the largest that keeps the wheel-kinematics tests within 3 % and the
+            60 s random-command runs free of warnings and tipping (32 ms tilts chassis to
+            0.23 rad in collisions; 8 ms halves throughput for 0.4 % better kinematics).
         steps: episode length in control steps (the paper's 20000).
         fast_factor: max-wheel-speed ratio of the fast robot in a heterogeneous group.
         start_clearance: minimum free gap between robots' footprints at the start, m.
@@ -205,7 +208,7 @@ class Scenario:
     arena_size: float = 4.0
     sensing_range: float = 0.5
     control_dt: float = 0.032
-    physics_dt: float = 0.008
+    physics_dt: float = 0.016
     steps: int = 20000
     fast_factor: float = 1.3
     start_clearance: float = 0.10
@@ -353,6 +356,8 @@ def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
     if isinstance(sample, str) and isinstance(value, str):
         return value
     if isinstance(sample, tuple) and isinstance(value, list):
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+            raise ConfigError(f"{where}: expected a list of numbers, got {value!r}")
         return tuple(float(v) for v in value)
     raise ConfigError(f"{where}: expected {type(sample).__name__}, got {value!r}")
 

@@ -54,8 +54,15 @@ def _rotate_into(delta: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """World-frame offsets (E, R, K, 2) from each robot, expressed in its frame."""
     c = np.cos(poses[..., 2])[..., None]
     s = np.sin(poses[..., 2])[..., None]
-    return np.stack([c * delta[..., 0] + s * delta[..., 1],
-                     -s * delta[..., 0] + c * delta[..., 1]], axis=-1)
+    dx, dy = delta[..., 0], delta[..., 1]
+    out = np.empty(delta.shape)
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = c * dy - s * dx
+    return out
+
+
+def _distance(delta: np.ndarray) -> np.ndarray:
+    return np.hypot(delta[..., 0], delta[..., 1])
 
 
 def to_robot_frame(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -76,18 +83,18 @@ def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
     reach = sc.sensing_range
     target_xy = to_robot_frame(targets, poses)
     robot_xy = to_robot_frame(poses[..., :2], poses)
+    # Ranges from world-frame offsets: |a - b| == |b - a| exactly, so seeing is mutual even at
+    # the boundary (the rotated offsets' norms can differ in the last bit).
+    target_dist = _distance(targets[:, None, :, :] - poses[:, :, None, :2])
+    robot_dist = _distance(poses[:, None, :, :2] - poses[:, :, None, :2])
     walls_world = wall_points(poses, sc.half_size)                   # (E, R, 4, 2)
     wall_delta = walls_world - poses[:, :, None, :2]
     wall_xy = _rotate_into(wall_delta, poses)
-    target_seen = np.linalg.norm(target_xy, axis=-1) <= reach
+    target_seen = target_dist <= reach
     n = poses.shape[1]
-    robot_seen = (np.linalg.norm(robot_xy, axis=-1) <= reach) & ~np.eye(n, dtype=bool)
+    robot_seen = (robot_dist <= reach) & ~np.eye(n, dtype=bool)
     wall_seen = np.abs(wall_delta).sum(axis=-1) <= reach
-    return Readings(
-        target_xy=np.where(target_seen[..., None], target_xy, 0.0),
-        target_seen=target_seen,
-        robot_xy=np.where(robot_seen[..., None], robot_xy, 0.0),
-        robot_seen=robot_seen,
-        wall_xy=np.where(wall_seen[..., None], wall_xy, 0.0),
-        wall_seen=wall_seen,
-    )
+    target_xy[~target_seen] = 0.0
+    robot_xy[~robot_seen] = 0.0
+    wall_xy[~wall_seen] = 0.0
+    return Readings(target_xy, target_seen, robot_xy, robot_seen, wall_xy, wall_seen)

@@ -6,7 +6,7 @@
 -->
 <mujoco model="museum">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.008" integrator="implicitfast" cone="pyramidal"/>
+  <option timestep="0.016" integrator="implicitfast" cone="pyramidal"/>
 
   <visual>
     <global offwidth="1920" offheight="1080" fovy="45"/>

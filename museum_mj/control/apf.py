@@ -39,7 +39,7 @@ def repulsion_profile(d: np.ndarray, full: float, reach: float, gain: float) -> 
 
 
 def _directions(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    d = np.linalg.norm(xy, axis=-1)
+    d = np.hypot(xy[..., 0], xy[..., 1])
     unit = xy / np.maximum(d, 1e-9)[..., None]
     return d, unit
 

@@ -29,7 +29,7 @@ def drive(force: np.ndarray, p: DriveParams, wheel_radius: np.ndarray, axle_leng
 
     wheel_radius, axle_length [m] and max_wheel_speed [rad/s] are (R,) per robot.
     """
-    magnitude = np.linalg.norm(force, axis=-1)
+    magnitude = np.hypot(force[..., 0], force[..., 1])
     phi = np.arctan2(force[..., 1], force[..., 0])
     moving = magnitude >= p.min_force
     v_max = wheel_radius * max_wheel_speed

@@ -38,7 +38,7 @@ class FixedWeight:
 def robot_near_sensed_target(readings: Readings, distance: float) -> np.ndarray:
     """(E, R) bool: the robot senses a target and another robot within `distance` m of it."""
     gap = readings.robot_xy[..., :, None, :] - readings.target_xy[..., None, :, :]  # (E,R,R,M,2)
-    near = np.linalg.norm(gap, axis=-1) <= distance
+    near = np.hypot(gap[..., 0], gap[..., 1]) <= distance
     pair = readings.robot_seen[..., :, None] & readings.target_seen[..., None, :]
     return (near & pair).any(axis=(-1, -2))
 
@@ -111,7 +111,7 @@ class ConcurrentLearner:
     def rewards(self, readings: Readings, state: np.ndarray) -> dict[str, np.ndarray]:
         """The reward terms of the step just taken, (E, R) each; they sum to the reward."""
         p = self.p
-        d = np.linalg.norm(readings.robot_xy, axis=-1)
+        d = np.hypot(readings.robot_xy[..., 0], readings.robot_xy[..., 1])
         near = (readings.robot_seen & (d <= p.nearby)).any(axis=-1)
         changed = (state != self.state).any(axis=-1)
         delta = state - self.state
