@@ -27,7 +27,7 @@ from museum_mj.scenario import Scenario
 
 PAPER_EPISODES = 100
 PAPER_STEPS = 20000
-PAPER_CONFIGS_PER_SCENARIO = 6   # 3 modes x 2 groups
+PAPER_CONFIGS_PER_SCENARIO = 6  # 3 modes x 2 groups
 
 
 def machine() -> dict[str, Any]:
@@ -39,9 +39,15 @@ def machine() -> dict[str, Any]:
             cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform(), "mujoco": mujoco.__version__,
-            "numpy": np.__version__, "gl": os.environ.get("MUJOCO_GL")}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "gl": os.environ.get("MUJOCO_GL"),
+    }
 
 
 def raw_physics(sc: Scenario, nsim: int, nthread: int, control_steps: int) -> float:
@@ -73,8 +79,9 @@ def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int) -> float
     return nsim * control_steps / (time.perf_counter() - start)
 
 
-def parallel_pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int,
-                      workers: int) -> float:
+def parallel_pipeline(
+    sc: Scenario, backend: str, nsim: int, control_steps: int, workers: int
+) -> float:
     """Summed episode-steps/s of `workers` processes each running `pipeline` at once, as the
     kinematic sweep does (numpy in one process uses one core)."""
     if workers == 1:
@@ -84,8 +91,13 @@ def parallel_pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int,
 
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        rates = pool.map(pipeline, [sc] * workers, [backend] * workers, [nsim] * workers,
-                         [control_steps] * workers)
+        rates = pool.map(
+            pipeline,
+            [sc] * workers,
+            [backend] * workers,
+            [nsim] * workers,
+            [control_steps] * workers,
+        )
         return float(sum(rates))
 
 
@@ -112,7 +124,7 @@ def run_bench(quick: bool) -> dict[str, Any]:
     mj_rate = pipeline(sc, "mujoco", nsim, steps)
     mj_rate_small = pipeline(small, "mujoco", nsim, steps)
     kin_rate = pipeline(sc, "kinematic", nsim, steps * 2)
-    workers = min(2, os.cpu_count() or 1)   # the kinematic sweep runs a process per core
+    workers = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
     kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers)
     kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers)
     raw_control = two / sc.substeps
@@ -120,15 +132,19 @@ def run_bench(quick: bool) -> dict[str, Any]:
     return {
         "quick": quick,
         "machine": machine(),
-        "model": "3t3r", "batch_episodes": nsim, "substeps": sc.substeps,
-        "physics_dt_s": sc.physics_dt, "control_dt_s": sc.control_dt,
+        "model": "3t3r",
+        "batch_episodes": nsim,
+        "substeps": sc.substeps,
+        "physics_dt_s": sc.physics_dt,
+        "control_dt_s": sc.control_dt,
         "raw_physics_steps_per_s": {"1_thread": one, "2_threads": two},
         "thread_scaling": two / one,
         "pipeline_control_steps_per_s": mj_rate,
         "raw_physics_control_steps_per_s": raw_control,
         "pipeline_to_raw_physics_ratio": mj_rate / raw_control,
         "kinematic_episode_steps_per_s": kin_rate,
-        "kinematic_sweep_episode_steps_per_s": kin_sweep, "kinematic_sweep_workers": workers,
+        "kinematic_sweep_episode_steps_per_s": kin_sweep,
+        "kinematic_sweep_workers": workers,
         "render_fps": render_fps(sc, 30 if quick else 300),
         "paper_grid_minutes_mujoco": per_scenario * (1 / mj_rate + 1 / mj_rate_small) / 60,
         "paper_grid_minutes_kinematic": per_scenario * (1 / kin_sweep + 1 / kin_sweep_small) / 60,
@@ -138,21 +154,24 @@ def run_bench(quick: bool) -> dict[str, Any]:
 def format_report(r: dict[str, Any]) -> str:
     raw = r["raw_physics_steps_per_s"]
     fps = "unavailable" if r["render_fps"] is None else f"{r['render_fps']:.0f} frames/s"
-    return "\n".join([
-        f"machine: {r['machine']['cpu']}, {r['machine']['cores']} cores, "
-        f"mujoco {r['machine']['mujoco']}",
-        f"3t3r, batch of {r['batch_episodes']}, {r['substeps']} substeps of "
-        f"{r['physics_dt_s'] * 1000:.0f} ms",
-        f"raw physics      {raw['1_thread']:9.0f} steps/s on 1 thread, "
-        f"{raw['2_threads']:9.0f} on 2 ({r['thread_scaling']:.2f}x)",
-        f"full pipeline    {r['pipeline_control_steps_per_s']:9.0f} control steps/s "
-        f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics",
-        f"kinematic        {r['kinematic_episode_steps_per_s']:9.0f} episode-steps/s in one process, "
-        f"{r['kinematic_sweep_episode_steps_per_s']:.0f} in {r['kinematic_sweep_workers']}",
-        f"render + encode  {fps} at 640x480",
-        f"paper grid       {r['paper_grid_minutes_mujoco']:.1f} min on mujoco, "
-        f"{r['paper_grid_minutes_kinematic']:.1f} min on kinematic",
-    ])
+    return "\n".join(
+        [
+            f"machine: {r['machine']['cpu']}, {r['machine']['cores']} cores, "
+            f"mujoco {r['machine']['mujoco']}",
+            f"3t3r, batch of {r['batch_episodes']}, {r['substeps']} substeps of "
+            f"{r['physics_dt_s'] * 1000:.0f} ms",
+            f"raw physics      {raw['1_thread']:9.0f} steps/s on 1 thread, "
+            f"{raw['2_threads']:9.0f} on 2 ({r['thread_scaling']:.2f}x)",
+            f"full pipeline    {r['pipeline_control_steps_per_s']:9.0f} control steps/s "
+            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics",
+            f"kinematic        {r['kinematic_episode_steps_per_s']:9.0f} episode-steps/s "
+            "in one process, "
+            f"{r['kinematic_sweep_episode_steps_per_s']:.0f} in {r['kinematic_sweep_workers']}",
+            f"render + encode  {fps} at 640x480",
+            f"paper grid       {r['paper_grid_minutes_mujoco']:.1f} min on mujoco, "
+            f"{r['paper_grid_minutes_kinematic']:.1f} min on kinematic",
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

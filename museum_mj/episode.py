@@ -8,8 +8,9 @@ bit-identical results for the same seed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,11 +26,12 @@ class StepView:
     """What an observer (a video, a progress bar) sees after each control step of a batch."""
 
     step: int
-    time: float                    # s
-    robot_poses: np.ndarray        # (E, R, 3)
-    target_positions: np.ndarray   # (E, M, 2)
-    weights: np.ndarray            # (E, R) attraction weights in force
-    observers: np.ndarray          # (E, M) robots observing each target
+    time: float  # s
+    robot_poses: np.ndarray  # (E, R, 3)
+    target_positions: np.ndarray  # (E, M, 2)
+    weights: np.ndarray  # (E, R) attraction weights in force
+    observers: np.ndarray  # (E, M) robots observing each target
+    wheel_speeds: np.ndarray  # (E, R, 2) rad/s commanded during the step (saturated)
 
 
 @dataclass
@@ -57,8 +59,8 @@ class EpisodeResult:
     weight_difference_11: float | None = None
     draw_11: bool | None = None
     video: str | None = None
-    weight_trace: np.ndarray | None = field(default=None, repr=False)            # (steps, R)
-    state_action_values: np.ndarray | None = field(default=None, repr=False)     # (R, S, S, A)
+    weight_trace: np.ndarray | None = field(default=None, repr=False)  # (steps, R)
+    state_action_values: np.ndarray | None = field(default=None, repr=False)  # (R, S, S, A)
 
     def summary(self) -> dict[str, Any]:
         """Everything but the arrays, as plain JSON types."""
@@ -80,9 +82,15 @@ def _learned(preferred: np.ndarray) -> tuple[list[dict[str, float]], float | Non
     return learned, diff, diff == 0.0
 
 
-def run_episodes(scenario: Scenario, mode: str, backend: str | BatchBackend, seeds: Sequence[int],
-                 steps: int | None = None, record_trace: bool = False,
-                 on_step: Callable[[StepView], None] | None = None) -> list[EpisodeResult]:
+def run_episodes(
+    scenario: Scenario,
+    mode: str,
+    backend: str | BatchBackend,
+    seeds: Sequence[int],
+    steps: int | None = None,
+    record_trace: bool = False,
+    on_step: Callable[[StepView], None] | None = None,
+) -> list[EpisodeResult]:
     """Run len(seeds) episodes together; returns one result per seed, in order.
 
     Args:
@@ -98,9 +106,12 @@ def run_episodes(scenario: Scenario, mode: str, backend: str | BatchBackend, see
     if isinstance(backend, BatchBackend):
         sim.reset(list(seeds))
     controller = Controller(mode, scenario, sim.streams)
-    metrics = EpisodeMetrics(sim.n_episodes, scenario.n_robots, scenario.n_targets,
-                             scenario.control_dt)
-    trace = np.empty((steps, sim.n_episodes, scenario.n_robots), np.float32) if record_trace else None
+    metrics = EpisodeMetrics(
+        sim.n_episodes, scenario.n_robots, scenario.n_targets, scenario.control_dt
+    )
+    trace = (
+        np.empty((steps, sim.n_episodes, scenario.n_robots), np.float32) if record_trace else None
+    )
     readings = sim.sense()
     for k in range(steps):
         sim.set_wheel_speeds(controller.act(readings))
@@ -110,37 +121,71 @@ def run_episodes(scenario: Scenario, mode: str, backend: str | BatchBackend, see
         readings = sim.sense()
         observers = metrics.record(readings)
         if on_step is not None:
-            on_step(StepView(k, sim.time, sim.robot_poses(), sim.target_positions(),
-                             controller.weights, observers))
+            on_step(
+                StepView(
+                    k,
+                    sim.time,
+                    sim.robot_poses(),
+                    sim.target_positions(),
+                    controller.weights,
+                    observers,
+                    sim.wheel_speeds,
+                )
+            )
     policy = controller.policy
     preferred = policy.preferred_weights() if isinstance(policy, ConcurrentLearner) else None
-    return [_result(scenario, mode, sim, policy, preferred, metrics, trace, e, steps)
-            for e in range(sim.n_episodes)]
+    return [
+        _result(scenario, mode, sim, policy, preferred, metrics, trace, e, steps)
+        for e in range(sim.n_episodes)
+    ]
 
 
-def _result(sc: Scenario, mode: str, sim: BatchBackend, policy: object,
-            preferred: np.ndarray | None, metrics: EpisodeMetrics, trace: np.ndarray | None,
-            e: int, steps: int) -> EpisodeResult:
+def _result(
+    sc: Scenario,
+    mode: str,
+    sim: BatchBackend,
+    policy: object,
+    preferred: np.ndarray | None,
+    metrics: EpisodeMetrics,
+    trace: np.ndarray | None,
+    e: int,
+    steps: int,
+) -> EpisodeResult:
     learned = diff = draw = values = None
     if isinstance(policy, ConcurrentLearner) and preferred is not None:
         learned, diff, draw = _learned(preferred[e])
         values = policy.state_action_value[e].copy()
     result = EpisodeResult(
-        mode=mode, backend=sim.name, scenario=sc.name, group=sc.group, seed=int(sim.seeds[e]),
-        steps=steps, control_dt=sc.control_dt,
-        waste_steps=int(metrics.waste_steps[e]), waste_time_s=float(metrics.waste_time_s[e]),
+        mode=mode,
+        backend=sim.name,
+        scenario=sc.name,
+        group=sc.group,
+        seed=int(sim.seeds[e]),
+        steps=steps,
+        control_dt=sc.control_dt,
+        waste_steps=int(metrics.waste_steps[e]),
+        waste_time_s=float(metrics.waste_time_s[e]),
         mean_targets_observed=float(metrics.mean_targets_observed[e]),
         targets_observed_fraction=float(metrics.targets_observed_fraction[e]),
         mean_free_robots=float(metrics.mean_free_robots[e]),
-        learned_weights=learned, weight_difference_11=diff, draw_11=draw,
-        weight_trace=None if trace is None else trace[:, e].copy(), state_action_values=values,
+        learned_weights=learned,
+        weight_difference_11=diff,
+        draw_11=draw,
+        weight_trace=None if trace is None else trace[:, e].copy(),
+        state_action_values=values,
     )
     assert all(math.isfinite(v) for v in (result.waste_time_s, result.mean_free_robots))
     return result
 
 
-def run_episode(scenario: Scenario, mode: str = "learning", backend: str = "mujoco",
-                seed: int = 0, steps: int | None = None, record_trace: bool = True,
-                on_step: Callable[[StepView], None] | None = None) -> EpisodeResult:
+def run_episode(
+    scenario: Scenario,
+    mode: str = "learning",
+    backend: str = "mujoco",
+    seed: int = 0,
+    steps: int | None = None,
+    record_trace: bool = True,
+    on_step: Callable[[StepView], None] | None = None,
+) -> EpisodeResult:
     """One episode; see `run_episodes`."""
     return run_episodes(scenario, mode, backend, [seed], steps, record_trace, on_step)[0]

@@ -20,17 +20,30 @@ from museum_mj.world import compile_world
 def overlay_lines(state: dict[str, Any], mode: str, backend: str) -> list[str]:
     weights = "  ".join(f"r{i}: w={w:.2f}" for i, w in enumerate(state["weights"]))
     waste = int((state["observers"] >= 2).sum())
-    return [f"t = {state['time']:7.1f} s   {mode}   {backend}",
-            weights + (f"   WASTE x{waste}" if waste else "")]
+    return [
+        f"t = {state['time']:7.1f} s   {mode}   {backend}",
+        weights + (f"   WASTE x{waste}" if waste else ""),
+    ]
 
 
-def write_episode_video(path: Path, sc: Scenario, args: argparse.Namespace,
-                        recordings: dict[str, list[dict[str, Any]]]) -> None:
+def write_episode_video(
+    path: Path, sc: Scenario, args: argparse.Namespace, recordings: dict[str, list[dict[str, Any]]]
+) -> None:
     """Render and encode the recorded states of one or two backends into an MP4 at `path`."""
     model, index = compile_world(sc)
     width = args.width // len(recordings) if len(recordings) > 1 else args.width
-    renderers = {b: MuseumRenderer(model, index, sc, width=width, height=args.height,
-                                   camera=args.camera, quality=args.quality) for b in recordings}
+    renderers = {
+        b: MuseumRenderer(
+            model,
+            index,
+            sc,
+            width=width,
+            height=args.height,
+            camera=args.camera,
+            quality=args.quality,
+        )
+        for b in recordings
+    }
     n_frames = min(len(frames) for frames in recordings.values())
     path.parent.mkdir(parents=True, exist_ok=True)
     with VideoWriter(str(path), fps=args.video_fps) as writer:
@@ -38,8 +51,13 @@ def write_episode_video(path: Path, sc: Scenario, args: argparse.Namespace,
             panels = []
             for backend, frames in recordings.items():
                 s = frames[k]
-                panels.append(renderers[backend].frame(
-                    s["poses"], s["targets"], s["weights"], s["observers"],
-                    overlay_lines(s, args.mode, backend)))
+                panels.append(
+                    renderers[backend].frame(
+                        s["poses"],
+                        s["targets"],
+                        s["weights"],
+                        s["observers"],
+                        overlay_lines(s, args.mode, backend),
+                    )
+                )
             writer.append(panels[0] if len(panels) == 1 else side_by_side(*panels))
-

@@ -39,8 +39,8 @@ def minimum_cover_size(coverage: np.ndarray) -> np.ndarray:
     """
     masks, sizes = _subsets(coverage.shape[1])
     covered = np.einsum("sr,erm->esm", masks.astype(np.int64), coverage.astype(np.int64)) > 0
-    observed = coverage.any(axis=1)                                  # (E, M)
-    complete = (covered | ~observed[:, None, :]).all(axis=-1)        # (E, S)
+    observed = coverage.any(axis=1)  # (E, M)
+    complete = (covered | ~observed[:, None, :]).all(axis=-1)  # (E, S)
     return np.where(complete, sizes[None, :], coverage.shape[1] + 1).min(axis=1)
 
 
@@ -56,7 +56,7 @@ class EpisodeMetrics:
 
     def record(self, readings: Readings) -> np.ndarray:
         """Add one step; returns the (E, M) number of robots observing each target."""
-        coverage = readings.target_seen                                # (E, R, M)
+        coverage = readings.target_seen  # (E, R, M)
         observers = coverage.sum(axis=1)
         self.waste_steps += (observers >= 2).any(axis=-1)
         self.targets_observed_sum += (observers >= 1).sum(axis=-1)

@@ -40,29 +40,42 @@ def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
         rows = groups[key]
         waste, waste_sem = mean_sem([r["waste_time_s"] for r in rows])
         diffs = [r["weight_difference_11"] for r in rows if r["weight_difference_11"] is not None]
-        table.append({
-            "scenario": key[0], "group": key[1], "mode": key[2], "backend": key[3],
-            "episodes": len(rows), "steps": rows[0]["steps"],
-            "waste_time_s": waste, "waste_time_sem": waste_sem,
-            "waste_fraction": float(np.mean([r["waste_steps"] / r["steps"] for r in rows])),
-            "targets_observed": mean_sem([r["mean_targets_observed"] for r in rows])[0],
-            "free_robots": mean_sem([r["mean_free_robots"] for r in rows])[0],
-            "draw_rate": float(np.mean([d == 0 for d in diffs])) if diffs else None,
-            "decided_11": len(diffs),
-        })
+        table.append(
+            {
+                "scenario": key[0],
+                "group": key[1],
+                "mode": key[2],
+                "backend": key[3],
+                "episodes": len(rows),
+                "steps": rows[0]["steps"],
+                "waste_time_s": waste,
+                "waste_time_sem": waste_sem,
+                "waste_fraction": float(np.mean([r["waste_steps"] / r["steps"] for r in rows])),
+                "targets_observed": mean_sem([r["mean_targets_observed"] for r in rows])[0],
+                "free_robots": mean_sem([r["mean_free_robots"] for r in rows])[0],
+                "draw_rate": float(np.mean([d == 0 for d in diffs])) if diffs else None,
+                "decided_11": len(diffs),
+            }
+        )
     return table
 
 
 def _markdown_table(table: list[dict[str, Any]]) -> str:
-    head = ("| scenario | group | mode | backend | episodes | waste time [s] | waste % | "
-            "targets observed | free robots | (1,1) draws |")
+    head = (
+        "| scenario | group | mode | backend | episodes | waste time [s] | waste % | "
+        "targets observed | free robots | (1,1) draws |"
+    )
     lines = [head, "|" + "---|" * 10]
     for t in table:
-        draws = "" if t["draw_rate"] is None else f"{100 * t['draw_rate']:.0f} % of {t['decided_11']}"
+        draws = (
+            "" if t["draw_rate"] is None else f"{100 * t['draw_rate']:.0f} % of {t['decided_11']}"
+        )
         lines.append(
             f"| {t['scenario']} | {t['group']} | {t['mode']} | {t['backend']} | {t['episodes']} | "
-            f"{t['waste_time_s']:.1f} ± {t['waste_time_sem']:.1f} | {100 * t['waste_fraction']:.1f} | "
-            f"{t['targets_observed']:.2f} | {t['free_robots']:.2f} | {draws} |")
+            f"{t['waste_time_s']:.1f} ± {t['waste_time_sem']:.1f} | "
+            f"{100 * t['waste_fraction']:.1f} | "
+            f"{t['targets_observed']:.2f} | {t['free_robots']:.2f} | {draws} |"
+        )
     return "\n".join(lines)
 
 
@@ -81,11 +94,14 @@ def _claims(table: list[dict[str, Any]]) -> list[str]:
             lines.append(
                 f"- {backend}, {group}: APF {apf:.1f} s, all-adjust {adjust:.1f} s, learning "
                 f"{learn:.1f} s -> {'holds' if holds else 'does NOT hold'}"
-                f"; learning {'beats' if learn < adjust else 'does not beat'} all-adjust")
+                f"; learning {'beats' if learn < adjust else 'does not beat'} all-adjust"
+            )
     return lines
 
 
-def plot(table: list[dict[str, Any]], groups: dict[Key, list[dict[str, Any]]], out: Path) -> list[str]:
+def plot(
+    table: list[dict[str, Any]], groups: dict[Key, list[dict[str, Any]]], out: Path
+) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,11 +133,20 @@ def plot(table: list[dict[str, Any]], groups: dict[Key, list[dict[str, Any]]], o
     bins = np.arange(-1.25, 1.5, 0.5)
     for ax, group in zip(axes[0], GROUPS, strict=True):
         for backend in backends:
-            diffs = [r["weight_difference_11"] for r in groups.get(("1t2r", group, "learning", backend), [])
-                     if r["weight_difference_11"] is not None]
+            diffs = [
+                r["weight_difference_11"]
+                for r in groups.get(("1t2r", group, "learning", backend), [])
+                if r["weight_difference_11"] is not None
+            ]
             if diffs:
-                ax.hist(diffs, bins=bins, weights=np.full(len(diffs), 1 / len(diffs)),
-                        histtype="step", linewidth=2, label=f"{backend} (n={len(diffs)})")
+                ax.hist(
+                    diffs,
+                    bins=bins,
+                    weights=np.full(len(diffs), 1 / len(diffs)),
+                    histtype="step",
+                    linewidth=2,
+                    label=f"{backend} (n={len(diffs)})",
+                )
         ax.set_xlabel("learned weight, robot 0 - robot 1, state (1, 1)")
         ax.set_ylabel("probability")
         ax.set_title(group)
@@ -132,6 +157,37 @@ def plot(table: list[dict[str, Any]], groups: dict[Key, list[dict[str, Any]]], o
     plt.close(fig)
     written.append("weight_difference.png")
     return written
+
+
+def plot_trace(weight_trace: np.ndarray, control_dt: float, title: str, path: Path) -> None:
+    """Each robot's attraction weight over an episode, (steps, R), as a figure at `path`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps, n_robots = weight_trace.shape
+    time = np.arange(steps) * control_dt
+    fig, axes = plt.subplots(
+        n_robots, 1, figsize=(7, 1.2 + 1.1 * n_robots), sharex=True, squeeze=False
+    )
+    for r, ax in enumerate(axes[:, 0]):
+        ax.plot(
+            time,
+            weight_trace[:, r],
+            drawstyle="steps-post",
+            linewidth=0.8,
+            color=f"C{r}",
+            label=f"robot {r}",
+        )
+        ax.set_ylabel("weight")
+        ax.legend(loc="upper right")
+    ax = axes[-1, 0]
+    ax.set_xlabel("time [s]")
+    axes[0, 0].set_title(f"attraction weight over time: {title}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def write_report(out: Path) -> Path:
@@ -145,14 +201,27 @@ def write_report(out: Path) -> Path:
     table = summarise(groups)
     figures = plot(table, groups, out)
     write_atomic(out / "summary.json", json.dumps(table, indent=2))
-    text = "\n".join([
-        f"# museum_mj sweep report ({out})", "",
-        "Generated by `python -m museum_mj.report` from results.jsonl; means ± standard error "
-        "over episodes. Waste time: seconds with two or more robots observing one target.", "",
-        "## The paper's central claim (1 target + 2 robots)", "", *_claims(table), "",
-        "## All configurations", "", _markdown_table(table), "",
-        "## Figures", "", *[f"![{f}]({f})" for f in figures], "",
-    ])
+    text = "\n".join(
+        [
+            f"# museum_mj sweep report ({out})",
+            "",
+            "Generated by `python -m museum_mj.report` from results.jsonl; means ± standard error "
+            "over episodes. Waste time: seconds with two or more robots observing one target.",
+            "",
+            "## The paper's central claim (1 target + 2 robots)",
+            "",
+            *_claims(table),
+            "",
+            "## All configurations",
+            "",
+            _markdown_table(table),
+            "",
+            "## Figures",
+            "",
+            *[f"![{f}]({f})" for f in figures],
+            "",
+        ]
+    )
     path = out / "REPORT.md"
     write_atomic(path, text)
     return path

@@ -5,8 +5,10 @@
         --steps 5000 --seed 3 --json
 
 Results are appended to OUT/results.jsonl (one JSON line per run, flushed); the run's full
-summary goes to OUT/<run name>.json and its learning trace to OUT/<run name>.npz, each written
-to a temporary file and renamed. Bad arguments: exit code 2 and one line on standard error.
+summary goes to OUT/<run name>.json, its learning trace (weights over time, final state-action
+values) to OUT/<run name>.npz, each written to a temporary file and renamed, and a plot of the
+weights over time to OUT/<run name>_weights.png. Bad arguments: exit code 2 and one line on
+standard error.
 """
 
 from __future__ import annotations
@@ -39,29 +41,59 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m museum_mj.run", description=__doc__.split("\n")[0])
     p.add_argument("--mode", choices=MODES, default="learning", help="weight policy")
-    p.add_argument("--scenario", choices=sorted(PRESETS), default="1t2r",
-                   help="1t2r: 1 target + 2 robots; 3t3r: 3 targets + 3 robots")
-    p.add_argument("--group", choices=GROUPS, default="homogeneous",
-                   help="heterogeneous: robot 0 is 30%% faster")
+    p.add_argument(
+        "--scenario",
+        choices=sorted(PRESETS),
+        default="1t2r",
+        help="1t2r: 1 target + 2 robots; 3t3r: 3 targets + 3 robots",
+    )
+    p.add_argument(
+        "--group",
+        choices=GROUPS,
+        default="homogeneous",
+        help="heterogeneous: robot 0 is 30%% faster",
+    )
     p.add_argument("--backend", choices=sorted(BACKENDS), default="mujoco")
-    p.add_argument("--steps", type=int, default=None,
-                   help="control steps (default: the scenario's, the paper's 20000)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="control steps (default: the scenario's, the paper's 20000)",
+    )
     p.add_argument("--seed", type=int, default=0, help="episode seed (start poses, targets, noise)")
     p.add_argument("--config", type=Path, default=None, help="TOML file of scenario overrides")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     p.add_argument("--out", type=Path, default=Path("out"), help="output directory")
-    p.add_argument("--video", nargs="?", const="", default=None, metavar="PATH",
-                   help="write an MP4 (default path: OUT/<run name>.mp4)")
+    p.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="PATH",
+        help="write an MP4 (default path: OUT/<run name>.mp4)",
+    )
     p.add_argument("--video-fps", type=int, default=30, help="frames per second of the video")
-    p.add_argument("--video-every", type=int, default=DEFAULT_VIDEO_EVERY, metavar="K",
-                   help="one frame every K control steps")
+    p.add_argument(
+        "--video-every",
+        type=int,
+        default=DEFAULT_VIDEO_EVERY,
+        metavar="K",
+        help="one frame every K control steps",
+    )
     p.add_argument("--width", type=int, default=640, help="frame width, pixels")
     p.add_argument("--height", type=int, default=480, help="frame height, pixels")
     p.add_argument("--camera", default="overview", help="camera name: overview or perspective")
-    p.add_argument("--quality", choices=("fast", "high"), default="fast",
-                   help="rendering quality: fast (CPU) or high (shadows, multisampling)")
-    p.add_argument("--side-by-side", action="store_true",
-                   help="video: the mujoco and kinematic runs of the same seed as two panels")
+    p.add_argument(
+        "--quality",
+        choices=("fast", "high"),
+        default="fast",
+        help="rendering quality: fast (CPU) or high (shadows, multisampling)",
+    )
+    p.add_argument(
+        "--side-by-side",
+        action="store_true",
+        help="video: the mujoco and kinematic runs of the same seed as two panels",
+    )
     return p
 
 
@@ -122,13 +154,15 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
     for backend in backends:
         recorder = _Recorder(args.video_every) if video_path else None
         with progress_bar(steps, f"{args.mode} {sc.name} {backend}") as bar:
+
             def on_step(view: Any, recorder: _Recorder | None = recorder) -> None:
                 bar.update(1)
                 if recorder is not None:
                     recorder(view)
 
-            results[backend] = run_episode(sc, args.mode, backend, args.seed, steps,
-                                           record_trace=True, on_step=on_step)
+            results[backend] = run_episode(
+                sc, args.mode, backend, args.seed, steps, record_trace=True, on_step=on_step
+            )
         recordings[backend] = recorder
     result = results[args.backend] if args.backend in results else results["mujoco"]
     if video_path is not None:
@@ -143,6 +177,9 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
     append_jsonl(args.out / "results.jsonl", summary)
     write_atomic(args.out / f"{name}.json", json.dumps(summary, indent=2))
     _save_trace(args.out / f"{name}.npz", result)
+    from museum_mj.report import plot_trace
+
+    plot_trace(result.weight_trace, sc.control_dt, name, args.out / f"{name}_weights.png")
     if args.json:
         print(json.dumps(summary))
     else:
@@ -159,11 +196,15 @@ class _Recorder:
 
     def __call__(self, view: Any) -> None:
         if view.step % self.every == 0:
-            self.frames.append({
-                "time": view.time, "poses": view.robot_poses[0].copy(),
-                "targets": view.target_positions[0].copy(), "weights": view.weights[0].copy(),
-                "observers": view.observers[0].copy(),
-            })
+            self.frames.append(
+                {
+                    "time": view.time,
+                    "poses": view.robot_poses[0].copy(),
+                    "targets": view.target_positions[0].copy(),
+                    "weights": view.weights[0].copy(),
+                    "observers": view.observers[0].copy(),
+                }
+            )
 
 
 def _save_trace(path: Path, result: Any) -> None:
@@ -178,7 +219,8 @@ def _save_trace(path: Path, result: Any) -> None:
 
 def format_summary(s: dict[str, Any]) -> str:
     lines = [
-        f"{s['mode']} on {s['backend']}: scenario {s['scenario']} ({s['group']}), seed {s['seed']}, "
+        f"{s['mode']} on {s['backend']}: scenario {s['scenario']} ({s['group']}), "
+        f"seed {s['seed']}, "
         f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms",
         f"  waste time        {s['waste_time_s']:.1f} s ({s['waste_steps']} steps, "
         f"{100 * s['waste_steps'] / s['steps']:.1f} %)",
@@ -188,7 +230,9 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     if s["learned_weights"] is not None:
         for r, table in enumerate(s["learned_weights"]):
-            lines.append(f"  robot {r} prefers   " + ", ".join(f"{k}: {v}" for k, v in table.items()))
+            lines.append(
+                f"  robot {r} prefers   " + ", ".join(f"{k}: {v}" for k, v in table.items())
+            )
         if s["weight_difference_11"] is not None:
             draw = " (draw)" if s["draw_11"] else ""
             lines.append(f"  weight difference in (1, 1): {s['weight_difference_11']:+.1f}{draw}")

@@ -76,8 +76,9 @@ class APFParams:
       a robot lets go easily, so a small repulsion from another robot can push it off a
       shared target, and how easily depends on its attraction weight.
     Robot repulsion: -`robot_repulsion_gain` up to `robot_repulsion_full`, rising linearly to
-    0 at `robot_repulsion_range` (default: the sensing range, the farthest a robot is seen). Wall repulsion: the same shape with `wall_repulsion_full` and
-    `wall_repulsion_range`, measured from the wall face.
+    0 at `robot_repulsion_range` (default: the sensing range, the farthest a robot is seen).
+    Wall repulsion: the same shape with `wall_repulsion_full` and `wall_repulsion_range`,
+    measured from the wall face.
     """
 
     target_too_close: float = 0.15
@@ -246,7 +247,11 @@ class Scenario:
 
     @classmethod
     def custom(
-        cls, n_robots: int, n_targets: int, group: str = "homogeneous", robot: RobotSpec | None = None,
+        cls,
+        n_robots: int,
+        n_targets: int,
+        group: str = "homogeneous",
+        robot: RobotSpec | None = None,
         **overrides: Any,
     ) -> Scenario:
         """A museum with `n_robots` robots of spec `robot` and `n_targets` targets."""
@@ -256,14 +261,21 @@ class Scenario:
             raise ConfigError(f"group: must be one of {GROUPS}, got {group!r}")
         base = robot or RobotSpec()
         fast = float(overrides.get("fast_factor", cls.fast_factor))
-        robots = [replace(base, rgba=ROBOT_COLOURS[i % len(ROBOT_COLOURS)]) for i in range(n_robots)]
+        # each robot its own colour, unless the caller chose one
+        palette = robot is None or robot.rgba == RobotSpec.rgba
+        robots = [
+            replace(base, rgba=ROBOT_COLOURS[i % len(ROBOT_COLOURS)]) if palette else base
+            for i in range(n_robots)
+        ]
         if group == "heterogeneous":
             robots[0] = replace(robots[0], max_wheel_speed=base.max_wheel_speed * fast)
         overrides.setdefault("name", f"{n_targets}t{n_robots}r")
         return cls(n_targets=n_targets, group=group, robots=tuple(robots), **overrides)
 
     @classmethod
-    def from_toml(cls, path: str | Path, name: str = "1t2r", group: str = "homogeneous") -> Scenario:
+    def from_toml(
+        cls, path: str | Path, name: str = "1t2r", group: str = "homogeneous"
+    ) -> Scenario:
         """A preset with the overrides of a TOML file (see `apply_overrides` for the layout)."""
         try:
             table = tomllib.loads(Path(path).read_text())
@@ -328,7 +340,9 @@ def apply_overrides(table: dict[str, Any], name: str, group: str) -> Scenario:
     scalar = {f.name for f in fields(Scenario)} - {"robots", "group", "n_targets", *_SECTIONS}
     for key, value in table.items():
         if key not in scalar:
-            known = sorted(scalar | {"preset", "group", "n_robots", "n_targets", "robot", *_SECTIONS})
+            known = sorted(
+                scalar | {"preset", "group", "n_robots", "n_targets", "robot", *_SECTIONS}
+            )
             raise ConfigError(f"config: unknown key {key!r}; known: {known}")
         kwargs[key] = _coerce(Scenario, key, value, key)
     return Scenario.custom(n_robots, n_targets, group=group, robot=robot, name=name, **kwargs)
@@ -407,8 +421,9 @@ def _validate(sc: Scenario) -> None:
         _positive(f"apf.{f.name}", getattr(sc.apf, f.name))
     a = sc.apf
     if not a.target_too_close < a.target_hold <= a.target_fade < sc.sensing_range:
-        raise ConfigError("apf.target_hold: need target_too_close < target_hold <= target_fade "
-                          "< sensing_range")
+        raise ConfigError(
+            "apf.target_hold: need target_too_close < target_hold <= target_fade < sensing_range"
+        )
     if not sc.apf.robot_repulsion_full < sc.apf.robot_repulsion_range:
         raise ConfigError("apf.robot_repulsion_range: must exceed robot_repulsion_full")
     if not sc.apf.wall_repulsion_full < sc.apf.wall_repulsion_range:

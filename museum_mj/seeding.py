@@ -9,8 +9,8 @@ the same numbers whether it runs alone or in a batch of any size.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -43,8 +43,13 @@ class BlockNoise:
     (n_episodes, *shape) numbers of the current step.
     """
 
-    def __init__(self, generators: Sequence[np.random.Generator], shape: tuple[int, ...],
-                 block: int = 512, normal: bool = False):
+    def __init__(
+        self,
+        generators: Sequence[np.random.Generator],
+        shape: tuple[int, ...],
+        block: int = 512,
+        normal: bool = False,
+    ):
         self._normal = normal
         self._generators = list(generators)
         self._shape = shape

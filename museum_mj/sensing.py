@@ -74,8 +74,10 @@ def wall_points(poses: np.ndarray, half_size: float) -> np.ndarray:
     """(E, R, 4, 2) world positions of each robot's nearest point on each wall face, m."""
     x, y = poses[..., 0], poses[..., 1]
     h = np.full_like(x, half_size)
-    return np.stack([np.stack([x, h], -1), np.stack([x, -h], -1),
-                     np.stack([h, y], -1), np.stack([-h, y], -1)], axis=-2)
+    return np.stack(
+        [np.stack([x, h], -1), np.stack([x, -h], -1), np.stack([h, y], -1), np.stack([-h, y], -1)],
+        axis=-2,
+    )
 
 
 def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
@@ -87,7 +89,7 @@ def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
     # the boundary (the rotated offsets' norms can differ in the last bit).
     target_dist = _distance(targets[:, None, :, :] - poses[:, :, None, :2])
     robot_dist = _distance(poses[:, None, :, :2] - poses[:, :, None, :2])
-    walls_world = wall_points(poses, sc.half_size)                   # (E, R, 4, 2)
+    walls_world = wall_points(poses, sc.half_size)  # (E, R, 4, 2)
     wall_delta = walls_world - poses[:, :, None, :2]
     wall_xy = _rotate_into(wall_delta, poses)
     target_seen = target_dist <= reach

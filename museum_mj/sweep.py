@@ -46,27 +46,41 @@ class Config:
 
 
 def grid_configs(scenarios: tuple[str, ...], backends: tuple[str, ...]) -> list[Config]:
-    return [Config(s, g, m, b) for b, s, g, m in itertools.product(backends, scenarios, GROUPS, MODES)]
+    return [
+        Config(s, g, m, b) for b, s, g, m in itertools.product(backends, scenarios, GROUPS, MODES)
+    ]
 
 
-def run_config(config: Config, seeds: list[int], steps: int,
-               config_file: Path | None) -> list[dict[str, Any]]:
+def run_config(
+    config: Config, seeds: list[int], steps: int, config_file: Path | None
+) -> list[dict[str, Any]]:
     """Run one configuration's episodes as a batch; returns their summaries."""
     from museum_mj.episode import run_episodes
 
-    sc = (Scenario.from_toml(config_file, config.scenario, config.group) if config_file
-          else Scenario.preset(config.scenario, config.group))
+    sc = (
+        Scenario.from_toml(config_file, config.scenario, config.group)
+        if config_file
+        else Scenario.preset(config.scenario, config.group)
+    )
     results = run_episodes(sc, config.mode, config.backend, seeds, steps)
     return [r.summary() for r in results]
 
 
 def done_keys(path: Path) -> set[tuple[Any, ...]]:
-    return {(r["scenario"], r["group"], r["mode"], r["backend"], r["seed"], r["steps"])
-            for r in read_jsonl(path)}
+    return {
+        (r["scenario"], r["group"], r["mode"], r["backend"], r["seed"], r["steps"])
+        for r in read_jsonl(path)
+    }
 
 
-def run_sweep(configs: list[Config], episodes: int, steps: int, out: Path,
-              config_file: Path | None = None, workers: int | None = None) -> int:
+def run_sweep(
+    configs: list[Config],
+    episodes: int,
+    steps: int,
+    out: Path,
+    config_file: Path | None = None,
+    workers: int | None = None,
+) -> int:
     """Run every configuration's missing episodes; returns the number of episodes run."""
     from museum_mj.progress import progress_bar
 
@@ -82,7 +96,7 @@ def run_sweep(configs: list[Config], episodes: int, steps: int, out: Path,
     physics = [t for t in todo if t[0].backend == "mujoco"]
     twin = [t for t in todo if t[0].backend != "mujoco"]
     with progress_bar(total, "episodes") as bar:
-        for config, seeds in physics:            # Batch threads already use every core
+        for config, seeds in physics:  # Batch threads already use every core
             for row in run_config(config, seeds, steps, config_file):
                 append_jsonl(store, row)
             bar.update(len(seeds))
@@ -113,8 +127,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=None, help="episodes per configuration")
     p.add_argument("--steps", type=int, default=None, help="control steps per episode")
     p.add_argument("--config", type=Path, default=None, help="TOML scenario overrides")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output directory (default experiments/results/<grid>)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default experiments/results/<grid>)",
+    )
     p.add_argument("--no-report", action="store_true", help="skip REPORT.md and figures")
     try:
         args = p.parse_args(argv)

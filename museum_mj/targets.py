@@ -7,7 +7,8 @@ metres; `make_target_motion` builds the default, a random-heading walk reflectin
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 

@@ -14,14 +14,19 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-# dm_control picks a GL backend on import; an unset MUJOCO_GL makes it try GLFW, which warns
-# without a display. museum_mj.render chooses the backend itself (see GL_REQUESTED there).
+# mujoco and dm_control bind a GL backend on import (an unset MUJOCO_GL makes dm_control try
+# GLFW, which warns without a display; an invalid value makes both raise), and PyOpenGL cannot
+# switch platform once loaded. So both are imported with rendering disabled, and museum_mj.gl
+# binds the backend on the first render, from the user's request kept here.
 os.environ.setdefault("_MUSEUM_MJ_GL_REQUESTED", os.environ.get("MUJOCO_GL", ""))
 os.environ.setdefault("MUJOCO_GL", "egl")
+_MUJOCO_GL, os.environ["MUJOCO_GL"] = os.environ["MUJOCO_GL"], "disable"
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from dm_control import mjcf  # noqa: E402
+
+os.environ["MUJOCO_GL"] = _MUJOCO_GL
 
 from museum_mj.scenario import RobotSpec, Scenario  # noqa: E402
 

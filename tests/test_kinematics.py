@@ -169,7 +169,8 @@ def test_saturate_properties(w, limit, fast):
     # with the faster wheel at the limit.
     over = ~inside
     scale = np.abs(out[over]).max(axis=-1) / peak[over]
-    np.testing.assert_allclose(np.abs(out[over]).max(axis=-1), np.broadcast_to(limits, peak.shape)[over])
+    limit_of = np.broadcast_to(limits, peak.shape)
+    np.testing.assert_allclose(np.abs(out[over]).max(axis=-1), limit_of[over])
     np.testing.assert_allclose(out[over], w[over] * scale[:, None], rtol=1e-12, atol=1e-12)
     assert np.all((scale > 0) & (scale <= 1))
 

@@ -14,7 +14,10 @@ from museum_mj import Scenario, make_batch
 
 SIM_SECONDS = 60.0
 COMMAND_EVERY = 20         # control steps between new random wheel commands
-WALL_TOLERANCE = 0.005     # m of contact penetration allowed (past a wall face, between robots)
+WALL_TOLERANCE = 0.005     # m of contact penetration allowed past a wall face
+# m of chassis-chassis interpenetration allowed: two soft contacts closing at up to 0.69 m/s
+# (at physics_dt 16 ms MuJoCo's contact time constant is at least 2 physics steps)
+OVERLAP_TOLERANCE = 0.01
 MAX_TILT = 0.2             # rad
 SEEDS = [11, 12, 13, 14]
 
@@ -55,7 +58,7 @@ def _random_run(sc: Scenario, backend: str, steps: int, seeds: list[int]) -> dic
             gap = np.linalg.norm(poses[:, :, None, :2] - poses[:, None, :, :2], axis=-1) - reach
             overlap = float(-gap[:, pairs].min())
             worst["overlap"] = max(worst["overlap"], overlap)
-            assert overlap <= WALL_TOLERANCE, f"robots interpenetrate at step {k}: {overlap} m"
+            assert overlap <= OVERLAP_TOLERANCE, f"robots interpenetrate at step {k}: {overlap} m"
         path += np.linalg.norm(poses[..., :2] - previous, axis=-1)
         previous = poses[..., :2]
     # The run exercised the robots: every one of them travelled.

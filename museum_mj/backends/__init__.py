@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from museum_mj.backends.base import BatchBackend, Sim, SimulationDiverged, saturate
 from museum_mj.backends.kinematic import KinematicBackend
@@ -12,8 +12,9 @@ from museum_mj.scenario import ConfigError, Scenario
 BACKENDS: dict[str, type[BatchBackend]] = {"mujoco": MujocoBackend, "kinematic": KinematicBackend}
 
 
-def make_batch(scenario: Scenario, backend: str = "mujoco",
-               seeds: int | Sequence[int] = 0) -> BatchBackend:
+def make_batch(
+    scenario: Scenario, backend: str = "mujoco", seeds: int | Sequence[int] = 0
+) -> BatchBackend:
     """A batch of episodes, one per seed, stepped together."""
     if backend not in BACKENDS:
         raise ConfigError(f"backend: unknown backend {backend!r}; choose from {sorted(BACKENDS)}")
@@ -25,5 +26,12 @@ def make_backend(scenario: Scenario, backend: str = "mujoco", seed: int = 0) -> 
     return Sim(make_batch(scenario, backend, [seed]))
 
 
-__all__ = ["BACKENDS", "BatchBackend", "Sim", "SimulationDiverged", "make_backend", "make_batch",
-           "saturate"]
+__all__ = [
+    "BACKENDS",
+    "BatchBackend",
+    "Sim",
+    "SimulationDiverged",
+    "make_backend",
+    "make_batch",
+    "saturate",
+]

@@ -7,7 +7,7 @@ README. Subclasses implement `_place_robots`, `_advance` and `robot_poses`.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -68,8 +68,9 @@ class BatchBackend:
         """Simulated time since reset, s."""
         return self.step_count * self.scenario.control_dt
 
-    def reset(self, seeds: int | Sequence[int] | None = None,
-              robot_poses: np.ndarray | None = None) -> None:
+    def reset(
+        self, seeds: int | Sequence[int] | None = None, robot_poses: np.ndarray | None = None
+    ) -> None:
         """Start new episodes: start poses and target motion drawn from each episode's seed.
 
         Args:
@@ -87,7 +88,9 @@ class BatchBackend:
         if robot_poses is not None:
             robot_poses = np.asarray(robot_poses, dtype=float)
             if robot_poses.shape != drawn.shape:
-                raise ValueError(f"robot_poses: expected shape {drawn.shape}, got {robot_poses.shape}")
+                raise ValueError(
+                    f"robot_poses: expected shape {drawn.shape}, got {robot_poses.shape}"
+                )
             drawn = robot_poses
         self._target_positions = self._targets.reset([st.targets for st in self.streams])
         self.wheel_speeds[:] = 0.0
@@ -98,7 +101,9 @@ class BatchBackend:
         """Command (E, R, 2) left/right wheel angular speeds, rad/s (saturated, ratio kept)."""
         w = np.asarray(wheel_speeds, dtype=float)
         if w.shape != self.wheel_speeds.shape:
-            raise ValueError(f"wheel_speeds: expected shape {self.wheel_speeds.shape}, got {w.shape}")
+            raise ValueError(
+                f"wheel_speeds: expected shape {self.wheel_speeds.shape}, got {w.shape}"
+            )
         if not np.all(np.isfinite(w)):
             raise ValueError("wheel_speeds: must be finite")
         self.wheel_speeds = saturate(w, self.max_wheel_speed)

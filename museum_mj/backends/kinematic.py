@@ -36,15 +36,21 @@ class KinematicBackend(BatchBackend):
         half = np.where(straight, 1.0, dyaw / 2)
         chord = v * dt * np.where(straight, 1.0, np.sin(half) / half)
         mid = yaw + dyaw / 2
-        poses = np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid),
-                          (yaw + dyaw + np.pi) % (2 * np.pi) - np.pi], axis=-1)
+        poses = np.stack(
+            [
+                x + chord * np.cos(mid),
+                y + chord * np.sin(mid),
+                (yaw + dyaw + np.pi) % (2 * np.pi) - np.pi,
+            ],
+            axis=-1,
+        )
         self._poses = self._separate(poses)
 
     def _separate(self, poses: np.ndarray) -> np.ndarray:
         xy = poses[..., :2]
         n = xy.shape[-2]
         if n > 1:
-            delta = xy[..., :, None, :] - xy[..., None, :, :]           # (E, R, R, 2)
+            delta = xy[..., :, None, :] - xy[..., None, :, :]  # (E, R, R, 2)
             dist = np.linalg.norm(delta, axis=-1)
             reach = self.chassis_radius[:, None] + self.chassis_radius[None, :]
             overlap = np.where(np.eye(n, dtype=bool), 0.0, np.maximum(reach - dist, 0.0))

@@ -11,7 +11,7 @@ own silent reset on divergence is never accepted as a result.
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import mujoco
 import mujoco.batch
@@ -29,8 +29,9 @@ def default_threads(n_episodes: int) -> int:
 class MujocoBackend(BatchBackend):
     name = "mujoco"
 
-    def __init__(self, scenario: Scenario, seeds: int | Sequence[int] = 0,
-                 nthread: int | None = None):
+    def __init__(
+        self, scenario: Scenario, seeds: int | Sequence[int] = 0, nthread: int | None = None
+    ):
         self.model, self.index = compile_world(scenario)
         n = len(seeds) if not isinstance(seeds, int | np.integer) else 1
         self._batch = mujoco.batch.Batch(self.model, n, nthread or default_threads(n))

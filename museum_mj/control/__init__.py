@@ -6,7 +6,7 @@ from its local readings only.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -61,8 +61,9 @@ class Controller:
         self.forces = apf_forces(readings, weights, self.sc.apf, self.sc.sensing_range)
         searching = ~readings.target_seen.any(axis=-1)
         force = self.forces.total + self.wander.vector(searching)
-        wheels = drive(force, self.sc.drive, self.wheel_radius, self.axle_length,
-                       self.max_wheel_speed)
+        wheels = drive(
+            force, self.sc.drive, self.wheel_radius, self.axle_length, self.max_wheel_speed
+        )
         yaw_rate = self.wheel_radius * (wheels[..., 1] - wheels[..., 0]) / self.axle_length
         self.wander.turned(yaw_rate, self.sc.control_dt)
         return wheels

@@ -57,8 +57,9 @@ class APFForces:
         return self.attraction + self.robot_repulsion + self.wall_repulsion
 
 
-def apf_forces(readings: Readings, attraction_weight: np.ndarray, p: APFParams,
-               sensing_range: float) -> APFForces:
+def apf_forces(
+    readings: Readings, attraction_weight: np.ndarray, p: APFParams, sensing_range: float
+) -> APFForces:
     """APF vector parts for every robot from its own readings.
 
     Args:
@@ -69,11 +70,13 @@ def apf_forces(readings: Readings, attraction_weight: np.ndarray, p: APFParams,
     pull = np.where(readings.target_seen, target_attraction_profile(d, p, sensing_range), 0.0)
     attraction = (pull[..., None] * unit).sum(axis=-2) * attraction_weight[..., None]
     d, unit = _directions(readings.robot_xy)
-    push = repulsion_profile(d, p.robot_repulsion_full, p.robot_repulsion_range,
-                             p.robot_repulsion_gain)
+    push = repulsion_profile(
+        d, p.robot_repulsion_full, p.robot_repulsion_range, p.robot_repulsion_gain
+    )
     robots = -(np.where(readings.robot_seen, push, 0.0)[..., None] * unit).sum(axis=-2)
     d, unit = _directions(readings.wall_xy)
-    push = repulsion_profile(d, p.wall_repulsion_full, p.wall_repulsion_range,
-                             p.wall_repulsion_gain)
+    push = repulsion_profile(
+        d, p.wall_repulsion_full, p.wall_repulsion_range, p.wall_repulsion_gain
+    )
     walls = -(np.where(readings.wall_seen, push, 0.0)[..., None] * unit).sum(axis=-2)
     return APFForces(attraction, robots, walls)

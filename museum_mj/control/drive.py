@@ -16,15 +16,21 @@ from museum_mj.backends.base import saturate
 from museum_mj.scenario import DriveParams
 
 
-def body_to_wheels(v: np.ndarray, yaw_rate: np.ndarray, wheel_radius: np.ndarray,
-                   axle_length: np.ndarray) -> np.ndarray:
+def body_to_wheels(
+    v: np.ndarray, yaw_rate: np.ndarray, wheel_radius: np.ndarray, axle_length: np.ndarray
+) -> np.ndarray:
     """Unicycle speeds (m/s, rad/s), (E, R), to (E, R, 2) left/right wheel speeds, rad/s."""
     half = yaw_rate * axle_length / 2
     return np.stack([(v - half) / wheel_radius, (v + half) / wheel_radius], axis=-1)
 
 
-def drive(force: np.ndarray, p: DriveParams, wheel_radius: np.ndarray, axle_length: np.ndarray,
-          max_wheel_speed: np.ndarray) -> np.ndarray:
+def drive(
+    force: np.ndarray,
+    p: DriveParams,
+    wheel_radius: np.ndarray,
+    axle_length: np.ndarray,
+    max_wheel_speed: np.ndarray,
+) -> np.ndarray:
     """Wheel speeds (E, R, 2) rad/s for APF vectors `force` (E, R, 2) in the robot frame.
 
     wheel_radius, axle_length [m] and max_wheel_speed [rad/s] are (R,) per robot.

@@ -9,7 +9,7 @@ the unit vector at psi; while a target is sensed psi is reset to 0.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -18,8 +18,13 @@ from museum_mj.seeding import BlockNoise
 
 
 class Wander:
-    def __init__(self, n_episodes: int, n_robots: int, p: WanderParams,
-                 generators: Sequence[np.random.Generator]):
+    def __init__(
+        self,
+        n_episodes: int,
+        n_robots: int,
+        p: WanderParams,
+        generators: Sequence[np.random.Generator],
+    ):
         self.p = p
         self.heading = np.zeros((n_episodes, n_robots))
         self._noise = BlockNoise(generators, (n_robots, 2))

@@ -8,7 +8,8 @@ step before the controller acts; each robot decides from its own readings only.
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -60,8 +61,11 @@ class AllAdjust:
     def update(self, readings: Readings) -> np.ndarray:
         crowded = robot_near_sensed_target(readings, self.p.robot_near_target)
         ratio = self.p.decrease_ratio
-        self.weights = np.where(crowded, np.maximum(self.weights * ratio, self.p.min_weight),
-                                np.minimum(self.weights / ratio, 1.0))
+        self.weights = np.where(
+            crowded,
+            np.maximum(self.weights * ratio, self.p.min_weight),
+            np.minimum(self.weights / ratio, 1.0),
+        )
         return self.weights
 
 
@@ -83,8 +87,13 @@ class ConcurrentLearner:
     the highest wins. The first step only selects.
     """
 
-    def __init__(self, n_episodes: int, n_robots: int, p: LearningParams,
-                 generators: Sequence[np.random.Generator]):
+    def __init__(
+        self,
+        n_episodes: int,
+        n_robots: int,
+        p: LearningParams,
+        generators: Sequence[np.random.Generator],
+    ):
         self.p = p
         self.actions = np.asarray(p.actions, dtype=float)
         size = p.max_count + 1
@@ -115,7 +124,10 @@ class ConcurrentLearner:
         near = (readings.robot_seen & (d <= p.nearby)).any(axis=-1)
         changed = (state != self.state).any(axis=-1)
         delta = state - self.state
-        sc = delta[..., 1] * p.reward_state_change_targets - delta[..., 0] * p.reward_state_change_robots
+        sc = (
+            delta[..., 1] * p.reward_state_change_targets
+            - delta[..., 0] * p.reward_state_change_robots
+        )
         return {
             "track_target": np.where(readings.n_targets_seen > 0, p.reward_track_target, 0.0),
             "near_robot": np.where(near, p.reward_near_robot, 0.0),
@@ -143,7 +155,7 @@ class ConcurrentLearner:
             self.unchanged = np.where(changed, 0, self.unchanged + 1)
             reselect = changed | (self.unchanged >= self.p.reselect_steps)
             self.unchanged = np.where(reselect, 0, self.unchanged)
-        values = self.state_action_value[e, r, state[..., 0], state[..., 1]]      # (E, R, A)
+        values = self.state_action_value[e, r, state[..., 0], state[..., 1]]  # (E, R, A)
         explored = values + (2 * noise - 1) * self.p.exploration
         self.action = np.where(reselect, explored.argmax(axis=-1), self.action)
         self.visits[e, r, state[..., 0], state[..., 1]] += 1
