@@ -49,6 +49,18 @@ class Readings:
         """(E, R) int: other robots in range."""
         return self.robot_seen.sum(axis=-1)
 
+    def stacked(self) -> tuple[np.ndarray, np.ndarray]:
+        """All objects in one (E, R, M + R + 4, 2) array, targets then robots then walls, and
+        its (E, R, M + R + 4) mask; `sense` builds the readings as views of these."""
+        cached = self.__dict__.get("_stacked")
+        if cached is None:
+            cached = (
+                np.concatenate([self.target_xy, self.robot_xy, self.wall_xy], axis=-2),
+                np.concatenate([self.target_seen, self.robot_seen, self.wall_seen], axis=-1),
+            )
+            object.__setattr__(self, "_stacked", cached)
+        return cached
+
 
 def _rotate_into(delta: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """World-frame offsets (E, R, K, 2) from each robot, expressed in its frame."""
@@ -59,10 +71,6 @@ def _rotate_into(delta: np.ndarray, poses: np.ndarray) -> np.ndarray:
     out[..., 0] = c * dx + s * dy
     out[..., 1] = c * dy - s * dx
     return out
-
-
-def _distance(delta: np.ndarray) -> np.ndarray:
-    return np.hypot(delta[..., 0], delta[..., 1])
 
 
 def to_robot_frame(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -81,22 +89,26 @@ def wall_points(poses: np.ndarray, half_size: float) -> np.ndarray:
 
 
 def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
-    """Readings of robots at `poses` (E, R, 3) among `targets` (E, M, 2)."""
-    reach = sc.sensing_range
-    target_xy = to_robot_frame(targets, poses)
-    robot_xy = to_robot_frame(poses[..., :2], poses)
-    # Ranges from world-frame offsets: |a - b| == |b - a| exactly, so seeing is mutual even at
-    # the boundary (the rotated offsets' norms can differ in the last bit).
-    target_dist = _distance(targets[:, None, :, :] - poses[:, :, None, :2])
-    robot_dist = _distance(poses[:, None, :, :2] - poses[:, :, None, :2])
-    walls_world = wall_points(poses, sc.half_size)  # (E, R, 4, 2)
-    wall_delta = walls_world - poses[:, :, None, :2]
-    wall_xy = _rotate_into(wall_delta, poses)
-    target_seen = target_dist <= reach
-    n = poses.shape[1]
-    robot_seen = (robot_dist <= reach) & ~np.eye(n, dtype=bool)
-    wall_seen = np.abs(wall_delta).sum(axis=-1) <= reach
-    target_xy[~target_seen] = 0.0
-    robot_xy[~robot_seen] = 0.0
-    wall_xy[~wall_seen] = 0.0
-    return Readings(target_xy, target_seen, robot_xy, robot_seen, wall_xy, wall_seen)
+    """Readings of robots at `poses` (E, R, 3) among `targets` (E, M, 2).
+
+    Every object's offset is formed once in the world frame, in one (E, R, M + R + 4, 2)
+    array (targets, robots, walls): ranges come from world offsets, so |a - b| == |b - a|
+    exactly and seeing is mutual even at the boundary; one rotation gives the robot frame.
+    """
+    n_episodes, n_robots = poses.shape[:2]
+    m = targets.shape[1]
+    xy = poses[..., :2]
+    offsets = np.empty((n_episodes, n_robots, m + n_robots + 4, 2))
+    offsets[:, :, :m] = targets[:, None, :, :] - xy[:, :, None, :]
+    offsets[:, :, m : m + n_robots] = xy[:, None, :, :] - xy[:, :, None, :]
+    offsets[:, :, m + n_robots :] = wall_points(poses, sc.half_size) - xy[:, :, None, :]
+    seen = np.hypot(offsets[..., 0], offsets[..., 1]) <= sc.sensing_range
+    robots = slice(m, m + n_robots)
+    seen[:, :, robots] &= ~np.eye(n_robots, dtype=bool)
+    local = _rotate_into(offsets, poses)
+    local[~seen] = 0.0
+    walls = slice(m + n_robots, None)
+    readings = Readings(local[:, :, :m], seen[:, :, :m], local[:, :, robots], seen[:, :, robots],
+                        local[:, :, walls], seen[:, :, walls])
+    object.__setattr__(readings, "_stacked", (local, seen))
+    return readings

@@ -38,12 +38,6 @@ def repulsion_profile(d: np.ndarray, full: float, reach: float, gain: float) -> 
     return gain * np.clip((reach - d) / (reach - full), 0.0, 1.0)
 
 
-def _directions(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    d = np.hypot(xy[..., 0], xy[..., 1])
-    unit = xy / np.maximum(d, 1e-9)[..., None]
-    return d, unit
-
-
 @dataclass(frozen=True)
 class APFForces:
     """The parts of the APF vector, each (E, R, 2) in the robot frame (dimensionless)."""
@@ -66,17 +60,23 @@ def apf_forces(
         readings: local sensing, (E, R, ...).
         attraction_weight: (E, R) weight on the target attraction.
     """
-    d, unit = _directions(readings.target_xy)
-    pull = np.where(readings.target_seen, target_attraction_profile(d, p, sensing_range), 0.0)
-    attraction = (pull[..., None] * unit).sum(axis=-2) * attraction_weight[..., None]
-    d, unit = _directions(readings.robot_xy)
-    push = repulsion_profile(
-        d, p.robot_repulsion_full, p.robot_repulsion_range, p.robot_repulsion_gain
+    xy, seen = readings.stacked()                                    # (E, R, K, 2), (E, R, K)
+    m, n = readings.target_seen.shape[-1], readings.robot_seen.shape[-1]
+    d = np.hypot(xy[..., 0], xy[..., 1])
+    magnitude = np.empty(d.shape)
+    magnitude[..., :m] = target_attraction_profile(d[..., :m], p, sensing_range)
+    magnitude[..., :m] *= attraction_weight[..., None]
+    magnitude[..., m : m + n] = -repulsion_profile(
+        d[..., m : m + n], p.robot_repulsion_full, p.robot_repulsion_range, p.robot_repulsion_gain
     )
-    robots = -(np.where(readings.robot_seen, push, 0.0)[..., None] * unit).sum(axis=-2)
-    d, unit = _directions(readings.wall_xy)
-    push = repulsion_profile(
-        d, p.wall_repulsion_full, p.wall_repulsion_range, p.wall_repulsion_gain
+    magnitude[..., m + n :] = -repulsion_profile(
+        d[..., m + n :], p.wall_repulsion_full, p.wall_repulsion_range, p.wall_repulsion_gain
     )
-    walls = -(np.where(readings.wall_seen, push, 0.0)[..., None] * unit).sum(axis=-2)
-    return APFForces(attraction, robots, walls)
+    magnitude[~seen] = 0.0
+    # each object pulls (or pushes) along its unit direction
+    vectors = xy * (magnitude / np.maximum(d, 1e-9))[..., None]
+    return APFForces(
+        vectors[..., :m, :].sum(axis=-2),
+        vectors[..., m : m + n, :].sum(axis=-2),
+        vectors[..., m + n :, :].sum(axis=-2),
+    )
