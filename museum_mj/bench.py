@@ -66,16 +66,23 @@ def raw_physics(sc: Scenario, nsim: int, nthread: int, control_steps: int) -> fl
     return nsim * control_steps * sc.substeps / (time.perf_counter() - start)
 
 
-def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int) -> float:
-    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes."""
+def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int, lanes: int = 1) -> float:
+    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes;
+    with lanes > 1 (mujoco), as the sweep runs it: lanes of episodes stepped from as many
+    Python threads (`episode.run_episodes_overlapped`)."""
     from museum_mj.backends import make_batch
-    from museum_mj.episode import run_episodes
+    from museum_mj.episode import run_episodes, run_episodes_overlapped
 
     seeds = list(range(nsim))
-    sim = make_batch(sc, backend, seeds)
-    run_episodes(sc, "learning", sim, seeds, steps=min(50, control_steps))  # warm up
-    start = time.perf_counter()
-    run_episodes(sc, "learning", sim, seeds, steps=control_steps)
+    if lanes > 1:
+        run_episodes_overlapped(sc, "learning", seeds, min(50, control_steps), lanes)
+        start = time.perf_counter()
+        run_episodes_overlapped(sc, "learning", seeds, control_steps, lanes)
+    else:
+        sim = make_batch(sc, backend, seeds)
+        run_episodes(sc, "learning", sim, seeds, steps=min(50, control_steps))  # warm up
+        start = time.perf_counter()
+        run_episodes(sc, "learning", sim, seeds, steps=control_steps)
     return nsim * control_steps / (time.perf_counter() - start)
 
 
@@ -121,8 +128,10 @@ def run_bench(quick: bool) -> dict[str, Any]:
     steps = 20 if quick else 400
     one = raw_physics(sc, nsim, 1, steps)
     two = raw_physics(sc, nsim, 2, steps)
-    mj_rate = pipeline(sc, "mujoco", nsim, steps)
-    mj_rate_small = pipeline(small, "mujoco", nsim, steps)
+    lanes = min(2, os.cpu_count() or 1)
+    mj_serial = pipeline(sc, "mujoco", nsim, steps)
+    mj_rate = pipeline(sc, "mujoco", nsim, steps, lanes)
+    mj_rate_small = pipeline(small, "mujoco", nsim, steps, lanes)
     kin_rate = pipeline(sc, "kinematic", nsim, steps * 2)
     workers = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
     kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers)
@@ -140,6 +149,9 @@ def run_bench(quick: bool) -> dict[str, Any]:
         "raw_physics_steps_per_s": {"1_thread": one, "2_threads": two},
         "thread_scaling": two / one,
         "pipeline_control_steps_per_s": mj_rate,
+        "pipeline_lanes": lanes,
+        "pipeline_single_lane_control_steps_per_s": mj_serial,
+        "pipeline_single_lane_to_raw_physics_ratio": mj_serial / raw_control,
         "raw_physics_control_steps_per_s": raw_control,
         "pipeline_to_raw_physics_ratio": mj_rate / raw_control,
         "kinematic_episode_steps_per_s": kin_rate,
@@ -163,7 +175,9 @@ def format_report(r: dict[str, Any]) -> str:
             f"raw physics      {raw['1_thread']:9.0f} steps/s on 1 thread, "
             f"{raw['2_threads']:9.0f} on 2 ({r['thread_scaling']:.2f}x)",
             f"full pipeline    {r['pipeline_control_steps_per_s']:9.0f} control steps/s "
-            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics",
+            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics "
+        f"({r['pipeline_lanes']} lanes; one batch on 2 threads: "
+        f"{r['pipeline_single_lane_to_raw_physics_ratio']:.2f} x)",
             f"kinematic        {r['kinematic_episode_steps_per_s']:9.0f} episode-steps/s "
             "in one process, "
             f"{r['kinematic_sweep_episode_steps_per_s']:.0f} in {r['kinematic_sweep_workers']}",

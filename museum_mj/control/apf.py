@@ -25,17 +25,16 @@ from museum_mj.scenario import APFParams
 from museum_mj.sensing import Readings
 
 
+# The profiles are piecewise linear: one np.interp each (knots in m, values dimensionless).
 def target_attraction_profile(d: np.ndarray, p: APFParams, sensing_range: float) -> np.ndarray:
     """Signed attraction magnitude (dimensionless) at distance d [m]; negative repels."""
-    near = d / p.target_too_close - 1.0
-    ramp = (d - p.target_too_close) / (p.target_hold - p.target_too_close)
-    fade = (sensing_range - d) / (sensing_range - p.target_fade)
-    return np.where(d < p.target_too_close, near, np.clip(np.minimum(ramp, fade), 0.0, 1.0))
+    knots = (0.0, p.target_too_close, p.target_hold, p.target_fade, sensing_range)
+    return np.interp(d, knots, (-1.0, 0.0, 1.0, 1.0, 0.0))
 
 
 def repulsion_profile(d: np.ndarray, full: float, reach: float, gain: float) -> np.ndarray:
     """Repulsion magnitude (>= 0): `gain` up to `full` m, linearly to 0 at `reach` m."""
-    return gain * np.clip((reach - d) / (reach - full), 0.0, 1.0)
+    return np.interp(d, (full, reach), (gain, 0.0))
 
 
 @dataclass(frozen=True)
