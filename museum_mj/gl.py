@@ -68,9 +68,11 @@ def select_backend() -> str:
         return _selected
     requested = requested_backend()
     if requested in _DISABLED:
-        raise RenderUnavailable(f"rendering is disabled by MUJOCO_GL={requested}; unset it or "
-                                f"set MUJOCO_GL=egl ({PACKAGES['egl']}) or osmesa "
-                                f"({PACKAGES['osmesa']})")
+        raise RenderUnavailable(
+            f"rendering is disabled by MUJOCO_GL={requested}; unset it or "
+            f"set MUJOCO_GL=egl ({PACKAGES['egl']}) or osmesa "
+            f"({PACKAGES['osmesa']})"
+        )
     if requested in _GLFW_ALIASES:
         requested = "glfw"
     candidates = (requested,) if requested else AUTO_ORDER
@@ -87,15 +89,19 @@ def select_backend() -> str:
 
 
 def _unavailable(tried: str) -> str:
-    return (f"no usable OpenGL backend for headless rendering (tried {tried}); install the "
-            f"Debian packages {PACKAGES['egl']} (EGL) or {PACKAGES['osmesa']} (OSMesa), then "
-            f"leave MUJOCO_GL unset or set it to egl or osmesa")
+    return (
+        f"no usable OpenGL backend for headless rendering (tried {tried}); install the "
+        f"Debian packages {PACKAGES['egl']} (EGL) or {PACKAGES['osmesa']} (OSMesa), then "
+        f"leave MUJOCO_GL unset or set it to egl or osmesa"
+    )
 
 
 def _check(backend: str) -> str | None:
     """Why `backend` cannot render (one line), or None if it can."""
     if backend not in _KNOWN:
         return "not a backend MuJoCo knows (egl, osmesa, glfw, glx)"
+    if backend in ("glfw", "glx") and not os.environ.get("DISPLAY"):
+        return "needs a display (DISPLAY is unset)"
     if os.environ.get(SELECTED_ENV) == backend == os.environ.get("MUJOCO_GL"):
         return None  # the parent process probed it
     return _probe(backend)
@@ -108,8 +114,13 @@ def _probe(backend: str) -> str | None:
     if backend in _PYOPENGL_PLATFORM:
         env["PYOPENGL_PLATFORM"] = _PYOPENGL_PLATFORM[backend]
     try:
-        run = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
-                             text=True, timeout=PROBE_TIMEOUT)
+        run = subprocess.run(
+            [sys.executable, "-c", _PROBE],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=PROBE_TIMEOUT,
+        )
     except subprocess.TimeoutExpired:
         return f"no frame within {PROBE_TIMEOUT:.0f} s"
     if run.returncode == 0:
@@ -131,7 +142,8 @@ def _bind(backend: str) -> None:
     if platform and "OpenGL.platform" in sys.modules and loaded not in (None, platform):
         raise RenderUnavailable(
             f"MUJOCO_GL={backend} works, but PyOpenGL is already set up for {loaded} in this "
-            f"process; start Python with MUJOCO_GL={backend} PYOPENGL_PLATFORM={platform}")
+            f"process; start Python with MUJOCO_GL={backend} PYOPENGL_PLATFORM={platform}"
+        )
     os.environ["MUJOCO_GL"] = backend
     if platform:
         os.environ["PYOPENGL_PLATFORM"] = platform

@@ -23,10 +23,10 @@ from __future__ import annotations
 import copy
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Sequence
 
 import mujoco
 import numpy as np
@@ -80,11 +80,17 @@ class Camera:
     height: int
 
     @classmethod
-    def from_data(cls, model: mujoco.MjModel, data: mujoco.MjData, camera: int,
-                  width: int, height: int) -> Camera:
+    def from_data(
+        cls, model: mujoco.MjModel, data: mujoco.MjData, camera: int, width: int, height: int
+    ) -> Camera:
         """The pose of camera `camera` (id) after `mj_forward` (or `mj_kinematics`)."""
-        return cls(data.cam_xpos[camera].copy(), data.cam_xmat[camera].reshape(3, 3).copy(),
-                   float(model.cam_fovy[camera]), width, height)
+        return cls(
+            data.cam_xpos[camera].copy(),
+            data.cam_xmat[camera].reshape(3, 3).copy(),
+            float(model.cam_fovy[camera]),
+            width,
+            height,
+        )
 
 
 def project(camera: Camera, world_xyz: np.ndarray) -> np.ndarray:
@@ -126,9 +132,17 @@ class MuseumRenderer:
         gl.RenderUnavailable: no usable OpenGL backend.
     """
 
-    def __init__(self, model: mujoco.MjModel, index: WorldIndex, scenario: Scenario,
-                 width: int = 640, height: int = 480, camera: str | int = "overview",
-                 quality: str = "fast", legend: bool = True):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        index: WorldIndex,
+        scenario: Scenario,
+        width: int = 640,
+        height: int = 480,
+        camera: str | int = "overview",
+        quality: str = "fast",
+        legend: bool = True,
+    ):
         _check_size(model, width, height)
         if quality not in QUALITIES:
             raise ValueError(f"quality: must be one of {QUALITIES}, got {quality!r}")
@@ -149,13 +163,15 @@ class MuseumRenderer:
         except Exception as err:  # whatever the GL stack raises, one line for the user
             raise gl.RenderUnavailable(
                 f"could not create a {gl.select_backend()} GL context: "
-                f"{type(err).__name__}: {err}".replace("\n", " ")) from err
+                f"{type(err).__name__}: {err}".replace("\n", " ")
+            ) from err
         self._view = mujoco.MjvCamera()
         self._view.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._view.fixedcamid = self.camera_id
         mujoco.mj_forward(self.model, self.data)
-        self.camera = Camera.from_data(self.model, self.data, self.camera_id,
-                                       self.width, self.height)
+        self.camera = Camera.from_data(
+            self.model, self.data, self.camera_id, self.width, self.height
+        )
         self._font = _font(max(11, self.height // 32))
         self._legend = _legend(_font(max(10, self.height // 40))) if legend else None
 
@@ -163,9 +179,14 @@ class MuseumRenderer:
         """(..., 2) pixel (u, v) of (..., 3) world points, m; see `project`."""
         return project(self.camera, world_xyz)
 
-    def frame(self, robot_poses: np.ndarray, target_positions: np.ndarray,
-              weights: np.ndarray | None = None, observers: np.ndarray | None = None,
-              lines: Sequence[str] = ()) -> np.ndarray:
+    def frame(
+        self,
+        robot_poses: np.ndarray,
+        target_positions: np.ndarray,
+        weights: np.ndarray | None = None,
+        observers: np.ndarray | None = None,
+        lines: Sequence[str] = (),
+    ) -> np.ndarray:
         """Render one frame.
 
         Args:
@@ -180,12 +201,14 @@ class MuseumRenderer:
         sc, idx = self.scenario, self.index
         poses = _array(robot_poses, (sc.n_robots, 3), "robot_poses")
         targets = _array(target_positions, (sc.n_targets, 2), "target_positions")
-        w = (np.ones(sc.n_robots) if weights is None
-             else _array(weights, (sc.n_robots,), "weights"))
+        w = np.ones(sc.n_robots) if weights is None else _array(weights, (sc.n_robots,), "weights")
         if np.any(w <= 0):
             raise ValueError(f"weights: must be positive, got {w}")
-        seen = (np.zeros(sc.n_targets, dtype=int) if observers is None
-                else _array(observers, (sc.n_targets,), "observers").astype(int))
+        seen = (
+            np.zeros(sc.n_targets, dtype=int)
+            if observers is None
+            else _array(observers, (sc.n_targets,), "observers").astype(int)
+        )
         q = self.data.qpos
         adr = idx.root_qpos
         q[adr], q[adr + 1], q[adr + 2] = poses[:, 0], poses[:, 1], 0.0
@@ -199,8 +222,12 @@ class MuseumRenderer:
         self._renderer.update_scene(self.data, camera=self._view)
         image = self._renderer.render()
         if self._legend is not None:
-            _paste(image, self._legend, image.shape[1] - self._legend.shape[1] - 6,
-                   image.shape[0] - self._legend.shape[0] - 6)
+            _paste(
+                image,
+                self._legend,
+                image.shape[1] - self._legend.shape[1] - 6,
+                image.shape[0] - self._legend.shape[0] - 6,
+            )
         if lines:
             _draw_lines(image, list(lines), self._font)
         return image
@@ -244,7 +271,8 @@ class MuseumRenderer:
         rgba = np.array([r.rgba for r in self.scenario.robots], dtype=float)
         self.model.geom_rgba[self.index.chassis_geom] = rgba
         self.model.geom_rgba[self.index.sensing_range_geom] = np.column_stack(
-            [rgba[:, :3], np.full(len(rgba), SENSING_ALPHA)])
+            [rgba[:, :3], np.full(len(rgba), SENSING_ALPHA)]
+        )
 
     def _set_weights(self, w: np.ndarray) -> None:
         if np.array_equal(w, self._weights):
@@ -261,9 +289,11 @@ class MuseumRenderer:
             return
         idx = self.index
         self.model.geom_rgba[idx.target_geom] = np.where(
-            (seen >= 1)[:, None], OBSERVED_RGBA, UNOBSERVED_RGBA)
+            (seen >= 1)[:, None], OBSERVED_RGBA, UNOBSERVED_RGBA
+        )
         self.model.geom_rgba[idx.waste_mark_geom] = np.where(
-            (seen >= 2)[:, None], WASTE_RGBA, (*WASTE_RGBA[:3], 0.0))
+            (seen >= 2)[:, None], WASTE_RGBA, (*WASTE_RGBA[:3], 0.0)
+        )
         self._observers = seen.copy()
 
 
@@ -275,7 +305,8 @@ def _check_size(model: mujoco.MjModel, width: int, height: int) -> None:
     if width > buf_w or height > buf_h:
         raise ValueError(
             f"frame size {width}x{height} does not fit the offscreen buffer {buf_w}x{buf_h} "
-            f"(raise <visual><global offwidth offheight> in assets/mjcf/arena.xml)")
+            f"(raise <visual><global offwidth offheight> in assets/mjcf/arena.xml)"
+        )
 
 
 def _camera_id(model: mujoco.MjModel, camera: str | int) -> int:
@@ -311,8 +342,9 @@ def _line_height(font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> int:
     return int(box[3] - box[1]) + 5
 
 
-def _draw_lines(image: np.ndarray, lines: list[str],
-                font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> None:
+def _draw_lines(
+    image: np.ndarray, lines: list[str], font: ImageFont.ImageFont | ImageFont.FreeTypeFont
+) -> None:
     """Draw white text on a darkened box in the top-left corner, in place."""
     step = _line_height(font)
     text_w = max(int(font.getlength(line)) for line in lines)
@@ -347,12 +379,18 @@ def _legend(font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> np.ndarray:
             x = 6 + c * (size + 2)
             fill = tuple(int(round(255 * v)) for v in rgb[:3])
             if ring:
-                draw.ellipse([x, y, x + size - 1, y + size - 1], outline=fill,
-                             width=max(2, size // 4))
+                draw.ellipse(
+                    [x, y, x + size - 1, y + size - 1], outline=fill, width=max(2, size // 4)
+                )
             else:
                 draw.ellipse([x, y, x + size - 1, y + size - 1], fill=fill)
-        draw.text((6 + len(icons) * (size + 2) + 3, y + size / 2), label, anchor="lm",
-                  fill=(255, 255, 255, 255), font=font)
+        draw.text(
+            (6 + len(icons) * (size + 2) + 3, y + size / 2),
+            label,
+            anchor="lm",
+            fill=(255, 255, 255, 255),
+            font=font,
+        )
     return np.asarray(canvas)
 
 
@@ -364,12 +402,17 @@ def _paste(image: np.ndarray, rgba: np.ndarray, x: int, y: int) -> None:
         return
     patch = rgba[:h, :w].astype(np.float32)
     alpha = patch[..., 3:] / 255.0
-    region = image[y:y + h, x:x + w].astype(np.float32)
-    image[y:y + h, x:x + w] = (patch[..., :3] * alpha + region * (1 - alpha)).astype(np.uint8)
+    region = image[y : y + h, x : x + w].astype(np.float32)
+    image[y : y + h, x : x + w] = (patch[..., :3] * alpha + region * (1 - alpha)).astype(np.uint8)
 
 
-def measure_fps(scenario: Scenario, n_frames: int = 300, width: int = 640, height: int = 480,
-                quality: str = "fast") -> dict[str, float | int | str]:
+def measure_fps(
+    scenario: Scenario,
+    n_frames: int = 300,
+    width: int = 640,
+    height: int = 480,
+    quality: str = "fast",
+) -> dict[str, float | int | str]:
     """Frames per second of step + render + encode on the mujoco backend.
 
     Each frame: one control step of the mujoco backend (all wheels at 5 rad/s), a frame of
@@ -391,8 +434,10 @@ def measure_fps(scenario: Scenario, n_frames: int = 300, width: int = 640, heigh
     weights = np.ones(scenario.n_robots)
     observers = np.zeros(scenario.n_targets, dtype=int)
     spent = {"step": 0.0, "render": 0.0, "encode": 0.0}
-    with MuseumRenderer(model, index, scenario, width, height, quality=quality) as renderer, \
-            tempfile.TemporaryDirectory() as tmp:
+    with (
+        MuseumRenderer(model, index, scenario, width, height, quality=quality) as renderer,
+        tempfile.TemporaryDirectory() as tmp,
+    ):
         start = time.perf_counter()
         with VideoWriter(Path(tmp) / "fps.mp4") as video:
             for k in range(n_frames):
@@ -401,8 +446,13 @@ def measure_fps(scenario: Scenario, n_frames: int = 300, width: int = 640, heigh
                 sim.step()
                 poses, targets = sim.robot_poses(), sim.target_positions()
                 t1 = time.perf_counter()
-                image = renderer.frame(poses, targets, weights, observers,
-                                       [f"t = {sim.time:6.2f} s", "mode fps", f"frame {k}"])
+                image = renderer.frame(
+                    poses,
+                    targets,
+                    weights,
+                    observers,
+                    [f"t = {sim.time:6.2f} s", "mode fps", f"frame {k}"],
+                )
                 t2 = time.perf_counter()
                 video.append(image)
                 spent["step"] += t1 - t0
@@ -411,7 +461,13 @@ def measure_fps(scenario: Scenario, n_frames: int = 300, width: int = 640, heigh
             t3 = time.perf_counter()
         spent["encode"] += time.perf_counter() - t3
         seconds = time.perf_counter() - start
-    return {"fps": n_frames / seconds,
-            **{f"{k}_fps": n_frames / max(v, 1e-12) for k, v in spent.items()},
-            "frames": n_frames, "seconds": seconds, "width": width, "height": height,
-            "quality": quality, "gl": gl.select_backend()}
+    return {
+        "fps": n_frames / seconds,
+        **{f"{k}_fps": n_frames / max(v, 1e-12) for k, v in spent.items()},
+        "frames": n_frames,
+        "seconds": seconds,
+        "width": width,
+        "height": height,
+        "quality": quality,
+        "gl": gl.select_backend(),
+    }

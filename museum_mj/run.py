@@ -147,7 +147,10 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
         except gl.RenderUnavailable as err:
             raise ConfigError(f"--video: {err}") from None
         video_path = Path(args.video) if args.video else args.out / f"{name}.mp4"
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(f"--out: cannot create {args.out}: {err}") from None
 
     backends = ["mujoco", "kinematic"] if args.side_by_side else [args.backend]
     results, recordings = {}, {}

@@ -20,6 +20,9 @@ PRESETS = {"1t2r": (1, 2), "3t3r": (3, 3)}
 GROUPS = ("homogeneous", "heterogeneous")
 
 
+MAX_ROBOTS = 10
+
+
 class ConfigError(ValueError):
     """An invalid or unknown configuration value; the message names the field."""
 
@@ -283,6 +286,8 @@ class Scenario:
             raise ConfigError(f"config: file not found: {path}") from None
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"config: {path} is not valid TOML: {err}") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"config: cannot read {path}: {err}") from None
         return apply_overrides(table, name, group)
 
     def capacity(self) -> int:
@@ -381,7 +386,23 @@ def _positive(where: str, value: float) -> None:
         raise ConfigError(f"{where}: must be a positive number, got {value!r}")
 
 
+def _finite_fields(where: str, params: Any) -> None:
+    """Refuse NaN and infinities in every numeric field of a parameter dataclass."""
+    for f in fields(params):
+        value = getattr(params, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"{where}.{f.name}: must be a finite number, got {value!r}")
+
+
 def _validate(sc: Scenario) -> None:
+    for key in _SECTIONS:
+        _finite_fields(key, getattr(sc, key))
+    for robot in sc.robots:
+        _finite_fields("robot", robot)
+        if len(robot.rgba) != 4 or not all(0 <= c <= 1 for c in robot.rgba):
+            raise ConfigError(f"robot.rgba: need 4 values in [0, 1], got {robot.rgba!r}")
     if sc.n_robots < 1:
         raise ConfigError("n_robots: must be at least 1")
     if not isinstance(sc.n_targets, int) or sc.n_targets < 1:
@@ -408,6 +429,11 @@ def _validate(sc: Scenario) -> None:
                 _positive(f"robot.{f.name} (robot {i})", getattr(robot, f.name))
         if robot.axle_length / 2 >= robot.chassis_radius:
             raise ConfigError(f"robot.axle_length (robot {i}): wheels must sit inside the chassis")
+    if sc.n_robots > MAX_ROBOTS:
+        raise ConfigError(
+            f"n_robots: at most {MAX_ROBOTS} robots (the free-robot metric solves an exact set "
+            f"cover over robot subsets), got {sc.n_robots}"
+        )
     if sc.n_robots > sc.capacity():
         raise ConfigError(
             f"n_robots: {sc.n_robots} robots do not fit in a {sc.arena_size} m museum "
@@ -440,8 +466,8 @@ def _validate(sc: Scenario) -> None:
         raise ConfigError(f"learning.actions: need positive weights, got {lp.actions!r}")
     if not isinstance(lp.reselect_steps, int) or lp.reselect_steps < 1:
         raise ConfigError("learning.reselect_steps: must be an integer >= 1")
-    if lp.exploration < 0:
-        raise ConfigError("learning.exploration: must be >= 0")
+    if not lp.exploration >= 0:
+        raise ConfigError(f"learning.exploration: must be >= 0, got {lp.exploration!r}")
     _positive("learning.nearby", lp.nearby)
     if not isinstance(lp.max_count, int) or lp.max_count < 1:
         raise ConfigError("learning.max_count: must be an integer >= 1")

@@ -30,6 +30,7 @@ class Readings:
         wall_xy: (E, R, 4, 2) m, the nearest point of each wall face (north, south, east, west).
         wall_seen: (E, R, 4) bool, within range.
     Positions of unseen objects are zeroed: a controller cannot read what it cannot sense.
+    Readings are immutable (those from `sense` are read-only views of one buffer).
     """
 
     target_xy: np.ndarray
@@ -110,5 +111,7 @@ def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
     walls = slice(m + n_robots, None)
     readings = Readings(local[:, :, :m], seen[:, :, :m], local[:, :, robots], seen[:, :, robots],
                         local[:, :, walls], seen[:, :, walls])
+    local.flags.writeable = False  # readings are immutable: the views share these buffers
+    seen.flags.writeable = False
     object.__setattr__(readings, "_stacked", (local, seen))
     return readings

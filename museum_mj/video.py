@@ -42,8 +42,13 @@ class VideoWriter:
             rendering on a 2-core CPU.
     """
 
-    def __init__(self, path: str | os.PathLike[str], fps: float = 30, crf: int = DEFAULT_CRF,
-                 preset: str = "ultrafast"):
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        fps: float = 30,
+        crf: int = DEFAULT_CRF,
+        preset: str = "ultrafast",
+    ):
         if not fps > 0:
             raise ValueError(f"fps: must be positive, got {fps!r}")
         if not 0 <= crf <= 51:
@@ -66,8 +71,10 @@ class VideoWriter:
         if self._size is None:
             self._open(frame.shape[1], frame.shape[0])
         elif frame.shape[:2] != self._size:
-            raise ValueError(f"frame: size {frame.shape[:2]} differs from the first frame's "
-                             f"{self._size} (height, width)")
+            raise ValueError(
+                f"frame: size {frame.shape[:2]} differs from the first frame's "
+                f"{self._size} (height, width)"
+            )
         self._writer.append_data(frame)
         self.frames += 1
 
@@ -97,8 +104,12 @@ class VideoWriter:
     def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         if exc_type is None:
             self.close()
         else:
@@ -109,17 +120,27 @@ class VideoWriter:
         self.part.parent.mkdir(parents=True, exist_ok=True)
         # What imageio.get_writer(format="FFMPEG") does, plus `extension`: the plugin refuses
         # a file whose suffix (.part) it does not know, and ffmpeg needs the container named.
-        plugin = imageio.v3.imopen(str(self.part), "wI", plugin="FFMPEG", extension=".mp4",
-                                   legacy_mode=True)
+        plugin = imageio.v3.imopen(
+            str(self.part), "wI", plugin="FFMPEG", extension=".mp4", legacy_mode=True
+        )
         self._writer = plugin.legacy_get_writer(
-            fps=self.fps, codec="libx264", pixelformat="yuv420p", macro_block_size=block,
-            quality=None, ffmpeg_log_level="error",
-            output_params=["-preset", self.preset, "-crf", str(self.crf), "-f", "mp4"])
+            fps=self.fps,
+            codec="libx264",
+            pixelformat="yuv420p",
+            macro_block_size=block,
+            quality=None,
+            ffmpeg_log_level="error",
+            output_params=["-preset", self.preset, "-crf", str(self.crf), "-f", "mp4"],
+        )
         self._size = (height, width)
 
 
-def side_by_side(left: np.ndarray, right: np.ndarray, separator: int = 4,
-                 colour: tuple[int, int, int] = (255, 255, 255)) -> np.ndarray:
+def side_by_side(
+    left: np.ndarray,
+    right: np.ndarray,
+    separator: int = 4,
+    colour: tuple[int, int, int] = (255, 255, 255),
+) -> np.ndarray:
     """Two (H, W, 3) uint8 frames next to each other, with a vertical separator line.
 
     The separator (`separator` pixels wide, RGB `colour`) is painted over the innermost

@@ -17,8 +17,13 @@ from museum_mj.scenario import AllAdjustParams
 from museum_mj.sensing import Readings, sense
 
 
-def hand_readings(n_robots: int = 2, n_targets: int = 1, n_episodes: int = 1,
-                  targets: dict | None = None, robots: dict | None = None) -> Readings:
+def hand_readings(
+    n_robots: int = 2,
+    n_targets: int = 1,
+    n_episodes: int = 1,
+    targets: dict | None = None,
+    robots: dict | None = None,
+) -> Readings:
     """Readings with only the listed objects seen: {(e, r, m): (x, y)}, {(e, i, j): (x, y)}."""
     E, R, M = n_episodes, n_robots, n_targets
     t_xy, t_seen = np.zeros((E, R, M, 2)), np.zeros((E, R, M), bool)
@@ -68,9 +73,12 @@ def test_unseen_robot_near_target_does_not_count(p):
 def test_near_check_uses_any_sensed_pair():
     # 3 targets / 3 robots: robot 0 sees targets 0 (0.3, 0) and 1 (0, 0.3); robot 2 at
     # (-0.1, 0.3) is 0.1 m from target 1 (and 0.5 m from target 0): crowded through target 1.
-    r = hand_readings(n_robots=3, n_targets=3,
-                      targets={(0, 0, 0): (0.3, 0.0), (0, 0, 1): (0.0, 0.3)},
-                      robots={(0, 0, 2): (-0.1, 0.3)})
+    r = hand_readings(
+        n_robots=3,
+        n_targets=3,
+        targets={(0, 0, 0): (0.3, 0.0), (0, 0, 1): (0.0, 0.3)},
+        robots={(0, 0, 2): (-0.1, 0.3)},
+    )
     np.testing.assert_array_equal(robot_near_sensed_target(r, 0.40), [[True, False, False]])
     np.testing.assert_array_equal(robot_near_sensed_target(r, 0.05), [[False, False, False]])
 
@@ -88,8 +96,8 @@ def test_weight_decreases_by_095_per_crowded_step(p):
     np.testing.assert_array_equal(policy.weights, 1.0)
     for k in range(1, 40):
         w = policy.update(CROWDED)
-        assert w[0, 0] == pytest.approx(0.95 ** k, rel=1e-12)
-        assert w[0, 1] == 1.0                   # robot 1 sees nothing: stays at 1.0
+        assert w[0, 0] == pytest.approx(0.95**k, rel=1e-12)
+        assert w[0, 1] == 1.0  # robot 1 sees nothing: stays at 1.0
 
 
 def test_weight_floors_at_min_weight(p):
@@ -100,7 +108,7 @@ def test_weight_floors_at_min_weight(p):
     for k in range(1, 100):
         w = policy.update(CROWDED)[0, 0]
         if k < k_floor:
-            assert w == pytest.approx(0.95 ** k, rel=1e-12)
+            assert w == pytest.approx(0.95**k, rel=1e-12)
         else:
             assert w == 0.05
 
@@ -109,12 +117,12 @@ def test_weight_recovers_up_to_one(p):
     policy = AllAdjust(1, 2, p)
     for _ in range(10):
         policy.update(CROWDED)
-    assert policy.weights[0, 0] == pytest.approx(0.95 ** 10, rel=1e-12)
+    assert policy.weights[0, 0] == pytest.approx(0.95**10, rel=1e-12)
     # any other step divides by 0.95: after j of them 0.95**(10 - j)
     for j, readings in zip(range(1, 10), [APART, NO_TARGET, ALONE, NOTHING] * 3, strict=False):
         policy.update(readings)
         assert policy.weights[0, 0] == pytest.approx(0.95 ** (10 - j), rel=1e-12)
-    for _ in range(5):                           # capped at exactly 1.0
+    for _ in range(5):  # capped at exactly 1.0
         policy.update(NOTHING)
         assert policy.weights[0, 0] == 1.0
 
@@ -126,13 +134,13 @@ def test_recovery_from_the_floor(p):
     assert policy.weights[0, 0] == 0.05
     for j in range(1, 6):
         policy.update(NOTHING)
-        assert policy.weights[0, 0] == pytest.approx(0.05 / 0.95 ** j, rel=1e-12)
+        assert policy.weights[0, 0] == pytest.approx(0.05 / 0.95**j, rel=1e-12)
 
 
 def test_alternating_steps(p):
     policy = AllAdjust(1, 2, p)
     # down, down, up, down: 0.95, 0.9025, 0.95, 0.9025
-    expected = [0.95, 0.95 ** 2, 0.95, 0.95 ** 2]
+    expected = [0.95, 0.95**2, 0.95, 0.95**2]
     for readings, w in zip([CROWDED, CROWDED, APART, CROWDED], expected, strict=True):
         assert policy.update(readings)[0, 0] == pytest.approx(w, rel=1e-12)
 
@@ -146,10 +154,13 @@ def test_other_ratio_and_floor():
 
 
 def test_episodes_and_robots_are_independent(p):
-    both = Readings(*(np.concatenate([getattr(CROWDED, f), getattr(NOTHING, f)])
-                      for f in ("target_xy", "target_seen", "robot_xy", "robot_seen",
-                                "wall_xy", "wall_seen")))
+    both = Readings(
+        *(
+            np.concatenate([getattr(CROWDED, f), getattr(NOTHING, f)])
+            for f in ("target_xy", "target_seen", "robot_xy", "robot_seen", "wall_xy", "wall_seen")
+        )
+    )
     policy = AllAdjust(2, 2, p)
     for _ in range(3):
         w = policy.update(both)
-    np.testing.assert_allclose(w, [[0.95 ** 3, 1.0], [1.0, 1.0]], rtol=1e-12)
+    np.testing.assert_allclose(w, [[0.95**3, 1.0], [1.0, 1.0]], rtol=1e-12)

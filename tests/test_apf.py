@@ -25,15 +25,26 @@ def sc() -> Scenario:
     assert sc.sensing_range == 0.5
     assert (a.target_too_close, a.target_hold, a.target_fade) == (0.15, 0.25, 0.35)
     assert (a.robot_repulsion_full, a.robot_repulsion_range, a.robot_repulsion_gain) == (
-        0.20, 0.50, 1.0)
+        0.20,
+        0.50,
+        1.0,
+    )
     assert (a.wall_repulsion_full, a.wall_repulsion_range, a.wall_repulsion_gain) == (
-        0.10, 0.30, 1.5)
+        0.10,
+        0.30,
+        1.5,
+    )
     return sc
 
 
-def hand_readings(n_robots: int = 2, n_targets: int = 1, n_episodes: int = 1,
-                  targets: dict | None = None, robots: dict | None = None,
-                  walls: dict | None = None) -> Readings:
+def hand_readings(
+    n_robots: int = 2,
+    n_targets: int = 1,
+    n_episodes: int = 1,
+    targets: dict | None = None,
+    robots: dict | None = None,
+    walls: dict | None = None,
+) -> Readings:
     """Readings with only the listed objects seen.
 
     targets: {(e, r, m): (x, y)}, robots: {(e, i, j): (x, y)}, walls: {(e, r, k): (x, y)},
@@ -43,8 +54,7 @@ def hand_readings(n_robots: int = 2, n_targets: int = 1, n_episodes: int = 1,
     t_xy, t_seen = np.zeros((E, R, M, 2)), np.zeros((E, R, M), bool)
     r_xy, r_seen = np.zeros((E, R, R, 2)), np.zeros((E, R, R), bool)
     w_xy, w_seen = np.zeros((E, R, 4, 2)), np.zeros((E, R, 4), bool)
-    for xy, seen, items in ((t_xy, t_seen, targets), (r_xy, r_seen, robots),
-                            (w_xy, w_seen, walls)):
+    for xy, seen, items in ((t_xy, t_seen, targets), (r_xy, r_seen, robots), (w_xy, w_seen, walls)):
         for key, value in (items or {}).items():
             xy[key] = value
             seen[key] = True
@@ -59,39 +69,51 @@ def forces(sc: Scenario, readings: Readings, weight: float | np.ndarray = 1.0):
 
 # --- the profiles themselves -------------------------------------------------------------
 
-@pytest.mark.parametrize(("d", "expected"), [
-    (0.0, -1.0),                  # 0/0.15 - 1
-    (0.075, -0.5),                # 0.075/0.15 - 1
-    (0.1, -1.0 / 3.0),            # 0.1/0.15 - 1
-    (0.15, 0.0),                  # ramp (0.15-0.15)/0.1 = 0
-    (0.2, 0.5),                   # ramp (0.2-0.15)/0.1 = 0.5; fade (0.5-0.2)/0.15 = 2
-    (0.25, 1.0),                  # ramp 1
-    (0.3, 1.0),                   # ramp 1.5, fade 1.33 -> clipped 1
-    (0.35, 1.0),                  # fade (0.5-0.35)/0.15 = 1
-    (0.425, 0.5),                 # fade 0.075/0.15 = 0.5
-    (0.45, 1.0 / 3.0),            # fade 0.05/0.15 = 1/3
-    (0.5, 0.0),                   # fade 0 at the range
-    (0.6, 0.0),                   # beyond the range: clipped to 0
-])
+
+@pytest.mark.parametrize(
+    ("d", "expected"),
+    [
+        (0.0, -1.0),  # 0/0.15 - 1
+        (0.075, -0.5),  # 0.075/0.15 - 1
+        (0.1, -1.0 / 3.0),  # 0.1/0.15 - 1
+        (0.15, 0.0),  # ramp (0.15-0.15)/0.1 = 0
+        (0.2, 0.5),  # ramp (0.2-0.15)/0.1 = 0.5; fade (0.5-0.2)/0.15 = 2
+        (0.25, 1.0),  # ramp 1
+        (0.3, 1.0),  # ramp 1.5, fade 1.33 -> clipped 1
+        (0.35, 1.0),  # fade (0.5-0.35)/0.15 = 1
+        (0.425, 0.5),  # fade 0.075/0.15 = 0.5
+        (0.45, 1.0 / 3.0),  # fade 0.05/0.15 = 1/3
+        (0.5, 0.0),  # fade 0 at the range
+        (0.6, 0.0),  # beyond the range: clipped to 0
+    ],
+)
 def test_target_attraction_profile(sc, d, expected):
     got = target_attraction_profile(np.array(d), sc.apf, sc.sensing_range)
     assert float(got) == pytest.approx(expected, abs=1e-12)
 
 
-@pytest.mark.parametrize(("d", "expected"), [
-    (0.0, 1.0), (0.1, 1.0), (0.2, 1.0),       # full zone d <= 0.2
-    (0.35, 0.5),                              # (0.5-0.35)/0.3
-    (0.44, 0.2),                              # (0.5-0.44)/0.3
-    (0.5, 0.0), (0.7, 0.0),
-])
+@pytest.mark.parametrize(
+    ("d", "expected"),
+    [
+        (0.0, 1.0),
+        (0.1, 1.0),
+        (0.2, 1.0),  # full zone d <= 0.2
+        (0.35, 0.5),  # (0.5-0.35)/0.3
+        (0.44, 0.2),  # (0.5-0.44)/0.3
+        (0.5, 0.0),
+        (0.7, 0.0),
+    ],
+)
 def test_robot_repulsion_profile(sc, d, expected):
     a = sc.apf
-    got = repulsion_profile(np.array(d), a.robot_repulsion_full, a.robot_repulsion_range,
-                            a.robot_repulsion_gain)
+    got = repulsion_profile(
+        np.array(d), a.robot_repulsion_full, a.robot_repulsion_range, a.robot_repulsion_gain
+    )
     assert float(got) == pytest.approx(expected, abs=1e-12)
 
 
 # --- whole forces from readings ------------------------------------------------------------
+
 
 def test_target_ahead_on_the_plateau_attracts_with_the_weight(sc):
     r = hand_readings(targets={(0, 0, 0): (0.3, 0.0)})
@@ -100,7 +122,7 @@ def test_target_ahead_on_the_plateau_attracts_with_the_weight(sc):
         np.testing.assert_allclose(f.attraction[0, 0], [w, 0.0], atol=1e-12)  # 1 * w along +x
         np.testing.assert_array_equal(f.robot_repulsion, 0.0)
         np.testing.assert_array_equal(f.wall_repulsion, 0.0)
-        np.testing.assert_array_equal(f.total[0, 1], [0.0, 0.0])   # robot 1 senses nothing
+        np.testing.assert_array_equal(f.total[0, 1], [0.0, 0.0])  # robot 1 senses nothing
 
 
 def test_target_too_close_repels(sc):
@@ -112,10 +134,13 @@ def test_target_too_close_repels(sc):
     np.testing.assert_allclose(f.attraction[0, 0], [-0.5, 0.0], atol=1e-12)  # -1/3 * 1.5
 
 
-@pytest.mark.parametrize(("d", "magnitude"), [
-    (0.45, 1.0 / 3.0),   # (0.5 - 0.45)/(0.5 - 0.35) = 0.05/0.15
-    (0.425, 0.5),        # 0.075/0.15
-])
+@pytest.mark.parametrize(
+    ("d", "magnitude"),
+    [
+        (0.45, 1.0 / 3.0),  # (0.5 - 0.45)/(0.5 - 0.35) = 0.05/0.15
+        (0.425, 0.5),  # 0.075/0.15
+    ],
+)
 def test_target_in_the_fade_zone(sc, d, magnitude):
     r = hand_readings(targets={(0, 0, 0): (d, 0.0)})
     np.testing.assert_allclose(forces(sc, r).attraction[0, 0], [magnitude, 0.0], atol=1e-12)
@@ -133,26 +158,25 @@ def test_target_on_a_diagonal_points_along_the_unit_direction(sc):
 
 
 def test_robot_repulsion_full_and_ramp(sc):
-    r = hand_readings(robots={(0, 0, 1): (0.1, 0.0)})          # in the full zone, d <= 0.2
+    r = hand_readings(robots={(0, 0, 1): (0.1, 0.0)})  # in the full zone, d <= 0.2
     np.testing.assert_allclose(forces(sc, r).robot_repulsion[0, 0], [-1.0, 0.0], atol=1e-12)
-    r = hand_readings(robots={(0, 0, 1): (0.35, 0.0)})         # -(0.5-0.35)/(0.5-0.2) = -0.5
+    r = hand_readings(robots={(0, 0, 1): (0.35, 0.0)})  # -(0.5-0.35)/(0.5-0.2) = -0.5
     np.testing.assert_allclose(forces(sc, r).robot_repulsion[0, 0], [-0.5, 0.0], atol=1e-12)
-    r = hand_readings(robots={(0, 0, 1): (0.0, -0.35)})        # on the right: pushed left
+    r = hand_readings(robots={(0, 0, 1): (0.0, -0.35)})  # on the right: pushed left
     np.testing.assert_allclose(forces(sc, r).robot_repulsion[0, 0], [0.0, 0.5], atol=1e-12)
 
 
 def test_robot_repulsion_does_not_depend_on_the_weight(sc):
     r = hand_readings(robots={(0, 0, 1): (0.35, 0.0)})
     for w in (0.05, 0.5, 1.5):
-        np.testing.assert_allclose(forces(sc, r, w).robot_repulsion[0, 0], [-0.5, 0.0],
-                                   atol=1e-12)
+        np.testing.assert_allclose(forces(sc, r, w).robot_repulsion[0, 0], [-0.5, 0.0], atol=1e-12)
 
 
 def test_wall_repulsion(sc):
     r = hand_readings(walls={(0, 0, 2): (0.2, 0.0)})
     # 1.5 * (0.3 - 0.2)/(0.3 - 0.1) = 1.5 * 0.5 = 0.75, pointing away from the wall
     np.testing.assert_allclose(forces(sc, r).wall_repulsion[0, 0], [-0.75, 0.0], atol=1e-12)
-    r = hand_readings(walls={(0, 0, 0): (0.0, 0.05)})          # full zone: 1.5, pushed right
+    r = hand_readings(walls={(0, 0, 0): (0.0, 0.05)})  # full zone: 1.5, pushed right
     np.testing.assert_allclose(forces(sc, r).wall_repulsion[0, 0], [0.0, -1.5], atol=1e-12)
 
 
@@ -171,9 +195,11 @@ def test_wall_repulsion_from_sense(sc):
 
 
 def test_contributions_add(sc):
-    r = hand_readings(targets={(0, 0, 0): (0.3, 0.0)},      # attraction (+1, 0) * w
-                      robots={(0, 0, 1): (0.0, 0.35)},      # repulsion (0, -0.5)
-                      walls={(0, 0, 3): (-0.2, 0.0)})       # repulsion (+0.75, 0)
+    r = hand_readings(
+        targets={(0, 0, 0): (0.3, 0.0)},  # attraction (+1, 0) * w
+        robots={(0, 0, 1): (0.0, 0.35)},  # repulsion (0, -0.5)
+        walls={(0, 0, 3): (-0.2, 0.0)},  # repulsion (+0.75, 0)
+    )
     f = forces(sc, r, 1.5)
     np.testing.assert_allclose(f.attraction[0, 0], [1.5, 0.0], atol=1e-12)
     np.testing.assert_allclose(f.robot_repulsion[0, 0], [0.0, -0.5], atol=1e-12)
@@ -185,18 +211,30 @@ def test_contributions_add(sc):
 def test_two_targets_add(sc):
     sc3 = Scenario.preset("3t3r")
     # ahead at 0.3 (+1, 0), left at 0.2 (0, +0.5), behind at 0.45 (-1/3, 0); total (2/3, 0.5)
-    r = hand_readings(n_robots=3, n_targets=3, targets={
-        (0, 0, 0): (0.3, 0.0), (0, 0, 1): (0.0, 0.2), (0, 0, 2): (-0.45, 0.0)})
+    r = hand_readings(
+        n_robots=3,
+        n_targets=3,
+        targets={(0, 0, 0): (0.3, 0.0), (0, 0, 1): (0.0, 0.2), (0, 0, 2): (-0.45, 0.0)},
+    )
     f = forces(sc3, r, 1.0)
     np.testing.assert_allclose(f.attraction[0, 0], [2.0 / 3.0, 0.5], atol=1e-12)
 
 
 def test_unseen_objects_contribute_nothing(sc):
     # Positions are filled in but flagged unseen: a controller must ignore them.
-    r = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.1, 0.0)},
-                      walls={(0, 0, 2): (0.05, 0.0)})
-    unseen = Readings(r.target_xy, np.zeros_like(r.target_seen), r.robot_xy,
-                      np.zeros_like(r.robot_seen), r.wall_xy, np.zeros_like(r.wall_seen))
+    r = hand_readings(
+        targets={(0, 0, 0): (0.3, 0.0)},
+        robots={(0, 0, 1): (0.1, 0.0)},
+        walls={(0, 0, 2): (0.05, 0.0)},
+    )
+    unseen = Readings(
+        r.target_xy,
+        np.zeros_like(r.target_seen),
+        r.robot_xy,
+        np.zeros_like(r.robot_seen),
+        r.wall_xy,
+        np.zeros_like(r.wall_seen),
+    )
     f = forces(sc, unseen, 1.0)
     np.testing.assert_array_equal(f.total, 0.0)
     # and the zeroed positions sense() gives for far objects do not divide by zero
@@ -233,15 +271,21 @@ def test_from_sense_with_a_turned_robot(sc):
 def test_batch_rows_equal_each_episode_alone(sc):
     rng = np.random.default_rng(7)
     E = 4
-    poses = np.concatenate([rng.uniform(-0.4, 0.4, (E, 2, 2)) + [[[1.5, 1.5]]],
-                            rng.uniform(-np.pi, np.pi, (E, 2, 1))], axis=-1)
+    poses = np.concatenate(
+        [rng.uniform(-0.4, 0.4, (E, 2, 2)) + [[[1.5, 1.5]]], rng.uniform(-np.pi, np.pi, (E, 2, 1))],
+        axis=-1,
+    )
     targets = rng.uniform(-0.3, 0.3, (E, 1, 2)) + 1.5
     r = sense(poses, targets, sc)
     assert r.target_seen.any() and r.robot_seen.any() and r.wall_seen.any()
     weights = np.array([[0.5, 1.0], [1.5, 0.5], [1.0, 1.0], [0.05, 1.5]])
     batch = apf_forces(r, weights, sc.apf, sc.sensing_range)
     for e in range(E):
-        alone = apf_forces(sense(poses[e:e + 1], targets[e:e + 1], sc), weights[e:e + 1],
-                           sc.apf, sc.sensing_range)
+        alone = apf_forces(
+            sense(poses[e : e + 1], targets[e : e + 1], sc),
+            weights[e : e + 1],
+            sc.apf,
+            sc.sensing_range,
+        )
         for part in ("attraction", "robot_repulsion", "wall_repulsion"):
             np.testing.assert_array_equal(getattr(batch, part)[e], getattr(alone, part)[0])

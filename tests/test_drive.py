@@ -55,7 +55,7 @@ def test_small_heading_error_unsaturated(p):
     phi = 0.1
     v = 0.3 * 0.5 * math.cos(phi)
     expected = [(v - 0.02) / 0.03, (v + 0.02) / 0.03]
-    assert max(abs(w) for w in expected) < W_MAX       # below saturation
+    assert max(abs(w) for w in expected) < W_MAX  # below saturation
     force = 0.5 * np.array([math.cos(phi), math.sin(phi)])
     np.testing.assert_allclose(wheels_for(force, p), expected, rtol=1e-12)
 
@@ -97,7 +97,7 @@ def test_force_behind_never_drives_backwards(p):
         w = wheels_for(force, p)
         # v = v_max * max(cos phi, 0) = 0 for |phi| >= 90 deg: a pure spin, wl = -wr
         assert w[0] + w[1] == pytest.approx(0.0, abs=1e-12)
-        assert abs(w[0]) == pytest.approx(10.0)     # |4*phi*0.05/0.03| >= 10.47 -> saturated
+        assert abs(w[0]) == pytest.approx(10.0)  # |4*phi*0.05/0.03| >= 10.47 -> saturated
 
 
 def test_below_min_force_stands_still(p):
@@ -109,9 +109,10 @@ def test_below_min_force_stands_still(p):
 
 
 def test_faster_robot_is_faster_under_the_same_force(p):
-    forces = np.array([[[1.0, 0.0], [1.0, 0.0]], [[0.5, 0.0], [0.5, 0.0]]])   # E=2, R=2
-    out = drive(forces, p, np.array([R_WHEEL, R_WHEEL]), np.array([AXLE, AXLE]),
-                np.array([13.0, 10.0]))
+    forces = np.array([[[1.0, 0.0], [1.0, 0.0]], [[0.5, 0.0], [0.5, 0.0]]])  # E=2, R=2
+    out = drive(
+        forces, p, np.array([R_WHEEL, R_WHEEL]), np.array([AXLE, AXLE]), np.array([13.0, 10.0])
+    )
     # |F| = 1: v_max 0.03*13 = 0.39 m/s -> 13 rad/s; 0.3 m/s -> 10 rad/s
     np.testing.assert_allclose(out[0], [[13.0, 13.0], [10.0, 10.0]], rtol=1e-12)
     # |F| = 0.5: 6.5 and 5 rad/s
@@ -123,16 +124,19 @@ def test_heterogeneous_preset_robot0_is_13_rad_s(p):
     sc = Scenario.preset("1t2r", group="heterogeneous")
     speeds = np.array([r.max_wheel_speed for r in sc.robots])
     np.testing.assert_allclose(speeds, [13.0, 10.0])
-    out = drive(np.array([[[2.0, 0.0], [2.0, 0.0]]]), sc.drive,
-                np.array([r.wheel_radius for r in sc.robots]),
-                np.array([r.axle_length for r in sc.robots]), speeds)
+    out = drive(
+        np.array([[[2.0, 0.0], [2.0, 0.0]]]),
+        sc.drive,
+        np.array([r.wheel_radius for r in sc.robots]),
+        np.array([r.axle_length for r in sc.robots]),
+        speeds,
+    )
     np.testing.assert_allclose(out[0], [[13.0, 13.0], [10.0, 10.0]], rtol=1e-12)
 
 
 def test_body_to_wheels_formulas_and_round_trip():
     # v = 0.2 m/s, yaw = 1 rad/s: yaw*L/2 = 0.05 -> left 0.15/0.03 = 5, right 0.25/0.03 = 8.333
-    w = body_to_wheels(np.array([[0.2]]), np.array([[1.0]]), np.array([R_WHEEL]),
-                       np.array([AXLE]))
+    w = body_to_wheels(np.array([[0.2]]), np.array([[1.0]]), np.array([R_WHEEL]), np.array([AXLE]))
     np.testing.assert_allclose(w[0, 0], [5.0, 0.25 / 0.03], rtol=1e-12)
     rng = np.random.default_rng(3)
     v = rng.uniform(-0.4, 0.4, (5, 3))
@@ -149,5 +153,6 @@ def test_body_to_wheels_formulas_and_round_trip():
 def test_drive_is_per_robot_in_a_batch(p):
     forces = np.array([[[1.0, 0.0], [0.0, 1.0]], [[0.04, 0.0], [0.5, 0.0]]])
     out = drive(forces, p, np.full(2, R_WHEEL), np.full(2, AXLE), np.full(2, W_MAX))
-    np.testing.assert_allclose(out, [[[10.0, 10.0], [-10.0, 10.0]],
-                                     [[0.0, 0.0], [5.0, 5.0]]], atol=1e-12)
+    np.testing.assert_allclose(
+        out, [[[10.0, 10.0], [-10.0, 10.0]], [[0.0, 0.0], [5.0, 5.0]]], atol=1e-12
+    )

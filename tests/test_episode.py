@@ -21,13 +21,26 @@ from museum_mj.scenario import ConfigError
 
 MODES = ("apf", "all-adjust", "learning")
 BACKENDS = ("mujoco", "kinematic")
-SHORT = 2000          # control steps of the short runs (64 s of simulated time)
+SHORT = 2000  # control steps of the short runs (64 s of simulated time)
 SC = Scenario.preset("1t2r")
 ACTIONS = set(SC.learning.actions)
 SUMMARY_KEYS = {
-    "mode", "backend", "scenario", "group", "seed", "steps", "control_dt", "waste_steps",
-    "waste_time_s", "mean_targets_observed", "targets_observed_fraction", "mean_free_robots",
-    "learned_weights", "weight_difference_11", "draw_11", "video",
+    "mode",
+    "backend",
+    "scenario",
+    "group",
+    "seed",
+    "steps",
+    "control_dt",
+    "waste_steps",
+    "waste_time_s",
+    "mean_targets_observed",
+    "targets_observed_fraction",
+    "mean_free_robots",
+    "learned_weights",
+    "weight_difference_11",
+    "draw_11",
+    "video",
 }
 
 
@@ -48,14 +61,25 @@ def assert_same(a: EpisodeResult, b: EpisodeResult) -> None:
             np.testing.assert_array_equal(x, y, err_msg=name)
 
 
-def check_result(res: EpisodeResult, sc: Scenario, mode: str, backend: str, seed: int,
-                 steps: int, traced: bool = True) -> None:
+def check_result(
+    res: EpisodeResult,
+    sc: Scenario,
+    mode: str,
+    backend: str,
+    seed: int,
+    steps: int,
+    traced: bool = True,
+) -> None:
     assert (res.mode, res.backend, res.scenario, res.group) == (mode, backend, sc.name, sc.group)
     assert res.seed == seed and type(res.seed) is int
     assert res.steps == steps and res.control_dt == sc.control_dt
     assert type(res.waste_steps) is int and 0 <= res.waste_steps <= steps
-    for name in ("waste_time_s", "mean_targets_observed", "targets_observed_fraction",
-                 "mean_free_robots"):
+    for name in (
+        "waste_time_s",
+        "mean_targets_observed",
+        "targets_observed_fraction",
+        "mean_free_robots",
+    ):
         value = getattr(res, name)
         assert type(value) is float and math.isfinite(value), name
     assert res.waste_time_s == pytest.approx(res.waste_steps * sc.control_dt, rel=1e-12)
@@ -63,12 +87,13 @@ def check_result(res: EpisodeResult, sc: Scenario, mode: str, backend: str, seed
     assert res.targets_observed_fraction == pytest.approx(res.mean_targets_observed / sc.n_targets)
     assert 0.0 <= res.mean_free_robots <= sc.n_robots
     if sc.n_targets == 1:
-        assert res.mean_free_robots == pytest.approx(sc.n_robots - res.mean_targets_observed,
-                                                     abs=1e-12)
+        assert res.mean_free_robots == pytest.approx(
+            sc.n_robots - res.mean_targets_observed, abs=1e-12
+        )
         assert res.waste_steps <= round(res.mean_targets_observed * steps)
     summary = res.summary()
     assert set(summary) == SUMMARY_KEYS
-    json.dumps(summary)                                     # plain JSON types only
+    json.dumps(summary)  # plain JSON types only
     assert res.video is None
 
     if traced:
@@ -116,9 +141,10 @@ def test_batch_equals_separate_episodes(mode, backend):
     assert [r.seed for r in batch] == [0, 1, 2]
     for seed, res in zip((0, 1, 2), batch, strict=True):
         assert_same(res, single(mode, backend, seed))
-    # different seeds really are different episodes
-    assert not np.array_equal(batch[0].weight_trace, batch[1].weight_trace) or (
-        batch[0].summary() != batch[1].summary())
+    # different seeds really are different episodes (not merely a different seed label)
+    a, b = batch[0].summary(), batch[1].summary()
+    a.pop("seed"), b.pop("seed")
+    assert a != b
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

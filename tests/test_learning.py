@@ -12,15 +12,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from museum_mj import Scenario
 from museum_mj.control.weighting import ConcurrentLearner
-from museum_mj.scenario import LearningParams
+from museum_mj.scenario import ConfigError, LearningParams
 from museum_mj.sensing import Readings
 
 ACTIONS = (0.5, 1.0, 1.5)
 
 
-def hand_readings(n_robots: int = 2, n_targets: int = 1, n_episodes: int = 1,
-                  targets: dict | None = None, robots: dict | None = None) -> Readings:
+def hand_readings(
+    n_robots: int = 2,
+    n_targets: int = 1,
+    n_episodes: int = 1,
+    targets: dict | None = None,
+    robots: dict | None = None,
+) -> Readings:
     """Readings with only the listed objects seen (robot frame positions).
 
     targets: {(e, r, m): (x, y)}; robots: {(e, i, j): (x, y)}. Walls unseen.
@@ -53,7 +59,7 @@ NOTHING = hand_readings()
 BOTH_NEAR = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.0, 0.3)})
 # the same, but robot 1 0.45 m away: sensed (<= 0.5) but not nearby (> 0.40)
 BOTH_FAR = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.0, 0.45)})
-TARGET_ONLY = hand_readings(targets={(0, 0, 0): (0.3, 0.0)})                 # state (0, 1)
+TARGET_ONLY = hand_readings(targets={(0, 0, 0): (0.3, 0.0)})  # state (0, 1)
 
 
 def test_defaults_are_the_papers():
@@ -69,11 +75,11 @@ def test_initial_values_and_first_update_only_selects():
     assert lrn.state_action_value.shape == (1, 2, 9, 9, 3)
     np.testing.assert_array_equal(lrn.state_action_value, 10.0)
     w = lrn.update(BOTH_NEAR, noise=pick(2))
-    np.testing.assert_array_equal(lrn.state_action_value, 10.0)     # no value changed
+    np.testing.assert_array_equal(lrn.state_action_value, 10.0)  # no value changed
     np.testing.assert_array_equal(lrn.action, [[2, 2]])
     np.testing.assert_array_equal(w, [[1.5, 1.5]])
-    np.testing.assert_array_equal(lrn.state[0, 0], [1, 1])          # (robots, targets)
-    np.testing.assert_array_equal(lrn.state[0, 1], [0, 0])          # robot 1 sees nothing
+    np.testing.assert_array_equal(lrn.state[0, 0], [1, 1])  # (robots, targets)
+    np.testing.assert_array_equal(lrn.state[0, 1], [0, 0])  # robot 1 sees nothing
     assert lrn.last_reward == {}
 
 
@@ -83,7 +89,7 @@ def test_noise_maps_to_plus_minus_exploration():
     # pick(2) is u = (0, 0, 0.99): offsets (2u - 1)*0.5 = (-0.5, -0.5, +0.49).
     # Values (10.4, 10, 10) -> (9.9, 9.5, 10.49): action 2 wins.
     lrn.state_action_value[0, :, 0, 0, 0] = 10.4
-    lrn.unchanged[:] = 99          # the next unchanged step is the 100th: it reselects
+    lrn.unchanged[:] = 99  # the next unchanged step is the 100th: it reselects
     lrn.update(NOTHING, noise=pick(2))
     np.testing.assert_array_equal(lrn.action, [[2, 2]])
     # Values (11, 10, 10) -> (10.5, 9.5, 10.49): action 0 wins (with exploration 1.0 it
@@ -96,8 +102,8 @@ def test_noise_maps_to_plus_minus_exploration():
 
 def test_track_target_reward():
     lrn = learner()
-    lrn.update(TARGET_ONLY, noise=pick(1))          # robot 0 in (0, 1), action 1
-    lrn.update(TARGET_ONLY, noise=pick(1))          # unchanged state: TT only
+    lrn.update(TARGET_ONLY, noise=pick(1))  # robot 0 in (0, 1), action 1
+    lrn.update(TARGET_ONLY, noise=pick(1))  # unchanged state: TT only
     np.testing.assert_allclose(lrn.last_reward["track_target"], [[0.005, 0.0]])
     np.testing.assert_array_equal(lrn.last_reward["near_robot"], [[0.0, 0.0]])
     np.testing.assert_array_equal(lrn.last_reward["state_change"], [[0.0, 0.0]])
@@ -127,10 +133,10 @@ def test_near_robot_reward_only_within_nearby():
 @pytest.mark.parametrize(("after", "nr"), [(BOTH_NEAR, -0.01), (BOTH_FAR, 0.0)])
 def test_state_change_reward_arithmetic(after, nr):
     lrn = learner()
-    lrn.update(NOTHING, noise=pick(2))                  # state (0, 0), action 2 (weight 1.5)
-    lrn.update(after, noise=pick(0))                    # robot 0 -> (1, 1)
+    lrn.update(NOTHING, noise=pick(2))  # state (0, 0), action 2 (weight 1.5)
+    lrn.update(after, noise=pick(0))  # robot 0 -> (1, 1)
     # SC = (m - a)*0.5 - (n - b)*2.0 = (1 - 0)*0.5 - (1 - 0)*2.0 = -1.5; TT = +0.005
-    expected = -1.5 + 0.005 + nr                        # -1.505 (nearby) or -1.495
+    expected = -1.5 + 0.005 + nr  # -1.505 (nearby) or -1.495
     terms = lrn.last_reward
     assert terms["state_change"][0, 0] == pytest.approx(-1.5, abs=1e-15)
     assert terms["track_target"][0, 0] == 0.005
@@ -144,7 +150,7 @@ def test_state_change_reward_arithmetic(after, nr):
     v[0, 0, 0, 0, 2] = 10.0
     np.testing.assert_array_equal(v, 10.0)
     # the change reselected with the new noise
-    np.testing.assert_array_equal(lrn.action[0], [0, 2])    # robot 1 unchanged: no reselection
+    np.testing.assert_array_equal(lrn.action[0], [0, 2])  # robot 1 unchanged: no reselection
 
 
 def test_state_change_reward_losing_a_robot_and_gaining_targets():
@@ -160,8 +166,17 @@ def test_state_change_reward_losing_a_robot_and_gaining_targets():
 
 
 def test_reward_terms_sum_to_the_applied_reward_over_a_script():
-    script = [NOTHING, TARGET_ONLY, TARGET_ONLY, BOTH_NEAR, BOTH_FAR, BOTH_FAR, NOTHING,
-              BOTH_NEAR, TARGET_ONLY]
+    script = [
+        NOTHING,
+        TARGET_ONLY,
+        TARGET_ONLY,
+        BOTH_NEAR,
+        BOTH_FAR,
+        BOTH_FAR,
+        NOTHING,
+        BOTH_NEAR,
+        TARGET_ONLY,
+    ]
     lrn = learner()
     rng = np.random.default_rng(5)
     lrn.update(script[0], noise=rng.random((1, 2, 3)))
@@ -172,15 +187,16 @@ def test_reward_terms_sum_to_the_applied_reward_over_a_script():
         total = sum(lrn.last_reward.values())
         for r in range(2):
             idx = (0, r, s[0, r, 0], s[0, r, 1], a[0, r])
-            assert lrn.state_action_value[idx] - before[idx] == pytest.approx(total[0, r],
-                                                                              abs=1e-12)
+            assert lrn.state_action_value[idx] - before[idx] == pytest.approx(
+                total[0, r], abs=1e-12
+            )
             before[idx] = lrn.state_action_value[idx]
-        np.testing.assert_array_equal(lrn.state_action_value, before)   # only that entry
+        np.testing.assert_array_equal(lrn.state_action_value, before)  # only that entry
 
 
 def test_reselection_after_exactly_100_unchanged_steps():
     lrn = learner()
-    lrn.update(NOTHING, noise=pick(0))                  # call 0: selects action 0
+    lrn.update(NOTHING, noise=pick(0))  # call 0: selects action 0
     history = [lrn.action[0, 0]]
     for k in range(1, 260):
         # every later call offers a different winner: 2 until call 150, then 1
@@ -198,7 +214,7 @@ def test_reselection_after_exactly_100_unchanged_steps():
 
 def test_reselection_on_every_state_change_restarts_the_count():
     lrn = learner()
-    lrn.update(NOTHING, noise=pick(0))                  # call 0, action 0
+    lrn.update(NOTHING, noise=pick(0))  # call 0, action 0
     actions = [int(lrn.action[0, 0])]
     for k in range(1, 200):
         readings = TARGET_ONLY if k >= 50 else NOTHING  # the state changes at call 50 only
@@ -213,9 +229,9 @@ def test_reselection_on_every_state_change_restarts_the_count():
         actions.append(int(lrn.action[0, 0]))
     actions = np.array(actions)
     assert (actions[:50] == 0).all()
-    assert actions[50] == 1                  # reselected at the change
-    assert (actions[50:150] == 1).all()      # no reselection at call 100: count restarted at 50
-    assert (actions[150:] == 2).all()        # 100 unchanged steps after the change
+    assert actions[50] == 1  # reselected at the change
+    assert (actions[50:150] == 1).all()  # no reselection at call 100: count restarted at 50
+    assert (actions[150:] == 2).all()  # 100 unchanged steps after the change
 
 
 def test_each_change_reselects():
@@ -232,7 +248,7 @@ def test_each_change_reselects():
     for readings, a in zip(script, picks, strict=True):
         lrn.update(readings, noise=pick(a))
         assert lrn.action[0, 0] == a
-        assert lrn.action[0, 1] == 0          # robot 1 never changes state: first pick only
+        assert lrn.action[0, 1] == 0  # robot 1 never changes state: first pick only
     assert lrn.state_action_value[0, 0, 0, 0, 0] == pytest.approx(10.505, abs=1e-12)
     # (0,1) -> (1,1): SC = (1-1)*0.5 - (1-0)*2.0 = -2.0; TT 0.005; robot at 0.45: no NR
     assert lrn.state_action_value[0, 0, 0, 1, 1] == pytest.approx(8.005, abs=1e-12)
@@ -249,8 +265,9 @@ def test_robots_are_independent():
 
     robot0_script = [{}, {(0, 0, 0): (0.3, 0.0)}, {(0, 0, 0): (0.3, 0.0)}, {}, {}] * 30
     quiet = [{}] * len(robot0_script)
-    busy = [{(0, 1, 0): (0.1 * (k % 4) + 0.1, 0.0)} if k % 3 else {}
-            for k in range(len(robot0_script))]
+    busy = [
+        {(0, 1, 0): (0.1 * (k % 4) + 0.1, 0.0)} if k % 3 else {} for k in range(len(robot0_script))
+    ]
     a, b = run(quiet), run(busy)
     np.testing.assert_array_equal(a.state_action_value[0, 0], b.state_action_value[0, 0])
     np.testing.assert_array_equal(a.visits[0, 0], b.visits[0, 0])
@@ -263,9 +280,19 @@ def test_episodes_in_a_batch_are_independent():
     other = [BOTH_NEAR, NOTHING, NOTHING, TARGET_ONLY] * 63
 
     def stack(a: Readings, b: Readings) -> Readings:
-        return Readings(*(np.concatenate([getattr(a, f), getattr(b, f)])
-                          for f in ("target_xy", "target_seen", "robot_xy", "robot_seen",
-                                    "wall_xy", "wall_seen")))
+        return Readings(
+            *(
+                np.concatenate([getattr(a, f), getattr(b, f)])
+                for f in (
+                    "target_xy",
+                    "target_seen",
+                    "robot_xy",
+                    "robot_seen",
+                    "wall_xy",
+                    "wall_seen",
+                )
+            )
+        )
 
     rng = np.random.default_rng(2)
     noise = rng.random((len(script), 2, 2, 3))
@@ -281,14 +308,24 @@ def test_episodes_in_a_batch_are_independent():
 
 def test_own_noise_streams_batch_equals_alone():
     # Without scripted noise, each episode draws from its own generator (BlockNoise).
-    script = [NOTHING, TARGET_ONLY, BOTH_NEAR, BOTH_FAR] * 300      # > one 512-step block
+    script = [NOTHING, TARGET_ONLY, BOTH_NEAR, BOTH_FAR] * 300  # > one 512-step block
     gens = [np.random.default_rng(s) for s in (1, 2, 3)]
     batch = ConcurrentLearner(3, 2, LearningParams(), gens)
     alone = ConcurrentLearner(1, 2, LearningParams(), [np.random.default_rng(2)])
     for readings in script:
-        three = Readings(*(np.concatenate([getattr(readings, f)] * 3)
-                           for f in ("target_xy", "target_seen", "robot_xy", "robot_seen",
-                                     "wall_xy", "wall_seen")))
+        three = Readings(
+            *(
+                np.concatenate([getattr(readings, f)] * 3)
+                for f in (
+                    "target_xy",
+                    "target_seen",
+                    "robot_xy",
+                    "robot_seen",
+                    "wall_xy",
+                    "wall_seen",
+                )
+            )
+        )
         batch.update(three)
         alone.update(readings)
     np.testing.assert_array_equal(batch.state_action_value[1], alone.state_action_value[0])
@@ -296,20 +333,20 @@ def test_own_noise_streams_batch_equals_alone():
 
 def test_preferred_weights_nan_for_unvisited_and_ties():
     lrn = learner()
-    lrn.update(NOTHING, noise=pick(0))                  # (0, 0), action 0
+    lrn.update(NOTHING, noise=pick(0))  # (0, 0), action 0
     pref = lrn.preferred_weights()
     assert pref.shape == (1, 2, 9, 9)
-    assert np.isnan(pref).all()                         # (0, 0) visited but a 3-way tie at 10
-    lrn.update(TARGET_ONLY, noise=pick(2))              # robot 0 -> (0, 1), action 2
+    assert np.isnan(pref).all()  # (0, 0) visited but a 3-way tie at 10
+    lrn.update(TARGET_ONLY, noise=pick(2))  # robot 0 -> (0, 1), action 2
     # (0, 0) action 0 got SC = (1-0)*0.5 + TT 0.005 = +0.505 -> unique best: weight 0.5
-    lrn.update(TARGET_ONLY, noise=pick(0))              # unchanged: (0, 1) action 2 += 0.005
+    lrn.update(TARGET_ONLY, noise=pick(0))  # unchanged: (0, 1) action 2 += 0.005
     pref = lrn.preferred_weights()
     assert pref[0, 0, 0, 0] == 0.5
     assert pref[0, 0, 0, 1] == 1.5
     visited = np.zeros((9, 9), bool)
     visited[0, 0] = visited[0, 1] = True
     assert np.isnan(pref[0, 0][~visited]).all()
-    assert np.isnan(pref[0, 1]).all()                   # robot 1: only (0, 0), still a tie
+    assert np.isnan(pref[0, 1]).all()  # robot 1: only (0, 0), still a tie
     # an exact tie between two actions is NaN too
     lrn.state_action_value[0, 0, 0, 1, 1] = lrn.state_action_value[0, 0, 0, 1, 2]
     assert np.isnan(lrn.preferred_weights()[0, 0, 0, 1])
@@ -319,5 +356,18 @@ def test_counts_clip_at_max_count():
     lrn = learner(n_robots=2, max_count=1)
     r = hand_readings(n_targets=3, targets={(0, 0, m): (0.3, 0.1 * m) for m in range(3)})
     lrn.update(r, noise=pick(0))
-    np.testing.assert_array_equal(lrn.state[0, 0], [0, 1])          # 3 targets -> 1
+    np.testing.assert_array_equal(lrn.state[0, 0], [0, 1])  # 3 targets -> 1
     assert lrn.state_action_value.shape == (1, 2, 2, 2, 3)
+
+
+def test_nan_exploration_selects_action_0_forever():
+    # What the learner does with exploration = NaN: every noisy value is NaN and argmax of an
+    # all-NaN row is 0, so weight 0.5 is chosen whatever the values (a silent failure).
+    lrn = learner(exploration=float("nan"))
+    lrn.update(NOTHING, noise=pick(2))
+    np.testing.assert_array_equal(lrn.action, [[0, 0]])
+
+
+def test_nan_exploration_is_rejected():
+    with pytest.raises(ConfigError, match="exploration"):
+        Scenario.preset("1t2r", learning=LearningParams(exploration=float("nan")))

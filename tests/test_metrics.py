@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
+
 import numpy as np
 import pytest
 
@@ -18,17 +22,20 @@ def coverage(*robots: set[int], n_targets: int = 3) -> np.ndarray:
     return c
 
 
-@pytest.mark.parametrize(("robots", "cover"), [
-    (({0, 1}, {1}, {2}), 2),          # {0,1} by robot 0, {2} only by robot 2
-    (({0, 1, 2}, {0, 1, 2}, {0, 1, 2}), 1),
-    ((set(), set(), set()), 0),        # nothing observed: nothing to cover
-    (({0}, {1}, {2}), 3),             # each target has its own robot
-    (({1}, set(), set()), 1),          # unobserved targets 0 and 2 need no cover
-    (({0}, {0}, {0}), 1),             # three observers of one target
-    (({0, 1}, {1, 2}, {0, 2}), 2),    # any two robots cover all three
-    (({0}, {0, 1, 2}, {2}), 1),       # robot 1 alone
-    ((set(), {0, 2}, {1}), 2),
-])
+@pytest.mark.parametrize(
+    ("robots", "cover"),
+    [
+        (({0, 1}, {1}, {2}), 2),  # {0,1} by robot 0, {2} only by robot 2
+        (({0, 1, 2}, {0, 1, 2}, {0, 1, 2}), 1),
+        ((set(), set(), set()), 0),  # nothing observed: nothing to cover
+        (({0}, {1}, {2}), 3),  # each target has its own robot
+        (({1}, set(), set()), 1),  # unobserved targets 0 and 2 need no cover
+        (({0}, {0}, {0}), 1),  # three observers of one target
+        (({0, 1}, {1, 2}, {0, 2}), 2),  # any two robots cover all three
+        (({0}, {0, 1, 2}, {2}), 1),  # robot 1 alone
+        ((set(), {0, 2}, {1}), 2),
+    ],
+)
 def test_minimum_cover_size_three_robots(robots, cover):
     assert minimum_cover_size(coverage(*robots)).tolist() == [cover]
 
@@ -42,20 +49,27 @@ def test_minimum_cover_where_greedy_fails():
 
 
 def test_minimum_cover_batched_and_other_sizes():
-    batch = np.concatenate([coverage({0, 1}, {1}, {2}), coverage({0, 1, 2}, {0}, {1}),
-                            coverage(set(), set(), set())])
+    batch = np.concatenate(
+        [coverage({0, 1}, {1}, {2}), coverage({0, 1, 2}, {0}, {1}), coverage(set(), set(), set())]
+    )
     np.testing.assert_array_equal(minimum_cover_size(batch), [2, 1, 0])
-    one = np.array([[[True]], [[False]]])                     # 1 robot, 1 target, 2 episodes
+    one = np.array([[[True]], [[False]]])  # 1 robot, 1 target, 2 episodes
     np.testing.assert_array_equal(minimum_cover_size(one), [1, 0])
-    two = np.array([[[True], [True]]])                        # 1t2r both observing
+    two = np.array([[[True], [True]]])  # 1t2r both observing
     np.testing.assert_array_equal(minimum_cover_size(two), [1])
 
 
 def readings_from_coverage(cov: np.ndarray) -> Readings:
     """Readings whose target_seen is `cov` (E, R, M); the rest zeroed (metrics use only that)."""
     E, R, M = cov.shape
-    return Readings(np.zeros((E, R, M, 2)), cov, np.zeros((E, R, R, 2)), np.zeros((E, R, R), bool),
-                    np.zeros((E, R, 4, 2)), np.zeros((E, R, 4), bool))
+    return Readings(
+        np.zeros((E, R, M, 2)),
+        cov,
+        np.zeros((E, R, R, 2)),
+        np.zeros((E, R, R), bool),
+        np.zeros((E, R, 4, 2)),
+        np.zeros((E, R, 4), bool),
+    )
 
 
 def test_episode_metrics_over_a_hand_built_trajectory():
@@ -64,15 +78,19 @@ def test_episode_metrics_over_a_hand_built_trajectory():
     #   step 1: nothing seen               observers (0,0,0): -;     0 observed; cover 0 -> free 3
     #   step 2: r0 {0},  r1 {},  r2 {2}   observers (1,0,1): -;     2 observed; cover 2 -> free 1
     #   step 3: all see all                observers (3,3,3): waste; 3 observed; cover 1 -> free 2
-    steps = [coverage({0, 1}, {1}, {2}), coverage(set(), set(), set()),
-             coverage({0}, set(), {2}), coverage({0, 1, 2}, {0, 1, 2}, {0, 1, 2})]
+    steps = [
+        coverage({0, 1}, {1}, {2}),
+        coverage(set(), set(), set()),
+        coverage({0}, set(), {2}),
+        coverage({0, 1, 2}, {0, 1, 2}, {0, 1, 2}),
+    ]
     m = EpisodeMetrics(1, 3, 3, control_dt=0.032)
     expected_observers = [[1, 2, 1], [0, 0, 0], [1, 0, 1], [3, 3, 3]]
     for cov, obs in zip(steps, expected_observers, strict=True):
         np.testing.assert_array_equal(m.record(readings_from_coverage(cov)), [obs])
     assert m.steps == 4
     assert m.waste_steps.tolist() == [2]
-    assert m.waste_time_s[0] == pytest.approx(2 * 0.032)            # 0.064 s
+    assert m.waste_time_s[0] == pytest.approx(2 * 0.032)  # 0.064 s
     # targets observed (3 + 0 + 2 + 3)/4 = 2.0, i.e. 2/3 of the targets
     assert m.mean_targets_observed[0] == pytest.approx(2.0)
     assert m.targets_observed_fraction[0] == pytest.approx(2.0 / 3.0)
@@ -89,7 +107,7 @@ def test_episode_metrics_batch_rows_are_separate():
     m.record(readings_from_coverage(none1))
     m.record(readings_from_coverage(none1))
     np.testing.assert_array_equal(m.waste_steps, [3, 0])
-    np.testing.assert_allclose(m.waste_time_s, [1.5, 0.0])           # 3 * 0.5
+    np.testing.assert_allclose(m.waste_time_s, [1.5, 0.0])  # 3 * 0.5
     np.testing.assert_allclose(m.mean_targets_observed, [1.0, 1 / 3])
     # free: episode 0 cover 1 -> 2 - 1 = 1 each step; episode 1: 1, then 2, 2 -> 5/3
     np.testing.assert_allclose(m.mean_free_robots, [1.0, 5 / 3])
@@ -117,3 +135,26 @@ def test_metrics_from_sense_of_placed_robots():
     assert m.waste_time_s[0] == pytest.approx(0.032)
     assert m.mean_targets_observed[0] == pytest.approx(2 / 3)
     assert m.mean_free_robots[0] == pytest.approx((1 + 1 + 2) / 3)
+
+
+def test_minimum_cover_scales_to_the_most_robots_a_scenario_allows():
+    # MAX_ROBOTS (10) robots, 2 targets: robot 0 sees target 0, robot 1 target 1 -> cover 2.
+    # Run in a child with a 1.5 GB address-space cap so the machine is never at risk.
+    code = textwrap.dedent("""
+        import resource
+        resource.setrlimit(resource.RLIMIT_AS, (3 * 2**29, 3 * 2**29))
+        import numpy as np
+        from museum_mj.metrics import minimum_cover_size
+        from museum_mj.scenario import MAX_ROBOTS
+        c = np.zeros((1, MAX_ROBOTS, 2), bool)
+        c[0, 0, 0] = c[0, 1, 1] = True
+        print(int(minimum_cover_size(c)[0]))
+    """)
+    try:
+        res = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=20
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail("minimum_cover_size with MAX_ROBOTS robots took over 20 s")
+    assert res.returncode == 0, res.stderr[-300:]
+    assert res.stdout.split() == ["2"]

@@ -9,13 +9,30 @@ from pathlib import Path
 
 import pytest
 
-KEYS = {"mode", "backend", "scenario", "group", "seed", "steps", "waste_steps", "waste_time_s",
-        "mean_targets_observed", "mean_free_robots", "learned_weights", "video"}
+KEYS = {
+    "mode",
+    "backend",
+    "scenario",
+    "group",
+    "seed",
+    "steps",
+    "waste_steps",
+    "waste_time_s",
+    "mean_targets_observed",
+    "mean_free_robots",
+    "learned_weights",
+    "video",
+}
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "museum_mj.run", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "museum_mj.run", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_json_run_and_results_jsonl(tmp_path):
@@ -25,7 +42,7 @@ def test_json_run_and_results_jsonl(tmp_path):
     assert first.returncode == 0, first.stderr
     assert "Traceback" not in first.stderr
     summary = json.loads(first.stdout.strip().splitlines()[-1])
-    assert KEYS <= set(summary)
+    assert set(summary) >= KEYS
     assert summary["mode"] == "learning" and summary["backend"] == "kinematic"
     assert summary["scenario"] == "1t2r" and summary["group"] == "homogeneous"
     assert summary["seed"] == 0 and summary["steps"] == 300
@@ -48,39 +65,52 @@ def test_json_run_and_results_jsonl(tmp_path):
     s2 = json.loads(second.stdout.strip().splitlines()[-1])
     assert (s2["mode"], s2["seed"], s2["learned_weights"]) == ("apf", 1, None)
     rows = (out / "results.jsonl").read_text().splitlines()
-    assert len(rows) == 2                                   # appended, not overwritten
+    assert len(rows) == 2  # appended, not overwritten
     assert json.loads(rows[0]) == summary and json.loads(rows[1]) == s2
 
 
 def test_config_override_is_applied(tmp_path):
     cfg = tmp_path / "short.toml"
     cfg.write_text("steps = 40\n[learning]\nreselect_steps = 7\n")
-    res = run_cli("--config", str(cfg), "--json", "--out", str(tmp_path / "o"),
-                  "--backend", "kinematic", "--mode", "apf", cwd=tmp_path)
+    res = run_cli(
+        "--config",
+        str(cfg),
+        "--json",
+        "--out",
+        str(tmp_path / "o"),
+        "--backend",
+        "kinematic",
+        "--mode",
+        "apf",
+        cwd=tmp_path,
+    )
     assert res.returncode == 0, res.stderr
-    assert json.loads(res.stdout.strip().splitlines()[-1])["steps"] == 40   # from the TOML
+    assert json.loads(res.stdout.strip().splitlines()[-1])["steps"] == 40  # from the TOML
 
 
-@pytest.mark.parametrize("args", [
-    ["--steps", "-1"],
-    ["--steps", "0"],
-    ["--mode", "nope"],
-    ["--scenario", "9t9r"],
-    ["--backend", "nope"],
-    ["--seed", "-3"],
-    ["--config", "missing.toml"],
-    ["--config", "unknown_key.toml"],
-    ["--config", "bad_section_key.toml"],
-    ["--config", "not_toml.toml"],
-    ["--steps", "ten"],
-    ["--no-such-flag"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--steps", "-1"],
+        ["--steps", "0"],
+        ["--mode", "nope"],
+        ["--scenario", "9t9r"],
+        ["--backend", "nope"],
+        ["--seed", "-3"],
+        ["--config", "missing.toml"],
+        ["--config", "unknown_key.toml"],
+        ["--config", "bad_section_key.toml"],
+        ["--config", "not_toml.toml"],
+        ["--steps", "ten"],
+        ["--no-such-flag"],
+    ],
+)
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args):
     (tmp_path / "unknown_key.toml").write_text("no_such_field = 3\n")
     (tmp_path / "bad_section_key.toml").write_text("[apf]\nno_such_gain = 1.0\n")
     (tmp_path / "not_toml.toml").write_text("this is = = not toml\n")
-    res = run_cli(*args, "--out", str(tmp_path / "o"), "--backend", "kinematic", cwd=tmp_path) \
-        if "--backend" not in args else run_cli(*args, "--out", str(tmp_path / "o"), cwd=tmp_path)
+    backend = [] if "--backend" in args else ["--backend", "kinematic"]
+    res = run_cli(*args, "--out", str(tmp_path / "o"), *backend, cwd=tmp_path)
     assert res.returncode == 2, (res.returncode, res.stderr)
     assert "Traceback" not in res.stderr
     lines = res.stderr.splitlines()
@@ -88,3 +118,22 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, args):
     assert lines[0].startswith("museum_mj.run: error:")
     assert res.stdout == ""
     assert not (tmp_path / "o" / "results.jsonl").exists()
+
+
+@pytest.mark.parametrize(
+    "case", ["out_is_a_file", "out_under_a_file", "config_is_a_dir", "config_not_utf8"]
+)
+def test_bad_paths_exit_2_with_one_line(tmp_path, case):
+    (tmp_path / "afile").write_text("")
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "latin1.toml").write_bytes(b"\xff\xfe steps = 3\n")
+    args = {
+        "out_is_a_file": ["--out", "afile"],
+        "out_under_a_file": ["--out", "afile/sub"],
+        "config_is_a_dir": ["--config", "adir", "--out", "o"],
+        "config_not_utf8": ["--config", "latin1.toml", "--out", "o"],
+    }[case]
+    res = run_cli(*args, "--steps", "5", "--backend", "kinematic", cwd=tmp_path)
+    assert "Traceback" not in res.stderr
+    assert res.returncode == 2
+    assert len(res.stderr.splitlines()) == 1

@@ -139,11 +139,20 @@ def test_invalid_values_are_refused(make, field):
 
 
 def test_too_many_robots_message_gives_the_capacity():
-    sc = Scenario.preset("1t2r")
-    message = _refused(lambda: Scenario.custom(500, 1), "n_robots", "500")
+    # large robots: a 1.3 m start cell each, 3 x 3 fit in the 4 m museum
+    big = RobotSpec(chassis_radius=0.6)
+    sc = Scenario.custom(1, 1, robot=big)
+    assert sc.capacity() == 9
+    message = _refused(lambda: Scenario.custom(10, 1, robot=big), "n_robots", "10")
     assert str(sc.capacity()) in message
-    Scenario.custom(sc.capacity(), 1)       # exactly full is fine
-    _refused(lambda: Scenario.custom(sc.capacity() + 1, 1), "n_robots")
+    Scenario.custom(sc.capacity(), 1, robot=big)       # exactly full is fine
+
+
+def test_robot_count_is_capped_for_the_exact_set_cover():
+    from museum_mj.scenario import MAX_ROBOTS
+
+    Scenario.custom(MAX_ROBOTS, 1)
+    _refused(lambda: Scenario.custom(MAX_ROBOTS + 1, 1), "n_robots", str(MAX_ROBOTS))
 
 
 @pytest.mark.parametrize("text,field", [

@@ -159,9 +159,10 @@ def test_robot_rests_level_at_its_placed_pose():
 
 @pytest.mark.parametrize("sc", [
     Scenario.preset("1t2r"), Scenario.preset("3t3r", group="heterogeneous"),
-    Scenario.custom(8, 1), Scenario.custom(60, 1),
+    Scenario.custom(8, 1), Scenario.custom(10, 1),
+    Scenario.custom(9, 1, robot=RobotSpec(chassis_radius=0.6)),
     Scenario.custom(4, 1, robot=RobotSpec(chassis_radius=0.1), start_clearance=0.3),
-], ids=["1t2r", "3t3r-het", "8r", "60r", "big-robots"])
+], ids=["1t2r", "3t3r-het", "8r", "10r", "full", "big-robots"])
 def test_start_poses_never_overlap_and_lie_inside(sc):
     radius = max(r.chassis_radius for r in sc.robots)
     limit = sc.half_size - radius
