@@ -17,7 +17,9 @@ def test_sweep_appends_resumes_and_reports(tmp_path):
     # a rerun finds everything done; one more episode per configuration runs only those
     assert run_sweep(configs, episodes=2, steps=50, out=tmp_path, workers=1) == 0
     assert run_sweep(configs, episodes=3, steps=50, out=tmp_path, workers=1) == 6
-    assert sorted(r["seed"] for r in read_jsonl(tmp_path / "results.jsonl")) == sorted([0, 1, 2] * 6)
+    assert sorted(r["seed"] for r in read_jsonl(tmp_path / "results.jsonl")) == sorted(
+        [0, 1, 2] * 6
+    )
     report = write_report(tmp_path)
     assert report.exists() and (tmp_path / "waste_time.png").exists()
     table = json.loads((tmp_path / "summary.json").read_text())
