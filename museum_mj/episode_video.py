@@ -8,6 +8,7 @@ panels (`--side-by-side`).
 from __future__ import annotations
 
 import argparse
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -31,33 +32,21 @@ def write_episode_video(
 ) -> None:
     """Render and encode the recorded states of one or two backends into an MP4 at `path`."""
     model, index = compile_world(sc)
-    width = args.width // len(recordings) if len(recordings) > 1 else args.width
-    renderers = {
-        b: MuseumRenderer(
-            model,
-            index,
-            sc,
-            width=width,
-            height=args.height,
-            camera=args.camera,
-            quality=args.quality,
-        )
-        for b in recordings
-    }
     n_frames = min(len(frames) for frames in recordings.values())
     path.parent.mkdir(parents=True, exist_ok=True)
-    with VideoWriter(str(path), fps=args.video_fps) as writer:
+    with ExitStack() as stack:
+        # side by side: each panel at the full frame size, so the museum keeps its scale
+        renderers = {
+            b: stack.enter_context(MuseumRenderer(model, index, sc, width=args.width,
+                                                  height=args.height, camera=args.camera,
+                                                  quality=args.quality))
+            for b in recordings
+        }
+        writer = stack.enter_context(VideoWriter(str(path), fps=args.video_fps))
         for k in range(n_frames):
-            panels = []
-            for backend, frames in recordings.items():
-                s = frames[k]
-                panels.append(
-                    renderers[backend].frame(
-                        s["poses"],
-                        s["targets"],
-                        s["weights"],
-                        s["observers"],
-                        overlay_lines(s, args.mode, backend),
-                    )
-                )
+            panels = [
+                renderers[b].frame(s["poses"], s["targets"], s["weights"], s["observers"],
+                                   overlay_lines(s, args.mode, b))
+                for b, s in ((b, frames[k]) for b, frames in recordings.items())
+            ]
             writer.append(panels[0] if len(panels) == 1 else side_by_side(*panels))

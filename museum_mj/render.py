@@ -13,9 +13,14 @@ draws a text overlay and a legend with Pillow. What a frame shows:
 - a target is yellow while no robot observes it and magenta while one or more do; a target
   observed by two or more robots (wasted effort) sits on a red ring.
 
-Quality: "fast" keeps the model's CPU settings (no shadows, no multisampling: about 120
-frames/s at 640x480 on llvmpipe); "high" turns on 4x multisampling and the sun's shadow with
-a 2048^2 shadow map (several times slower).
+Quality: "fast" keeps arena.xml's CPU settings (no shadows, no multisampling) and draws
+cylinders with fewer subdivisions; "high" turns on 4x multisampling and the sun's shadow with
+a 2048^2 shadow map. Measured with `measure_fps` at 640x480 on 2 cores with llvmpipe, a
+3-robot museum: "fast" renders about 120 frames/s, 100 frames/s with the physics step and the
+H.264 encode; "high" about 19 frames/s.
+
+Frames narrower than tall (side-by-side panels) get a wider vertical field of view, so the
+horizontal view stays that of a square frame and the overview still holds the whole museum.
 """
 
 from __future__ import annotations
@@ -243,8 +248,8 @@ class MuseumRenderer:
         self.close()
 
     def _tune(self, quality: str) -> None:
-        """Lighting and level of detail of this renderer's model copy (before the GL context,
-        which reads the quality settings when it is made)."""
+        """Lighting, field of view and level of detail of this renderer's model copy (before
+        the GL context, which reads the quality settings when it is made)."""
         # arena.xml's ambient 0.45 plus two diffuse 0.5 lights from above add up to 1.45 on
         # the top faces the overview camera sees, which washes colours out to near white;
         # these add up to 1.0, so a robot's pixels are its rgba, and drop the specular
@@ -258,6 +263,12 @@ class MuseumRenderer:
         # a coarse grid draws the same pixels (checked: identical frames).
         planes = self.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
         self.model.geom_size[planes, 2] = PLANE_GRID
+        if self.width < self.height:
+            # fovy is vertical, so a frame narrower than tall (a side-by-side panel) would crop
+            # the museum's sides: widen it until the horizontal view is a square frame's.
+            half = np.radians(self.model.cam_fovy[self.camera_id]) / 2
+            wide = 2 * np.arctan(np.tan(half) * self.height / self.width)
+            self.model.cam_fovy[self.camera_id] = np.degrees(wide)
         q = self.model.vis.quality
         if quality == "fast":
             # Cylinders are drawn with `numstacks` rings per cap and along the side: 16 (the

@@ -82,6 +82,21 @@ def test_overview_frames_the_whole_museum(renderer):
     assert u1 > u0 and v1 < v0
 
 
+@pytest.mark.parametrize(("width", "height"), [(640, 480), (320, 480), (480, 480)])
+def test_overview_fits_any_frame_shape(width, height):
+    model, index = compile_world(SC)
+    with MuseumRenderer(model, index, SC, width, height, legend=False) as r:
+        corners = np.array([[x, y, 0.15] for x in (-2.05, 2.05) for y in (-2.05, 2.05)])
+        uv = r.project(corners)
+        assert np.all(uv >= 0) and np.all(uv[:, 0] < width) and np.all(uv[:, 1] < height)
+        # the projection agrees with the picture: the wall's corner is drawn where projected
+        image = r.frame(POSES, TARGETS)
+        u, v = r.project([2.0, 2.0, 0.0])
+        inner = patch(image, (u - 3, v + 3), half=0)  # floor, inside the corner
+        outer = patch(image, (u + 6, v - 6), half=0)  # wall top, outside it
+        assert inner.mean() > 150 and outer.mean() < 130, (inner, outer)
+
+
 def test_each_robot_appears_in_its_colour(renderer):
     image = renderer.frame(POSES, TARGETS, weights=np.full(3, 0.5), observers=np.zeros(3))
     assert image.shape == (960, 1280, 3) and image.dtype == np.uint8
@@ -276,8 +291,13 @@ def test_select_backend_is_cached():
     assert os.environ["MUJOCO_GL"] == first
 
 
-def _select_in_child(mujoco_gl: str) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("_MUSEUM_MJ_GL")}
+def _select_in_child(
+    mujoco_gl: str, drop: tuple[str, ...] = ()
+) -> subprocess.CompletedProcess[str]:
+    """`gl.select_backend()` in a fresh process with MUJOCO_GL set as the user would."""
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith("_MUSEUM_MJ_GL") and k not in drop
+    }
     env["MUJOCO_GL"] = mujoco_gl
     code = (
         "import sys\n"
@@ -362,6 +382,10 @@ def test_backend_is_bound_even_if_mujoco_was_imported_first():
 
 
 def test_an_explicit_request_is_honoured():
-    run = _select_in_child("egl")
+    working = gl.select_backend()
+    run = _select_in_child(working)
     assert run.returncode == 0, run.stdout + run.stderr
-    assert run.stdout.strip() == "egl"
+    assert run.stdout.strip() == working
+    # a request that cannot work is reported, not replaced by another backend
+    run = _select_in_child("glfw", drop=("DISPLAY",))
+    assert run.returncode == 3 and "MUJOCO_GL=glfw" in run.stdout, run.stdout + run.stderr
