@@ -66,23 +66,16 @@ def raw_physics(sc: Scenario, nsim: int, nthread: int, control_steps: int) -> fl
     return nsim * control_steps * sc.substeps / (time.perf_counter() - start)
 
 
-def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int, lanes: int = 1) -> float:
-    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes;
-    with lanes > 1 (mujoco), as the sweep runs it: lanes of episodes stepped from as many
-    Python threads (`episode.run_episodes_overlapped`)."""
+def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int) -> float:
+    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes."""
     from museum_mj.backends import make_batch
-    from museum_mj.episode import run_episodes, run_episodes_overlapped
+    from museum_mj.episode import run_episodes
 
     seeds = list(range(nsim))
-    if lanes > 1:
-        run_episodes_overlapped(sc, "learning", seeds, min(50, control_steps), lanes)
-        start = time.perf_counter()
-        run_episodes_overlapped(sc, "learning", seeds, control_steps, lanes)
-    else:
-        sim = make_batch(sc, backend, seeds)
-        run_episodes(sc, "learning", sim, seeds, steps=min(50, control_steps))  # warm up
-        start = time.perf_counter()
-        run_episodes(sc, "learning", sim, seeds, steps=control_steps)
+    sim = make_batch(sc, backend, seeds)
+    run_episodes(sc, "learning", sim, seeds, steps=min(50, control_steps))  # warm up
+    start = time.perf_counter()
+    run_episodes(sc, "learning", sim, seeds, steps=control_steps)
     return nsim * control_steps / (time.perf_counter() - start)
 
 
@@ -121,18 +114,26 @@ def render_fps(sc: Scenario, frames: int) -> float | None:
     return float(measure_fps(sc, n_frames=frames, width=640, height=480)["fps"])
 
 
+def _median_of(repeats: int, measure: Any) -> float:
+    return float(np.median([measure() for _ in range(repeats)]))
+
+
 def run_bench(quick: bool) -> dict[str, Any]:
     sc = Scenario.preset("3t3r")
     small = Scenario.preset("1t2r")
     nsim = 16 if quick else PAPER_EPISODES
-    steps = 20 if quick else 400
-    one = raw_physics(sc, nsim, 1, steps)
-    two = raw_physics(sc, nsim, 2, steps)
-    lanes = min(2, os.cpu_count() or 1)
-    mj_serial = pipeline(sc, "mujoco", nsim, steps)
-    mj_rate = pipeline(sc, "mujoco", nsim, steps, lanes)
-    mj_rate_small = pipeline(small, "mujoco", nsim, steps, lanes)
-    kin_rate = pipeline(sc, "kinematic", nsim, steps * 2)
+    steps = 20 if quick else 1000
+    repeats = 1 if quick else 3
+    # interleaved repeats, medians: the machine is shared and its load drifts
+    one, two, ratio, mj = [], [], [], []
+    for _ in range(repeats):
+        one.append(raw_physics(sc, nsim, 1, steps // 2))
+        two.append(raw_physics(sc, nsim, 2, steps))
+        mj.append(pipeline(sc, "mujoco", nsim, steps))
+        ratio.append(mj[-1] / (two[-1] / sc.substeps))
+    one, two, mj_rate = float(np.median(one)), float(np.median(two)), float(np.median(mj))
+    mj_rate_small = _median_of(repeats, lambda: pipeline(small, "mujoco", nsim, steps))
+    kin_rate = _median_of(repeats, lambda: pipeline(sc, "kinematic", nsim, steps * 2))
     workers = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
     kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers)
     kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers)
@@ -140,6 +141,7 @@ def run_bench(quick: bool) -> dict[str, Any]:
     per_scenario = PAPER_CONFIGS_PER_SCENARIO * PAPER_EPISODES * PAPER_STEPS
     return {
         "quick": quick,
+        "repeats": repeats,
         "machine": machine(),
         "model": "3t3r",
         "batch_episodes": nsim,
@@ -149,11 +151,8 @@ def run_bench(quick: bool) -> dict[str, Any]:
         "raw_physics_steps_per_s": {"1_thread": one, "2_threads": two},
         "thread_scaling": two / one,
         "pipeline_control_steps_per_s": mj_rate,
-        "pipeline_lanes": lanes,
-        "pipeline_single_lane_control_steps_per_s": mj_serial,
-        "pipeline_single_lane_to_raw_physics_ratio": mj_serial / raw_control,
         "raw_physics_control_steps_per_s": raw_control,
-        "pipeline_to_raw_physics_ratio": mj_rate / raw_control,
+        "pipeline_to_raw_physics_ratio": float(np.median(ratio)),
         "kinematic_episode_steps_per_s": kin_rate,
         "kinematic_sweep_episode_steps_per_s": kin_sweep,
         "kinematic_sweep_workers": workers,
@@ -175,9 +174,7 @@ def format_report(r: dict[str, Any]) -> str:
             f"raw physics      {raw['1_thread']:9.0f} steps/s on 1 thread, "
             f"{raw['2_threads']:9.0f} on 2 ({r['thread_scaling']:.2f}x)",
             f"full pipeline    {r['pipeline_control_steps_per_s']:9.0f} control steps/s "
-            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics "
-        f"({r['pipeline_lanes']} lanes; one batch on 2 threads: "
-        f"{r['pipeline_single_lane_to_raw_physics_ratio']:.2f} x)",
+            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics (median of paired runs)",
             f"kinematic        {r['kinematic_episode_steps_per_s']:9.0f} episode-steps/s "
             "in one process, "
             f"{r['kinematic_sweep_episode_steps_per_s']:.0f} in {r['kinematic_sweep_workers']}",

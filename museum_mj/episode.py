@@ -178,33 +178,6 @@ def _result(
     return result
 
 
-def run_episodes_overlapped(
-    scenario: Scenario, mode: str, seeds: Sequence[int], steps: int | None = None,
-    lanes: int = 2,
-) -> list[EpisodeResult]:
-    """Mujoco episodes split into `lanes` batches stepped from as many Python threads.
-
-    `mujoco.batch.Batch.step` releases the GIL, so while one lane's physics runs on a core
-    the other lane's sensing, control and metrics run in numpy: the Python work hides behind
-    the physics instead of adding to it. Each lane's Batch has one thread, so the lanes'
-    physics use one core each. Results equal `run_episodes` on the same seeds.
-    """
-    from concurrent.futures import ThreadPoolExecutor
-
-    from museum_mj.backends.mujoco import MujocoBackend
-
-    seeds = list(seeds)
-    lanes = max(1, min(lanes, len(seeds)))
-    bounds = [len(seeds) * k // lanes for k in range(lanes + 1)]
-    parts = [seeds[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]
-
-    def lane(part: list[int]) -> list[EpisodeResult]:
-        return run_episodes(scenario, mode, MujocoBackend(scenario, part, nthread=1), part, steps)
-
-    with ThreadPoolExecutor(lanes) as pool:
-        return [r for part in pool.map(lane, parts) for r in part]
-
-
 def run_episode(
     scenario: Scenario,
     mode: str = "learning",

@@ -158,8 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--scenario", default="1t2r")
     p.add_argument("--mode", default="learning")
-    p.add_argument("--episodes", type=int, default=8)
-    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--episodes", type=int, default=16)
+    p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--out", type=Path, default=Path("experiments/results/fidelity"))
     args = p.parse_args(argv)
     if args.episodes < 1 or args.steps < 1:

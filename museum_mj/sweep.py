@@ -4,10 +4,9 @@
     python -m museum_mj.sweep --grid paper --backend mujoco --episodes 20
     python -m museum_mj.sweep --grid smoke                           # seconds, both backends
 
-A configuration is (scenario, group, mode, backend); its episodes (seeds 0..N-1) run batched:
-on mujoco as one lane per core (`episode.run_episodes_overlapped`: a `mujoco.batch.Batch` per
-lane, stepped from its own Python thread, so one lane's numpy hides behind the other's
-physics), on kinematic one process per core over the configurations. Each episode's summary
+A configuration is (scenario, group, mode, backend); its episodes (seeds 0..N-1) run as one
+batch: on mujoco one `mujoco.batch.Batch` on every core (GIL released), on kinematic one
+process per core over the configurations. Each episode's summary
 is appended to OUT/results.jsonl as soon as its batch ends; a rerun skips the (configuration,
 seed) pairs already there. `museum_mj.report` turns the rows into tables, figures and REPORT.md.
 """
@@ -56,17 +55,14 @@ def run_config(
     config: Config, seeds: list[int], steps: int, config_file: Path | None
 ) -> list[dict[str, Any]]:
     """Run one configuration's episodes as a batch; returns their summaries."""
-    from museum_mj.episode import run_episodes, run_episodes_overlapped
+    from museum_mj.episode import run_episodes
 
     sc = (
         Scenario.from_toml(config_file, config.scenario, config.group)
         if config_file
         else Scenario.preset(config.scenario, config.group)
     )
-    if config.backend == "mujoco":
-        results = run_episodes_overlapped(sc, config.mode, seeds, steps, os.cpu_count() or 1)
-    else:
-        results = run_episodes(sc, config.mode, config.backend, seeds, steps)
+    results = run_episodes(sc, config.mode, config.backend, seeds, steps)
     return [r.summary() for r in results]
 
 
