@@ -10,30 +10,12 @@ import math
 
 import numpy as np
 import pytest
+from handmade import hand_readings
 
 from museum_mj import Scenario
 from museum_mj.control.weighting import AllAdjust, robot_near_sensed_target
 from museum_mj.scenario import AllAdjustParams
 from museum_mj.sensing import Readings, sense
-
-
-def hand_readings(
-    n_robots: int = 2,
-    n_targets: int = 1,
-    n_episodes: int = 1,
-    targets: dict | None = None,
-    robots: dict | None = None,
-) -> Readings:
-    """Readings with only the listed objects seen: {(e, r, m): (x, y)}, {(e, i, j): (x, y)}."""
-    E, R, M = n_episodes, n_robots, n_targets
-    t_xy, t_seen = np.zeros((E, R, M, 2)), np.zeros((E, R, M), bool)
-    r_xy, r_seen = np.zeros((E, R, R, 2)), np.zeros((E, R, R), bool)
-    for xy, seen, items in ((t_xy, t_seen, targets), (r_xy, r_seen, robots)):
-        for key, value in (items or {}).items():
-            xy[key] = value
-            seen[key] = True
-    return Readings(t_xy, t_seen, r_xy, r_seen, np.zeros((E, R, 4, 2)), np.zeros((E, R, 4), bool))
-
 
 # Robot 0 sees the target 0.3 m ahead and robot 1 at (0.3, 0.3): 0.3 m from the target.
 CROWDED = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.3, 0.3)})

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from handmade import hand_readings
 
 from museum_mj import Scenario
 from museum_mj.control.apf import apf_forces, repulsion_profile, target_attraction_profile
@@ -35,30 +36,6 @@ def sc() -> Scenario:
         1.5,
     )
     return sc
-
-
-def hand_readings(
-    n_robots: int = 2,
-    n_targets: int = 1,
-    n_episodes: int = 1,
-    targets: dict | None = None,
-    robots: dict | None = None,
-    walls: dict | None = None,
-) -> Readings:
-    """Readings with only the listed objects seen.
-
-    targets: {(e, r, m): (x, y)}, robots: {(e, i, j): (x, y)}, walls: {(e, r, k): (x, y)},
-    all in the observing robot's frame. Everything else is unseen and zeroed.
-    """
-    E, R, M = n_episodes, n_robots, n_targets
-    t_xy, t_seen = np.zeros((E, R, M, 2)), np.zeros((E, R, M), bool)
-    r_xy, r_seen = np.zeros((E, R, R, 2)), np.zeros((E, R, R), bool)
-    w_xy, w_seen = np.zeros((E, R, 4, 2)), np.zeros((E, R, 4), bool)
-    for xy, seen, items in ((t_xy, t_seen, targets), (r_xy, r_seen, robots), (w_xy, w_seen, walls)):
-        for key, value in (items or {}).items():
-            xy[key] = value
-            seen[key] = True
-    return Readings(t_xy, t_seen, r_xy, r_seen, w_xy, w_seen)
 
 
 def forces(sc: Scenario, readings: Readings, weight: float | np.ndarray = 1.0):

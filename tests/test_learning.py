@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from handmade import hand_readings
 
 from museum_mj import Scenario
 from museum_mj.control.weighting import ConcurrentLearner
@@ -18,27 +19,6 @@ from museum_mj.scenario import ConfigError, LearningParams
 from museum_mj.sensing import Readings
 
 ACTIONS = (0.5, 1.0, 1.5)
-
-
-def hand_readings(
-    n_robots: int = 2,
-    n_targets: int = 1,
-    n_episodes: int = 1,
-    targets: dict | None = None,
-    robots: dict | None = None,
-) -> Readings:
-    """Readings with only the listed objects seen (robot frame positions).
-
-    targets: {(e, r, m): (x, y)}; robots: {(e, i, j): (x, y)}. Walls unseen.
-    """
-    E, R, M = n_episodes, n_robots, n_targets
-    t_xy, t_seen = np.zeros((E, R, M, 2)), np.zeros((E, R, M), bool)
-    r_xy, r_seen = np.zeros((E, R, R, 2)), np.zeros((E, R, R), bool)
-    for xy, seen, items in ((t_xy, t_seen, targets), (r_xy, r_seen, robots)):
-        for key, value in (items or {}).items():
-            xy[key] = value
-            seen[key] = True
-    return Readings(t_xy, t_seen, r_xy, r_seen, np.zeros((E, R, 4, 2)), np.zeros((E, R, 4), bool))
 
 
 def pick(action: int, n_episodes: int = 1, n_robots: int = 2) -> np.ndarray:

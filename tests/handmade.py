@@ -1,0 +1,31 @@
+"""Readings built by hand, in the observing robot's frame, for the controller tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from museum_mj.sensing import Readings
+
+
+def hand_readings(
+    n_robots: int = 2,
+    n_targets: int = 1,
+    n_episodes: int = 1,
+    targets: dict | None = None,
+    robots: dict | None = None,
+    walls: dict | None = None,
+) -> Readings:
+    """Readings with only the listed objects seen.
+
+    targets: {(e, r, m): (x, y)}, robots: {(e, i, j): (x, y)}, walls: {(e, r, k): (x, y)},
+    all in the observing robot's frame. Everything else is unseen and zeroed.
+    """
+    E, R, M = n_episodes, n_robots, n_targets
+    t_xy, t_seen = np.zeros((E, R, M, 2)), np.zeros((E, R, M), bool)
+    r_xy, r_seen = np.zeros((E, R, R, 2)), np.zeros((E, R, R), bool)
+    w_xy, w_seen = np.zeros((E, R, 4, 2)), np.zeros((E, R, 4), bool)
+    for xy, seen, items in ((t_xy, t_seen, targets), (r_xy, r_seen, robots), (w_xy, w_seen, walls)):
+        for key, value in (items or {}).items():
+            xy[key] = value
+            seen[key] = True
+    return Readings(t_xy, t_seen, r_xy, r_seen, w_xy, w_seen)
