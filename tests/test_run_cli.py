@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -137,3 +138,71 @@ def test_bad_paths_exit_2_with_one_line(tmp_path, case):
     assert "Traceback" not in res.stderr
     assert res.returncode == 2
     assert len(res.stderr.splitlines()) == 1
+
+
+def _clean_gl_env() -> dict[str, str]:
+    """This process's environment without any GL choice (museum_mj passes its own choice to
+    child processes through _MUSEUM_MJ_GL_* variables)."""
+    return {
+        k: v
+        for k, v in os.environ.items()
+        if k != "MUJOCO_GL" and not k.startswith("_MUSEUM_MJ_GL")
+    }
+
+
+def test_video_without_gl_exits_2_before_the_episode_and_runs_without_video(tmp_path):
+    # an invalid MUJOCO_GL stands for a machine with no usable GL backend
+    env = {**_clean_gl_env(), "MUJOCO_GL": "nonsense"}
+    common = ["--steps", "50", "--backend", "kinematic", "--out", str(tmp_path / "o")]
+    res = subprocess.run(
+        [sys.executable, "-m", "museum_mj.run", *common, "--video"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr
+    assert "libegl1" in lines[0] and "libosmesa6" in lines[0]
+    assert not (tmp_path / "o" / "results.jsonl").exists()  # failed before the episode
+    res = subprocess.run(
+        [sys.executable, "-m", "museum_mj.run", *common, "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout.strip().splitlines()[-1])["video"] is None
+
+
+def test_video_is_written_with_mujoco_gl_unset(tmp_path):
+    env = _clean_gl_env()
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "museum_mj.run",
+            "--steps",
+            "200",
+            "--json",
+            "--out",
+            str(tmp_path),
+            "--video",
+            "--video-every",
+            "5",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    video = json.loads(res.stdout.strip().splitlines()[-1])["video"]
+    assert video.endswith(".mp4") and Path(video).exists()
+    assert not Path(video + ".part").exists()
+    import imageio.v3 as iio
+
+    frames = iio.imread(video)
+    assert frames.shape == (40, 480, 640, 3)
