@@ -29,15 +29,14 @@ import copy
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import mujoco
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image, ImageDraw
 
-from museum_mj import gl
+from museum_mj import gl, overlay
+from museum_mj.camera import Camera, project
 from museum_mj.scenario import Scenario
 from museum_mj.world import TARGET_RGBA, WorldIndex, compile_world
 
@@ -64,60 +63,6 @@ def weight_radius(weight: np.ndarray, chassis_radius: np.ndarray) -> np.ndarray:
     """Radius of the weight marker, m, for chassis radii in m (always inside the chassis)."""
     w = np.clip(np.asarray(weight, dtype=float), 0.5, 1.4)
     return MARKER_RADIUS * np.asarray(chassis_radius, dtype=float) * w
-
-
-@dataclass(frozen=True)
-class Camera:
-    """A camera's pose and image geometry, enough to project world points to pixels.
-
-    Attributes:
-        pos: (3,) position in the world, m.
-        xmat: (3, 3) orientation; columns are the camera's x (right), y (up) and z (backwards:
-            MuJoCo cameras look along -z) axes in world coordinates.
-        fovy: vertical field of view, degrees.
-        width, height: image size, pixels.
-    """
-
-    pos: np.ndarray
-    xmat: np.ndarray
-    fovy: float
-    width: int
-    height: int
-
-    @classmethod
-    def from_data(
-        cls, model: mujoco.MjModel, data: mujoco.MjData, camera: int, width: int, height: int
-    ) -> Camera:
-        """The pose of camera `camera` (id) after `mj_forward` (or `mj_kinematics`)."""
-        return cls(
-            data.cam_xpos[camera].copy(),
-            data.cam_xmat[camera].reshape(3, 3).copy(),
-            float(model.cam_fovy[camera]),
-            width,
-            height,
-        )
-
-
-def project(camera: Camera, world_xyz: np.ndarray) -> np.ndarray:
-    """Pixel coordinates of world points as MuJoCo's perspective camera draws them.
-
-    Args:
-        camera: the camera (see `Camera`, or `MuseumRenderer.camera`).
-        world_xyz: (..., 3) points in the world, m.
-    Returns:
-        (..., 2) float (u, v): u the column from the left edge, v the row from the top edge,
-        in pixels; pixel (i, j) covers u in [j, j+1) and v in [i, i+1). Points behind the
-        camera give NaN.
-    """
-    p = np.asarray(world_xyz, dtype=float)
-    local = (p - camera.pos) @ camera.xmat  # world -> camera axes
-    depth = -local[..., 2]
-    focal = camera.height / 2 / np.tan(np.radians(camera.fovy) / 2)  # pixels
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = camera.width / 2 + focal * local[..., 0] / depth
-        v = camera.height / 2 - focal * local[..., 1] / depth
-    uv = np.stack([u, v], axis=-1)
-    return np.where((depth > 0)[..., None], uv, np.nan)
 
 
 class MuseumRenderer:
@@ -177,8 +122,8 @@ class MuseumRenderer:
         self.camera = Camera.from_data(
             self.model, self.data, self.camera_id, self.width, self.height
         )
-        self._font = _font(max(11, self.height // 32))
-        self._legend = _legend(_font(max(10, self.height // 40))) if legend else None
+        self._font = overlay.font(max(11, self.height // 32))
+        self._legend = _legend(overlay.font(max(10, self.height // 40))) if legend else None
 
     def project(self, world_xyz: np.ndarray) -> np.ndarray:
         """(..., 2) pixel (u, v) of (..., 3) world points, m; see `project`."""
@@ -227,14 +172,14 @@ class MuseumRenderer:
         self._renderer.update_scene(self.data, camera=self._view)
         image = self._renderer.render()
         if self._legend is not None:
-            _paste(
+            overlay.paste(
                 image,
                 self._legend,
                 image.shape[1] - self._legend.shape[1] - 6,
                 image.shape[0] - self._legend.shape[0] - 6,
             )
         if lines:
-            _draw_lines(image, list(lines), self._font)
+            overlay.draw_lines(image, list(lines), self._font)
         return image
 
     def close(self) -> None:
@@ -340,39 +285,9 @@ def _array(value: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=4)
-def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
-    try:
-        return ImageFont.load_default(size=size)
-    except (TypeError, ImportError):  # Pillow < 10.1 or without FreeType: the bitmap font
-        return ImageFont.load_default()
-
-
-def _line_height(font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> int:
-    box = font.getbbox("Ag")
-    return int(box[3] - box[1]) + 5
-
-
-def _draw_lines(
-    image: np.ndarray, lines: list[str], font: ImageFont.ImageFont | ImageFont.FreeTypeFont
-) -> None:
-    """Draw white text on a darkened box in the top-left corner, in place."""
-    step = _line_height(font)
-    text_w = max(int(font.getlength(line)) for line in lines)
-    x1 = min(image.shape[1], text_w + 14)
-    y1 = min(image.shape[0], step * len(lines) + 10)
-    # Only the box is converted to a Pillow image: converting the whole frame costs more.
-    box = (image[:y1, :x1] * 0.35).astype(np.uint8)
-    canvas = Image.fromarray(box)
-    draw = ImageDraw.Draw(canvas)
-    for k, line in enumerate(lines):
-        draw.text((7, 5 + k * step), line, fill=(255, 255, 255), font=font)
-    image[:y1, :x1] = np.asarray(canvas)
-
-
-def _legend(font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> np.ndarray:
+def _legend(font: overlay.Font) -> np.ndarray:
     """The colour key as an (h, w, 4) uint8 RGBA patch, drawn once."""
-    size = _line_height(font) - 6  # icon diameter, pixels
+    size = overlay.line_height(font) - 6  # icon diameter, pixels
     step = size + 4
     greys = weight_grey(np.array([0.5, 1.0, 1.5]))
     rows: list[tuple[str, list[tuple[float, ...]], bool]] = [
@@ -403,18 +318,6 @@ def _legend(font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> np.ndarray:
             font=font,
         )
     return np.asarray(canvas)
-
-
-def _paste(image: np.ndarray, rgba: np.ndarray, x: int, y: int) -> None:
-    """Alpha-blend an RGBA patch onto image at column x, row y, in place (clipped)."""
-    h = min(rgba.shape[0], image.shape[0] - y)
-    w = min(rgba.shape[1], image.shape[1] - x)
-    if x < 0 or y < 0 or h <= 0 or w <= 0:
-        return
-    patch = rgba[:h, :w].astype(np.float32)
-    alpha = patch[..., 3:] / 255.0
-    region = image[y : y + h, x : x + w].astype(np.float32)
-    image[y : y + h, x : x + w] = (patch[..., :3] * alpha + region * (1 - alpha)).astype(np.uint8)
 
 
 def measure_fps(
