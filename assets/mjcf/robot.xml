@@ -3,7 +3,7 @@
   midway between the two wheel contact points.
 
   Sizes, masses, friction, motor gain and speed limits are set from
-  museum_mj.scenario.RobotSpec by museum_mj.world (the one documented place, with units);
+  museum_mj.params.RobotSpec by museum_mj.world (the one documented place, with units);
   the values written here are those defaults, so that this file also loads on its own.
   Contact bits: wheels and casters touch only the floor (conaffinity 1); the chassis
   touches walls and other chassis (contype = conaffinity = 2).

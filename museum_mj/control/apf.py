@@ -1,6 +1,6 @@
 """Artificial potential fields in the robot's frame, after Parker's CMOMMT.
 
-Force profiles (magnitude against distance d, m; parameters in `scenario.APFParams`):
+Force profiles (magnitude against distance d, m; parameters in `params.APFParams`):
 
 - target attraction, times the robot's attraction weight: -1 at d = 0 rising linearly to 0 at
   `target_too_close`, then to +1 at `target_hold`, +1 out to `target_fade`, then falling

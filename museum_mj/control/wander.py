@@ -1,4 +1,4 @@
-"""Search behaviour when no target is sensed (parameters in `scenario.WanderParams`).
+"""Search behaviour when no target is sensed (parameters in `params.WanderParams`).
 
 Each robot keeps a desired heading psi relative to itself. Every control step, with
 probability `turn_probability`, it draws a new psi uniformly in [-pi, pi); between draws psi
