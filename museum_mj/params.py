@@ -134,6 +134,10 @@ class LearningParams:
             robot-repulsion range, closer than merely sensed).
         max_count: sensed counts are clipped here to size the value table (states are
             (robots, targets) counts 0..max_count).
+        credit: which value a step's reward increases (the paper leaves it open):
+            "previous", the state and action in force during the step that earned it (a
+            state change credits the action that led to it), or "current", the new state and
+            the action selected in it.
     """
 
     actions: tuple[float, ...] = (0.5, 1.0, 1.5)
@@ -146,6 +150,7 @@ class LearningParams:
     exploration: float = 1.0
     nearby: float = 0.40
     max_count: int = 8
+    credit: str = "previous"
 
 
 @dataclass(frozen=True)

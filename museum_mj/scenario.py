@@ -260,6 +260,8 @@ def _positive(where: str, value: float) -> None:
 def _finite_fields(where: str, params: Any) -> None:
     """Refuse NaN and infinities in every numeric field of a parameter dataclass."""
     for f in fields(params):
+        if isinstance(f.default, str):  # named choices, checked on their own
+            continue
         value = getattr(params, f.name)
         values = value if isinstance(value, tuple) else (value,)
         for v in values:
@@ -340,5 +342,7 @@ def _validate(sc: Scenario) -> None:
     if not lp.exploration >= 0:
         raise ConfigError(f"learning.exploration: must be >= 0, got {lp.exploration!r}")
     _positive("learning.nearby", lp.nearby)
+    if lp.credit not in ("previous", "current"):
+        raise ConfigError(f"learning.credit: must be 'previous' or 'current', got {lp.credit!r}")
     if not isinstance(lp.max_count, int) or lp.max_count < 1:
         raise ConfigError("learning.max_count: must be an integer >= 1")

@@ -45,9 +45,11 @@ class Config:
         return (self.scenario, self.group, self.mode, self.backend)
 
 
-def grid_configs(scenarios: tuple[str, ...], backends: tuple[str, ...]) -> list[Config]:
+def grid_configs(
+    scenarios: tuple[str, ...], backends: tuple[str, ...], modes: tuple[str, ...] = MODES
+) -> list[Config]:
     return [
-        Config(s, g, m, b) for b, s, g, m in itertools.product(backends, scenarios, GROUPS, MODES)
+        Config(s, g, m, b) for b, s, g, m in itertools.product(backends, scenarios, GROUPS, modes)
     ]
 
 
@@ -124,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     p = _Parser(prog="python -m museum_mj.sweep", description=__doc__.split("\n")[0])
     p.add_argument("--grid", choices=sorted(GRIDS), default="paper")
     p.add_argument("--backend", choices=[*sorted(BACKENDS), "both"], default="both")
+    p.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES),
+                   help="weight policies to run (default: all three)")
     p.add_argument("--episodes", type=int, default=None, help="episodes per configuration")
     p.add_argument("--steps", type=int, default=None, help="control steps per episode")
     p.add_argument("--config", type=Path, default=None, help="TOML scenario overrides")
@@ -145,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             Scenario.from_toml(args.config)  # fail now, not in a worker
         backends = tuple(sorted(BACKENDS)) if args.backend == "both" else (args.backend,)
         out = args.out or Path("experiments") / "results" / args.grid
-        configs = grid_configs(grid["scenarios"], backends)
+        configs = grid_configs(grid["scenarios"], backends, tuple(args.modes))
         n = run_sweep(configs, episodes, steps, out, args.config)
         print(f"museum_mj.sweep: {n} episodes run; results in {out / 'results.jsonl'}")
         if not args.no_report:

@@ -351,3 +351,24 @@ def test_nan_exploration_selects_action_0_forever():
 def test_nan_exploration_is_rejected():
     with pytest.raises(ConfigError, match="exploration"):
         Scenario.preset("1t2r", learning=LearningParams(exploration=float("nan")))
+
+
+def test_current_credit_rewards_the_new_state_and_its_new_action():
+    # (0,0) -> (1,1) with the robot at 0.3 m: reward -1.5 + 0.005 - 0.01 = -1.505, credited
+    # to Q[(1,1), action chosen there] instead of Q[(0,0), action in force before].
+    lrn = ConcurrentLearner(1, 2, LearningParams(credit="current"), [np.random.default_rng(0)])
+    lrn.update(hand_readings(), noise=pick(0))
+    lrn.update(
+        hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.3, 0.0)}),
+        noise=pick(2),
+    )
+    q = lrn.state_action_value[0, 0]
+    assert lrn.action[0, 0] == 2
+    assert q[1, 1, 2] == pytest.approx(10 - 1.505)
+    assert np.all(q[0, 0] == 10)
+    assert np.count_nonzero(lrn.state_action_value != 10) == 1  # robot 1 saw nothing new
+
+
+def test_unknown_credit_is_refused():
+    with pytest.raises(ConfigError, match="learning.credit"):
+        Scenario.preset("1t2r", learning=LearningParams(credit="next"))

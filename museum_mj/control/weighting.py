@@ -75,7 +75,9 @@ class ConcurrentLearner:
     State: (number of other robots sensed, number of targets sensed), each clipped at
     `max_count`. Actions: the weights in `actions`. Every state-action value starts at
     `initial_value`. Each step the value of the pair in force during the step just taken
-    (previous state, current action) is increased by that step's reward, observed now:
+    (previous state, current action) is increased by that step's reward, observed now
+    (`credit="previous"`; with `credit="current"` the reward goes instead to the current state
+    and the action chosen in it, the other reading of the paper's "current state-action"):
 
         Reward_TT = +0.005 if a target is in range now,
         Reward_NR = -0.01  if another robot is within `nearby` m now,
@@ -142,6 +144,8 @@ class ConcurrentLearner:
         noise = self._noise.next() if noise is None else noise
         state = self.observe(readings)
         e, r = self._e, self._r
+        q = self.state_action_value
+        reward = None
         if not self.started:
             reselect = np.ones(state.shape[:-1], dtype=bool)
             self.started = True
@@ -150,14 +154,17 @@ class ConcurrentLearner:
             self.last_reward = terms
             reward = terms["track_target"] + terms["near_robot"] + terms["state_change"]
             s = self.state
-            self.state_action_value[e, r, s[..., 0], s[..., 1], self.action] += reward
+            if self.p.credit == "previous":
+                q[e, r, s[..., 0], s[..., 1], self.action] += reward
             changed = (state != s).any(axis=-1)
             self.unchanged = np.where(changed, 0, self.unchanged + 1)
             reselect = changed | (self.unchanged >= self.p.reselect_steps)
             self.unchanged = np.where(reselect, 0, self.unchanged)
-        values = self.state_action_value[e, r, state[..., 0], state[..., 1]]  # (E, R, A)
+        values = q[e, r, state[..., 0], state[..., 1]]  # (E, R, A)
         explored = values + (2 * noise - 1) * self.p.exploration
         self.action = np.where(reselect, explored.argmax(axis=-1), self.action)
+        if reward is not None and self.p.credit == "current":
+            q[e, r, state[..., 0], state[..., 1], self.action] += reward
         self.visits[e, r, state[..., 0], state[..., 1]] += 1
         self.state = state
         return self.weights
