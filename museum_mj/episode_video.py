@@ -37,16 +37,29 @@ def write_episode_video(
     with ExitStack() as stack:
         # side by side: each panel at the full frame size, so the museum keeps its scale
         renderers = {
-            b: stack.enter_context(MuseumRenderer(model, index, sc, width=args.width,
-                                                  height=args.height, camera=args.camera,
-                                                  quality=args.quality))
+            b: stack.enter_context(
+                MuseumRenderer(
+                    model,
+                    index,
+                    sc,
+                    width=args.width,
+                    height=args.height,
+                    camera=args.camera,
+                    quality=args.quality,
+                )
+            )
             for b in recordings
         }
         writer = stack.enter_context(VideoWriter(str(path), fps=args.video_fps))
         for k in range(n_frames):
             panels = [
-                renderers[b].frame(s["poses"], s["targets"], s["weights"], s["observers"],
-                                   overlay_lines(s, args.mode, b))
+                renderers[b].frame(
+                    s["poses"],
+                    s["targets"],
+                    s["weights"],
+                    s["observers"],
+                    overlay_lines(s, args.mode, b),
+                )
                 for b, s in ((b, frames[k]) for b, frames in recordings.items())
             ]
             writer.append(panels[0] if len(panels) == 1 else side_by_side(*panels))

@@ -109,8 +109,14 @@ def sense(poses: np.ndarray, targets: np.ndarray, sc: Scenario) -> Readings:
     local = _rotate_into(offsets, poses)
     local[~seen] = 0.0
     walls = slice(m + n_robots, None)
-    readings = Readings(local[:, :, :m], seen[:, :, :m], local[:, :, robots], seen[:, :, robots],
-                        local[:, :, walls], seen[:, :, walls])
+    readings = Readings(
+        local[:, :, :m],
+        seen[:, :, :m],
+        local[:, :, robots],
+        seen[:, :, robots],
+        local[:, :, walls],
+        seen[:, :, walls],
+    )
     local.flags.writeable = False  # readings are immutable: the views share these buffers
     seen.flags.writeable = False
     object.__setattr__(readings, "_stacked", (local, seen))

@@ -126,8 +126,13 @@ def main(argv: list[str] | None = None) -> int:
     p = _Parser(prog="python -m museum_mj.sweep", description=__doc__.split("\n")[0])
     p.add_argument("--grid", choices=sorted(GRIDS), default="paper")
     p.add_argument("--backend", choices=[*sorted(BACKENDS), "both"], default="both")
-    p.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES),
-                   help="weight policies to run (default: all three)")
+    p.add_argument(
+        "--modes",
+        nargs="+",
+        choices=MODES,
+        default=list(MODES),
+        help="weight policies to run (default: all three)",
+    )
     p.add_argument("--episodes", type=int, default=None, help="episodes per configuration")
     p.add_argument("--steps", type=int, default=None, help="control steps per episode")
     p.add_argument("--config", type=Path, default=None, help="TOML scenario overrides")

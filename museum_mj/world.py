@@ -103,12 +103,28 @@ def build_mjcf(sc: Scenario) -> mjcf.RootElement:
         frame.add("freejoint", name="root")
     for j in range(sc.n_targets):
         body = arena.worldbody.add("body", name=target_name(j), mocap=True, pos=[0, 0, 0])
-        body.add("geom", name=f"{target_name(j)}_person", type="cylinder",
-                 size=[sc.targets.radius, TARGET_HALF_HEIGHT], pos=[0, 0, TARGET_HALF_HEIGHT],
-                 rgba=list(TARGET_RGBA), contype=0, conaffinity=0, group=1)
-        body.add("geom", name=f"{target_name(j)}_waste_mark", type="cylinder",
-                 size=[sc.targets.radius * 2.2, 0.002], pos=[0, 0, 0.004],
-                 rgba=[0.9, 0.1, 0.1, 0.0], contype=0, conaffinity=0, group=1)
+        body.add(
+            "geom",
+            name=f"{target_name(j)}_person",
+            type="cylinder",
+            size=[sc.targets.radius, TARGET_HALF_HEIGHT],
+            pos=[0, 0, TARGET_HALF_HEIGHT],
+            rgba=list(TARGET_RGBA),
+            contype=0,
+            conaffinity=0,
+            group=1,
+        )
+        body.add(
+            "geom",
+            name=f"{target_name(j)}_waste_mark",
+            type="cylinder",
+            size=[sc.targets.radius * 2.2, 0.002],
+            pos=[0, 0, 0.004],
+            rgba=[0.9, 0.1, 0.1, 0.0],
+            contype=0,
+            conaffinity=0,
+            group=1,
+        )
     return arena
 
 
@@ -119,17 +135,17 @@ class WorldIndex:
     Arrays are per robot (R,) or per target (M,).
     """
 
-    root_qpos: np.ndarray      # (R,) qpos address of each robot's free joint (x y z qw qx qy qz)
-    root_qvel: np.ndarray      # (R,) qvel address of each free joint
-    wheel_qpos: np.ndarray     # (R, 2) qpos address of the left and right wheel hinges
-    wheel_qvel: np.ndarray     # (R, 2)
-    wheel_ctrl: np.ndarray     # (R, 2) actuator index of the left and right wheel motors
-    chassis_body: np.ndarray   # (R,) body id of each chassis
-    target_mocap: np.ndarray   # (M,) mocap index of each target
-    chassis_geom: np.ndarray   # (R,)
+    root_qpos: np.ndarray  # (R,) qpos address of each robot's free joint (x y z qw qx qy qz)
+    root_qvel: np.ndarray  # (R,) qvel address of each free joint
+    wheel_qpos: np.ndarray  # (R, 2) qpos address of the left and right wheel hinges
+    wheel_qvel: np.ndarray  # (R, 2)
+    wheel_ctrl: np.ndarray  # (R, 2) actuator index of the left and right wheel motors
+    chassis_body: np.ndarray  # (R,) body id of each chassis
+    target_mocap: np.ndarray  # (M,) mocap index of each target
+    chassis_geom: np.ndarray  # (R,)
     weight_marker_geom: np.ndarray  # (R,)
     sensing_range_geom: np.ndarray  # (R,)
-    target_geom: np.ndarray    # (M,)
+    target_geom: np.ndarray  # (M,)
     waste_mark_geom: np.ndarray  # (M,)
 
 
@@ -140,6 +156,7 @@ def _root_joint_name(i: int) -> str:
 
 def index_model(model: mujoco.MjModel, sc: Scenario) -> WorldIndex:
     """Look every element up by name; a missing name raises KeyError naming it."""
+
     def joint(name: str) -> mujoco._structs._MjModelJointViews:
         return model.joint(name)
 
@@ -149,19 +166,24 @@ def index_model(model: mujoco.MjModel, sc: Scenario) -> WorldIndex:
     return WorldIndex(
         root_qpos=np.array([joint(_root_joint_name(i)).qposadr[0] for i in robots]),
         root_qvel=np.array([joint(_root_joint_name(i)).dofadr[0] for i in robots]),
-        wheel_qpos=np.array([[joint(f"{robot_prefix(i)}/{s}").qposadr[0] for s in sides]
-                             for i in robots]),
-        wheel_qvel=np.array([[joint(f"{robot_prefix(i)}/{s}").dofadr[0] for s in sides]
-                             for i in robots]),
-        wheel_ctrl=np.array([[model.actuator(f"{robot_prefix(i)}/{s}").id for s in sides]
-                             for i in robots]),
+        wheel_qpos=np.array(
+            [[joint(f"{robot_prefix(i)}/{s}").qposadr[0] for s in sides] for i in robots]
+        ),
+        wheel_qvel=np.array(
+            [[joint(f"{robot_prefix(i)}/{s}").dofadr[0] for s in sides] for i in robots]
+        ),
+        wheel_ctrl=np.array(
+            [[model.actuator(f"{robot_prefix(i)}/{s}").id for s in sides] for i in robots]
+        ),
         chassis_body=np.array([model.body(f"{robot_prefix(i)}/chassis").id for i in robots]),
         target_mocap=np.array([model.body(target_name(j)).mocapid[0] for j in targets]),
         chassis_geom=np.array([model.geom(f"{robot_prefix(i)}/chassis").id for i in robots]),
-        weight_marker_geom=np.array([model.geom(f"{robot_prefix(i)}/weight_marker").id
-                                     for i in robots]),
-        sensing_range_geom=np.array([model.geom(f"{robot_prefix(i)}/sensing_range").id
-                                     for i in robots]),
+        weight_marker_geom=np.array(
+            [model.geom(f"{robot_prefix(i)}/weight_marker").id for i in robots]
+        ),
+        sensing_range_geom=np.array(
+            [model.geom(f"{robot_prefix(i)}/sensing_range").id for i in robots]
+        ),
         target_geom=np.array([model.geom(f"{target_name(j)}_person").id for j in targets]),
         waste_mark_geom=np.array([model.geom(f"{target_name(j)}_waste_mark").id for j in targets]),
     )

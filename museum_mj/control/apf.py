@@ -59,7 +59,7 @@ def apf_forces(
         readings: local sensing, (E, R, ...).
         attraction_weight: (E, R) weight on the target attraction.
     """
-    xy, seen = readings.stacked()                                    # (E, R, K, 2), (E, R, K)
+    xy, seen = readings.stacked()  # (E, R, K, 2), (E, R, K)
     m, n = readings.target_seen.shape[-1], readings.robot_seen.shape[-1]
     d = np.hypot(xy[..., 0], xy[..., 1])
     magnitude = np.empty(d.shape)
