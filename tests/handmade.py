@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from museum_mj.sensing import Readings
@@ -29,3 +31,10 @@ def hand_readings(
             xy[key] = value
             seen[key] = True
     return Readings(t_xy, t_seen, r_xy, r_seen, w_xy, w_seen)
+
+
+def stack_episodes(*parts: Readings) -> Readings:
+    """The readings of several batches as one batch, episodes in order."""
+    return Readings(
+        *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Readings))
+    )

@@ -10,12 +10,12 @@ import math
 
 import numpy as np
 import pytest
-from handmade import hand_readings
+from handmade import hand_readings, stack_episodes
 
 from museum_mj import Scenario
 from museum_mj.control.weighting import AllAdjust, robot_near_sensed_target
 from museum_mj.scenario import AllAdjustParams
-from museum_mj.sensing import Readings, sense
+from museum_mj.sensing import sense
 
 # Robot 0 sees the target 0.3 m ahead and robot 1 at (0.3, 0.3): 0.3 m from the target.
 CROWDED = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.3, 0.3)})
@@ -136,12 +136,7 @@ def test_other_ratio_and_floor():
 
 
 def test_episodes_and_robots_are_independent(p):
-    both = Readings(
-        *(
-            np.concatenate([getattr(CROWDED, f), getattr(NOTHING, f)])
-            for f in ("target_xy", "target_seen", "robot_xy", "robot_seen", "wall_xy", "wall_seen")
-        )
-    )
+    both = stack_episodes(CROWDED, NOTHING)
     policy = AllAdjust(2, 2, p)
     for _ in range(3):
         w = policy.update(both)

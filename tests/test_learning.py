@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from handmade import hand_readings
+from handmade import hand_readings, stack_episodes
 
 from museum_mj import Scenario
 from museum_mj.control.weighting import ConcurrentLearner
 from museum_mj.scenario import ConfigError, LearningParams
-from museum_mj.sensing import Readings
 
 ACTIONS = (0.5, 1.0, 1.5)
 
@@ -259,28 +258,13 @@ def test_episodes_in_a_batch_are_independent():
     script = [NOTHING, TARGET_ONLY, BOTH_NEAR, BOTH_FAR, NOTHING] * 50
     other = [BOTH_NEAR, NOTHING, NOTHING, TARGET_ONLY] * 63
 
-    def stack(a: Readings, b: Readings) -> Readings:
-        return Readings(
-            *(
-                np.concatenate([getattr(a, f), getattr(b, f)])
-                for f in (
-                    "target_xy",
-                    "target_seen",
-                    "robot_xy",
-                    "robot_seen",
-                    "wall_xy",
-                    "wall_seen",
-                )
-            )
-        )
-
     rng = np.random.default_rng(2)
     noise = rng.random((len(script), 2, 2, 3))
     alone = learner(1)
     batch = learner(2)
     for k, readings in enumerate(script):
         alone.update(readings, noise=noise[k, :1])
-        batch.update(stack(readings, other[k]), noise=noise[k])
+        batch.update(stack_episodes(readings, other[k]), noise=noise[k])
     np.testing.assert_array_equal(batch.state_action_value[0], alone.state_action_value[0])
     np.testing.assert_array_equal(batch.action[0], alone.action[0])
     assert not np.array_equal(batch.state_action_value[1], batch.state_action_value[0])
@@ -293,19 +277,7 @@ def test_own_noise_streams_batch_equals_alone():
     batch = ConcurrentLearner(3, 2, LearningParams(), gens)
     alone = ConcurrentLearner(1, 2, LearningParams(), [np.random.default_rng(2)])
     for readings in script:
-        three = Readings(
-            *(
-                np.concatenate([getattr(readings, f)] * 3)
-                for f in (
-                    "target_xy",
-                    "target_seen",
-                    "robot_xy",
-                    "robot_seen",
-                    "wall_xy",
-                    "wall_seen",
-                )
-            )
-        )
+        three = stack_episodes(readings, readings, readings)
         batch.update(three)
         alone.update(readings)
     np.testing.assert_array_equal(batch.state_action_value[1], alone.state_action_value[0])
