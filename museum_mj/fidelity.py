@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.backends import make_batch
+from museum_mj.backends.kinematic import twin_step
 from museum_mj.episode import StepView, run_episodes
 from museum_mj.scenario import Scenario
 from museum_mj.store import write_atomic
@@ -72,15 +73,6 @@ def steady_state(sc: Scenario, steps: int = 120, settle: int = 40) -> list[dict[
     return rows
 
 
-def _one_step_twin(sc: Scenario, poses: np.ndarray, wheels: np.ndarray) -> np.ndarray:
-    """Where the kinematic twin puts robots at `poses` (E, R, 3) after one step of `wheels`."""
-    twin = make_batch(sc, "kinematic", list(range(poses.shape[0])))
-    twin.reset(robot_poses=poses)
-    twin.set_wheel_speeds(wheels)
-    twin.step()
-    return twin.robot_poses()
-
-
 def closed_loop(sc: Scenario, mode: str, seeds: list[int], steps: int) -> dict[str, Any]:
     """One-step model error and open-loop drift along mujoco episodes of `mode`."""
     poses, wheels = [], []
@@ -96,7 +88,7 @@ def closed_loop(sc: Scenario, mode: str, seeds: list[int], steps: int) -> dict[s
     commands = np.stack(wheels)  # (T, E, R, 2)
     # one-step error: the twin from every mujoco pose, all steps at once as one big batch
     t, e, r = commands.shape[:3]
-    predicted = _one_step_twin(sc, track[:-1].reshape(t * e, r, 3), commands.reshape(t * e, r, 2))
+    predicted = twin_step(track[:-1].reshape(t * e, r, 3), commands.reshape(t * e, r, 2), sc)
     actual = track[1:].reshape(t * e, r, 3)
     position_error = np.hypot(*(predicted[..., :2] - actual[..., :2]).transpose(2, 0, 1))
     heading_error = np.abs(np.angle(np.exp(1j * (predicted[..., 2] - actual[..., 2]))))

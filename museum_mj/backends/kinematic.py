@@ -12,6 +12,48 @@ from __future__ import annotations
 import numpy as np
 
 from museum_mj.backends.base import BatchBackend
+from museum_mj.scenario import Scenario
+
+
+def twin_step(poses: np.ndarray, wheel_speeds: np.ndarray, sc: Scenario) -> np.ndarray:
+    """Where the twin puts robots at `poses` (E, R, 3) after one control step of the
+    (already saturated) `wheel_speeds` (E, R, 2) rad/s: the arc, then the contact rule."""
+    r, axle = sc.robot_values("wheel_radius"), sc.robot_values("axle_length")
+    dt = sc.control_dt
+    left, right = wheel_speeds[..., 0], wheel_speeds[..., 1]
+    v = r * (right + left) / 2
+    w = r * (right - left) / axle
+    x, y, yaw = poses[..., 0], poses[..., 1], poses[..., 2]
+    dyaw = w * dt
+    straight = np.abs(dyaw) < 1e-9
+    # chord of the arc: v dt sinc(dyaw/2) along the mean heading; exact for any dyaw
+    half = np.where(straight, 1.0, dyaw / 2)
+    chord = v * dt * np.where(straight, 1.0, np.sin(half) / half)
+    mid = yaw + dyaw / 2
+    moved = np.stack(
+        [
+            x + chord * np.cos(mid),
+            y + chord * np.sin(mid),
+            (yaw + dyaw + np.pi) % (2 * np.pi) - np.pi,
+        ],
+        axis=-1,
+    )
+    return _separate(moved, sc.robot_values("chassis_radius"), sc.half_size)
+
+
+def _separate(poses: np.ndarray, chassis: np.ndarray, half_size: float) -> np.ndarray:
+    xy = poses[..., :2]
+    n = xy.shape[-2]
+    if n > 1:
+        delta = xy[..., :, None, :] - xy[..., None, :, :]  # (E, R, R, 2)
+        dist = np.linalg.norm(delta, axis=-1)
+        reach = chassis[:, None] + chassis[None, :]
+        overlap = np.where(np.eye(n, dtype=bool), 0.0, np.maximum(reach - dist, 0.0))
+        direction = delta / np.maximum(dist, 1e-12)[..., None]
+        xy = xy + (0.5 * overlap[..., None] * direction).sum(axis=-2)
+    limit = half_size - chassis[:, None]
+    xy = np.clip(xy, -limit, limit)
+    return np.concatenate([xy, poses[..., 2:]], axis=-1)
 
 
 class KinematicBackend(BatchBackend):
@@ -24,38 +66,4 @@ class KinematicBackend(BatchBackend):
         return self._poses.copy()
 
     def _advance(self) -> None:
-        dt = self.scenario.control_dt
-        r, axle = self.wheel_radius, self.axle_length
-        left, right = self.wheel_speeds[..., 0], self.wheel_speeds[..., 1]
-        v = r * (right + left) / 2
-        w = r * (right - left) / axle
-        x, y, yaw = self._poses[..., 0], self._poses[..., 1], self._poses[..., 2]
-        dyaw = w * dt
-        straight = np.abs(dyaw) < 1e-9
-        # chord of the arc: v dt sinc(dyaw/2) along the mean heading; exact for any dyaw
-        half = np.where(straight, 1.0, dyaw / 2)
-        chord = v * dt * np.where(straight, 1.0, np.sin(half) / half)
-        mid = yaw + dyaw / 2
-        poses = np.stack(
-            [
-                x + chord * np.cos(mid),
-                y + chord * np.sin(mid),
-                (yaw + dyaw + np.pi) % (2 * np.pi) - np.pi,
-            ],
-            axis=-1,
-        )
-        self._poses = self._separate(poses)
-
-    def _separate(self, poses: np.ndarray) -> np.ndarray:
-        xy = poses[..., :2]
-        n = xy.shape[-2]
-        if n > 1:
-            delta = xy[..., :, None, :] - xy[..., None, :, :]  # (E, R, R, 2)
-            dist = np.linalg.norm(delta, axis=-1)
-            reach = self.chassis_radius[:, None] + self.chassis_radius[None, :]
-            overlap = np.where(np.eye(n, dtype=bool), 0.0, np.maximum(reach - dist, 0.0))
-            direction = delta / np.maximum(dist, 1e-12)[..., None]
-            xy = xy + (0.5 * overlap[..., None] * direction).sum(axis=-2)
-        limit = self.scenario.half_size - self.chassis_radius[:, None]
-        xy = np.clip(xy, -limit, limit)
-        return np.concatenate([xy, poses[..., 2:]], axis=-1)
+        self._poses = twin_step(self._poses, self.wheel_speeds, self.scenario)
