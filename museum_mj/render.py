@@ -236,7 +236,7 @@ class MuseumRenderer:
         geoms = self.index.weight_marker_geom
         grey = weight_grey(w)
         self.model.geom_rgba[geoms] = np.column_stack([grey, grey, grey, np.ones_like(grey)])
-        chassis = np.array([r.chassis_radius for r in self.scenario.robots])
+        chassis = self.scenario.robot_values("chassis_radius")
         self.model.geom_size[geoms, 0] = weight_radius(w, chassis)
         self._weights = w.copy()
 

@@ -167,7 +167,7 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
                 sc, args.mode, backend, args.seed, steps, record_trace=True, on_step=on_step
             )
         recordings[backend] = recorder
-    result = results[args.backend] if args.backend in results else results["mujoco"]
+    result = results[args.backend]
     if video_path is not None:
         from museum_mj.episode_video import write_episode_video
 

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from museum_mj.params import (
     AllAdjustParams,
     APFParams,
@@ -100,6 +102,10 @@ class Scenario:
     @property
     def n_robots(self) -> int:
         return len(self.robots)
+
+    def robot_values(self, name: str) -> np.ndarray:
+        """(R,) array of one `RobotSpec` field over the robots (units of that field)."""
+        return np.array([getattr(r, name) for r in self.robots], dtype=float)
 
     @property
     def substeps(self) -> int:

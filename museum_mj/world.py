@@ -28,7 +28,7 @@ from dm_control import mjcf  # noqa: E402
 
 os.environ["MUJOCO_GL"] = _MUJOCO_GL
 
-from museum_mj.scenario import RobotSpec, Scenario  # noqa: E402
+from museum_mj.scenario import RobotSpec, Scenario, start_grid_cells  # noqa: E402
 
 TARGET_RGBA = (0.95, 0.85, 0.15, 1.0)
 TARGET_HALF_HEIGHT = 0.08  # m
@@ -203,8 +203,6 @@ def start_poses(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
     wide, with a jitter that keeps them inside their cell, so no two overlap and none touches a
     wall.
     """
-    from museum_mj.scenario import start_grid_cells
-
     n_cells = start_grid_cells(sc)
     cell = sc.arena_size / n_cells
     radius = max(r.chassis_radius for r in sc.robots)

@@ -52,10 +52,10 @@ class BatchBackend:
         if self.n_episodes < 1:
             raise ValueError("seeds: need at least one episode seed")
         sc = scenario
-        self.wheel_radius = np.array([r.wheel_radius for r in sc.robots])
-        self.axle_length = np.array([r.axle_length for r in sc.robots])
-        self.max_wheel_speed = np.array([r.max_wheel_speed for r in sc.robots])
-        self.chassis_radius = np.array([r.chassis_radius for r in sc.robots])
+        self.wheel_radius = sc.robot_values("wheel_radius")
+        self.axle_length = sc.robot_values("axle_length")
+        self.max_wheel_speed = sc.robot_values("max_wheel_speed")
+        self.chassis_radius = sc.robot_values("chassis_radius")
         self._targets = make_target_motion(sc)
         self._target_positions = np.zeros((self.n_episodes, sc.n_targets, 2))
         self.wheel_speeds = np.zeros((self.n_episodes, sc.n_robots, 2))

@@ -45,9 +45,9 @@ class Controller:
         self.mode = mode
         self.policy = make_policy(mode, sc, streams)
         self.wander = Wander(len(streams), sc.n_robots, sc.wander, [s.wander for s in streams])
-        self.wheel_radius = np.array([r.wheel_radius for r in sc.robots])
-        self.axle_length = np.array([r.axle_length for r in sc.robots])
-        self.max_wheel_speed = np.array([r.max_wheel_speed for r in sc.robots])
+        self.wheel_radius = sc.robot_values("wheel_radius")
+        self.axle_length = sc.robot_values("axle_length")
+        self.max_wheel_speed = sc.robot_values("max_wheel_speed")
         self.forces: APFForces | None = None
 
     @property
