@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from museum_mj.backends import BatchBackend, make_batch
 from museum_mj.control import Controller
 from museum_mj.control.weighting import ConcurrentLearner
 from museum_mj.metrics import EpisodeMetrics
-from museum_mj.scenario import ConfigError, Scenario
+from museum_mj.sim.backends import BatchBackend, make_batch
+from museum_mj.sim.scenario import ConfigError, Scenario
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from functools import cache
 
 import numpy as np
 
-from museum_mj.sensing import Readings
+from museum_mj.sim.sensing import Readings
 
 
 @cache

@@ -21,10 +21,10 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from museum_mj.backends import BACKENDS, SimulationDiverged
 from museum_mj.control.weighting import MODES
-from museum_mj.scenario import GROUPS, PRESETS, ConfigError, Scenario
-from museum_mj.store import append_jsonl, write_atomic
+from museum_mj.lab.store import append_jsonl, write_atomic
+from museum_mj.sim.backends import BACKENDS, SimulationDiverged
+from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario
 
 DEFAULT_VIDEO_EVERY = 10  # 20000 steps -> 2000 frames -> 67 s at 30 frames/s (9.6x real time)
 
@@ -134,13 +134,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace, sc: Scenario) -> int:
     from museum_mj.episode import run_episode
-    from museum_mj.progress import progress_bar
+    from museum_mj.lab.progress import progress_bar
 
     steps = args.steps or sc.steps
     name = run_name(args, sc)
     video_path = None
     if args.video is not None:
-        from museum_mj import gl
+        from museum_mj.viz import gl
 
         try:
             gl.select_backend()
@@ -169,7 +169,7 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
         recordings[backend] = recorder
     result = results[args.backend]
     if video_path is not None:
-        from museum_mj.episode_video import write_episode_video
+        from museum_mj.viz.episode_video import write_episode_video
 
         write_episode_video(video_path, sc, args, {b: recordings[b].frames for b in backends})
         result.video = str(video_path)
@@ -180,7 +180,7 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
     append_jsonl(args.out / "results.jsonl", summary)
     write_atomic(args.out / f"{name}.json", json.dumps(summary, indent=2))
     _save_trace(args.out / f"{name}.npz", result)
-    from museum_mj.report import plot_trace
+    from museum_mj.lab.report import plot_trace
 
     plot_trace(result.weight_trace, sc.control_dt, name, args.out / f"{name}_weights.png")
     if args.json:

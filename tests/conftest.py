@@ -60,8 +60,13 @@ class Motion:
 
 
 def measure_constant_wheels(
-    sc: Scenario, backend: str, wheel_speeds: np.ndarray, robot_poses: np.ndarray,
-    steps: int = 100, skip: int = 30, seed: int = 1,
+    sc: Scenario,
+    backend: str,
+    wheel_speeds: np.ndarray,
+    robot_poses: np.ndarray,
+    steps: int = 100,
+    skip: int = 30,
+    seed: int = 1,
 ) -> Motion:
     """Drive every robot at constant (R, 2) wheel speeds and measure its motion from its poses.
 
@@ -82,7 +87,7 @@ def measure_constant_wheels(
         if backend == "mujoco":
             velocity.append(sim.batch.chassis_velocity()[0])
     all_poses = np.array(poses)
-    p = all_poses[skip - 1:].copy()  # the pose at the start of the window, then `steps` more
+    p = all_poses[skip - 1 :].copy()  # the pose at the start of the window, then `steps` more
     p[..., 2] = np.unwrap(p[..., 2], axis=0)
     dt = sc.control_dt
     d_xy = np.diff(p[..., :2], axis=0)
@@ -92,8 +97,14 @@ def measure_constant_wheels(
     arc = chord / np.sinc(d_yaw / 2 / np.pi)  # np.sinc(x) = sin(pi x) / (pi x)
     speed = arc.sum(axis=0) / (steps * dt)
     yaw_rate = (p[-1, :, 2] - p[0, :, 2]) / (steps * dt)
-    return Motion(start=start, poses=p, all_poses=all_poses, speed=speed, yaw_rate=yaw_rate,
-                  chassis_velocity=np.array(velocity[skip:]) if velocity else None)
+    return Motion(
+        start=start,
+        poses=p,
+        all_poses=all_poses,
+        speed=speed,
+        yaw_rate=yaw_rate,
+        chassis_velocity=np.array(velocity[skip:]) if velocity else None,
+    )
 
 
 def unicycle(sc: Scenario, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ from dataclasses import fields
 
 import numpy as np
 
-from museum_mj.sensing import Readings
+from museum_mj.sim.sensing import Readings
 
 
 def hand_readings(

@@ -14,8 +14,8 @@ from handmade import hand_readings, stack_episodes
 
 from museum_mj import Scenario
 from museum_mj.control.weighting import AllAdjust, robot_near_sensed_target
-from museum_mj.scenario import AllAdjustParams
-from museum_mj.sensing import sense
+from museum_mj.sim.scenario import AllAdjustParams
+from museum_mj.sim.sensing import sense
 
 # Robot 0 sees the target 0.3 m ahead and robot 1 at (0.3, 0.3): 0.3 m from the target.
 CROWDED = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.3, 0.3)})

@@ -16,7 +16,7 @@ from handmade import hand_readings
 
 from museum_mj import Scenario
 from museum_mj.control.apf import apf_forces, repulsion_profile, target_attraction_profile
-from museum_mj.sensing import Readings, sense
+from museum_mj.sim.sensing import Readings, sense
 
 
 @pytest.fixture

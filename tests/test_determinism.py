@@ -58,8 +58,9 @@ def test_reset_with_the_same_seed_repeats_the_episode(backend):
         for k in range(60):
             sim.set_wheel_speeds(commands[k])
             sim.step()
-            trace.append(np.concatenate([sim.robot_poses().ravel(),
-                                         sim.target_positions().ravel()]))
+            trace.append(
+                np.concatenate([sim.robot_poses().ravel(), sim.target_positions().ravel()])
+            )
         runs.append(np.array(trace))
     np.testing.assert_array_equal(runs[0], runs[1])
 

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from museum_mj import Scenario
-from museum_mj.control.drive import body_to_wheels, drive
-from museum_mj.scenario import DriveParams
+from museum_mj.control.drive import drive
+from museum_mj.sim.diffdrive import body_to_wheels
+from museum_mj.sim.scenario import DriveParams
 
 R_WHEEL, AXLE, W_MAX = 0.03, 0.10, 10.0
 

@@ -17,7 +17,7 @@ import pytest
 
 from museum_mj import Scenario
 from museum_mj.episode import EpisodeResult, StepView, run_episode, run_episodes
-from museum_mj.scenario import ConfigError
+from museum_mj.sim.scenario import ConfigError
 
 MODES = ("apf", "all-adjust", "learning")
 BACKENDS = ("mujoco", "kinematic")

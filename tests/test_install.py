@@ -19,7 +19,7 @@ CHECK = textwrap.dedent("""
     import numpy as np
     import museum_mj
     from museum_mj import Scenario, make_backend
-    from museum_mj.world import asset_dir, compile_world
+    from museum_mj.sim.world import asset_dir, compile_world
 
     site = Path(sys.argv[1]).resolve()
     checkout = Path(sys.argv[2]).resolve()
@@ -47,14 +47,23 @@ def _run(args: list[str], **kwargs) -> subprocess.CompletedProcess:
     result = subprocess.run(args, capture_output=True, text=True, timeout=240, **kwargs)
     assert result.returncode == 0, (
         f"{' '.join(map(str, args))} failed ({result.returncode}):\n"
-        f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+        f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    )
     return result
 
 
 # pip's output when it cannot fetch the build backend for an isolated build (offline).
-_OFFLINE = ("Could not find a version", "No matching distribution", "Failed to establish",
-            "Temporary failure in name resolution", "Network is unreachable", "ProxyError",
-            "Name or service not known", "ConnectTimeout", "ReadTimeout")
+_OFFLINE = (
+    "Could not find a version",
+    "No matching distribution",
+    "Failed to establish",
+    "Temporary failure in name resolution",
+    "Network is unreachable",
+    "ProxyError",
+    "Name or service not known",
+    "ConnectTimeout",
+    "ReadTimeout",
+)
 
 
 def _build_wheel(outdir: Path) -> Path:
@@ -74,10 +83,15 @@ def _build_wheel(outdir: Path) -> Path:
     result = subprocess.run(args, capture_output=True, text=True, timeout=240)
     if result.returncode != 0:
         output = result.stdout + result.stderr
-        if "--no-isolation" not in args and "--no-build-isolation" not in args and any(
-                sign in output for sign in _OFFLINE):
-            pytest.skip("hatchling (the build backend) is not installed and cannot be "
-                        "downloaded for an isolated build: install hatchling to run this test")
+        if (
+            "--no-isolation" not in args
+            and "--no-build-isolation" not in args
+            and any(sign in output for sign in _OFFLINE)
+        ):
+            pytest.skip(
+                "hatchling (the build backend) is not installed and cannot be "
+                "downloaded for an isolated build: install hatchling to run this test"
+            )
         pytest.fail(f"building the wheel failed ({result.returncode}):\n{output[-4000:]}")
     wheels = sorted(outdir.glob("museum_mj-*.whl"))
     assert len(wheels) == 1, wheels
@@ -88,8 +102,20 @@ def _build_wheel(outdir: Path) -> Path:
 def test_installed_wheel_finds_its_assets(tmp_path):
     wheel = _build_wheel(tmp_path / "dist")
     site = tmp_path / "site"
-    _run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--quiet",
-          "--target", str(site), str(wheel)])
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--no-index",
+            "--quiet",
+            "--target",
+            str(site),
+            str(wheel),
+        ]
+    )
     assert (site / "museum_mj" / "_assets" / "mjcf" / "arena.xml").is_file()
     assert (site / "museum_mj" / "_assets" / "mjcf" / "robot.xml").is_file()
 

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from museum_mj import Scenario, make_backend
-from museum_mj.backends import saturate
+from museum_mj.sim.diffdrive import saturate
 
 # Robot 1 faces -x, so that driving backwards takes it towards the centre.
 STRAIGHT_POSES = np.array([[-1.5, -1.5, 0.0], [-1.5, 1.0, np.pi]])
@@ -44,10 +44,13 @@ def _to_frame(point: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return np.array([c * dx + s * dy, -s * dx + c * dy])
 
 
-@pytest.mark.parametrize("wheels", [
-    [[8.0, 8.0], [-6.0, -6.0]],      # forwards and backwards
-    [[10.0, 10.0], [3.0, 3.0]],      # the top speed and a slow one
-])
+@pytest.mark.parametrize(
+    "wheels",
+    [
+        [[8.0, 8.0], [-6.0, -6.0]],  # forwards and backwards
+        [[10.0, 10.0], [3.0, 3.0]],  # the top speed and a slow one
+    ],
+)
 def test_straight_line_speed(backend_name, sc_1t2r, wheels):
     motion = measure_constant_wheels(sc_1t2r, backend_name, np.array(wheels), STRAIGHT_POSES)
     v, _ = unicycle(sc_1t2r, np.array(wheels))
@@ -63,10 +66,13 @@ def test_straight_line_speed(backend_name, sc_1t2r, wheels):
         assert abs(end[1]) < 0.01 * abs(end[0]), f"robot {i} drifted sideways: {end}"
 
 
-@pytest.mark.parametrize("wheels", [
-    [[5.0, -5.0], [-7.0, 7.0]],      # clockwise and anticlockwise
-    [[10.0, -10.0], [-2.0, 2.0]],
-])
+@pytest.mark.parametrize(
+    "wheels",
+    [
+        [[5.0, -5.0], [-7.0, 7.0]],  # clockwise and anticlockwise
+        [[10.0, -10.0], [-2.0, 2.0]],
+    ],
+)
 def test_pure_rotation(backend_name, sc_1t2r, wheels):
     motion = measure_constant_wheels(sc_1t2r, backend_name, np.array(wheels), FAR_APART_1T2R)
     _, yaw_rate = unicycle(sc_1t2r, np.array(wheels))
@@ -82,8 +88,8 @@ def test_pure_rotation(backend_name, sc_1t2r, wheels):
 
 
 ARCS = [
-    [[4.0, 8.0], [-7.0, -2.0]],      # tight left arc forwards; backwards arc
-    [[7.0, 8.0], [9.0, 6.0]],        # wide left arc; wide right arc
+    [[4.0, 8.0], [-7.0, -2.0]],  # tight left arc forwards; backwards arc
+    [[7.0, 8.0], [9.0, 6.0]],  # wide left arc; wide right arc
     [[30.0, 15.0], [-12.0, -24.0]],  # beyond the limit: driven as (10, 5) and (-5, -10)
 ]
 
@@ -113,9 +119,14 @@ def test_arc_speed_yaw_rate_and_radius(backend_name, sc_1t2r, wheels):
         assert abs(local[0]) <= rtol * abs(radius[i]), (i, local, radius[i])
 
 
-@pytest.mark.parametrize("wheels", [
-    [[8.0, 8.0], [-6.0, -6.0]], [[5.0, -5.0], [-7.0, 7.0]], *ARCS,
-])
+@pytest.mark.parametrize(
+    "wheels",
+    [
+        [[8.0, 8.0], [-6.0, -6.0]],
+        [[5.0, -5.0], [-7.0, 7.0]],
+        *ARCS,
+    ],
+)
 def test_mujoco_chassis_velocity_agrees(sc_1t2r, wheels):
     """A second measurement on MuJoCo: the free joint's velocity, in the robot frame."""
     commanded = np.array(wheels)
@@ -128,7 +139,9 @@ def test_mujoco_chassis_velocity_agrees(sc_1t2r, wheels):
     for measured, expected in ((forward, v), (turn, yaw_rate)):
         moving = expected != 0
         assert np.all(relative_error(measured[moving], expected[moving]) <= 0.03), (
-            measured, expected)
+            measured,
+            expected,
+        )
         assert np.all(np.abs(measured[~moving]) <= 0.03 * top), (measured, expected)
     # Wheels roll without much sideways slip: less than 3 % of the top speed.
     assert np.all(np.abs(lateral) <= 0.03 * top), lateral
@@ -143,13 +156,18 @@ def test_saturate_examples():
     np.testing.assert_array_equal(saturate(np.array([[10.0, -10.0]]), limit), [[10.0, -10.0]])
     # Each robot against its own limit, over a leading episode axis.
     w = np.array([[[30.0, 15.0], [30.0, 15.0]], [[1.0, 2.0], [0.0, -26.0]]])
-    np.testing.assert_allclose(saturate(w, np.array([13.0, 10.0])),
-                               [[[13.0, 6.5], [10.0, 5.0]], [[1.0, 2.0], [0.0, -10.0]]])
+    np.testing.assert_allclose(
+        saturate(w, np.array([13.0, 10.0])),
+        [[[13.0, 6.5], [10.0, 5.0]], [[1.0, 2.0], [0.0, -10.0]]],
+    )
 
 
 @given(
-    w=hnp.arrays(np.float64, st.tuples(st.integers(1, 3), st.integers(1, 4), st.just(2)),
-                 elements=st.floats(-1e4, 1e4)),
+    w=hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(1, 3), st.integers(1, 4), st.just(2)),
+        elements=st.floats(-1e4, 1e4),
+    ),
     limit=st.floats(0.1, 100.0),
     fast=st.floats(1.0, 3.0),
 )
@@ -202,7 +220,8 @@ def test_mujoco_motor_commands_are_saturated(sc_1t2r_het):
 def test_heterogeneous_fast_robot(backend_name, sc_1t2r_het):
     """Both robots commanded far beyond their limit: the fast one runs 1.3 times faster."""
     assert sc_1t2r_het.robots[0].max_wheel_speed == pytest.approx(
-        sc_1t2r_het.fast_factor * sc_1t2r_het.robots[1].max_wheel_speed)
+        sc_1t2r_het.fast_factor * sc_1t2r_het.robots[1].max_wheel_speed
+    )
     wheels = np.array([[100.0, 100.0], [100.0, 100.0]])
     motion = measure_constant_wheels(sc_1t2r_het, backend_name, wheels, FAR_APART_1T2R)
     rtol = KINEMATICS_RTOL[backend_name]

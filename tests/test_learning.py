@@ -15,7 +15,7 @@ from handmade import hand_readings, stack_episodes
 
 from museum_mj import Scenario
 from museum_mj.control.weighting import ConcurrentLearner
-from museum_mj.scenario import ConfigError, LearningParams
+from museum_mj.sim.scenario import ConfigError, LearningParams
 
 ACTIONS = (0.5, 1.0, 1.5)
 

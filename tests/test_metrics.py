@@ -11,7 +11,7 @@ import pytest
 
 from museum_mj import Scenario
 from museum_mj.metrics import EpisodeMetrics, minimum_cover_size
-from museum_mj.sensing import Readings, sense
+from museum_mj.sim.sensing import Readings, sense
 
 
 def coverage(*robots: set[int], n_targets: int = 3) -> np.ndarray:
@@ -145,7 +145,7 @@ def test_minimum_cover_scales_to_the_most_robots_a_scenario_allows():
         resource.setrlimit(resource.RLIMIT_AS, (3 * 2**29, 3 * 2**29))
         import numpy as np
         from museum_mj.metrics import minimum_cover_size
-        from museum_mj.scenario import MAX_ROBOTS
+        from museum_mj.sim.scenario import MAX_ROBOTS
         c = np.zeros((1, MAX_ROBOTS, 2), bool)
         c[0, 0, 0] = c[0, 1, 1] = True
         print(int(minimum_cover_size(c)[0]))

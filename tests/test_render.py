@@ -14,8 +14,10 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from museum_mj import Scenario, gl
-from museum_mj.render import (
+from museum_mj import Scenario
+from museum_mj.sim.world import TARGET_HALF_HEIGHT, compile_world
+from museum_mj.viz import gl
+from museum_mj.viz.render import (
     OBSERVED_RGBA,
     UNOBSERVED_RGBA,
     WASTE_RGBA,
@@ -23,8 +25,7 @@ from museum_mj.render import (
     measure_fps,
     weight_grey,
 )
-from museum_mj.video import VideoWriter, side_by_side
-from museum_mj.world import TARGET_HALF_HEIGHT, compile_world
+from museum_mj.viz.video import VideoWriter, side_by_side
 
 SC = Scenario.preset("3t3r")
 # Away from the text box (top left) and the legend (bottom right).
@@ -301,7 +302,7 @@ def _select_in_child(
     env["MUJOCO_GL"] = mujoco_gl
     code = (
         "import sys\n"
-        "from museum_mj import gl\n"
+        "from museum_mj.viz import gl\n"
         "try:\n"
         "    print(gl.select_backend())\n"
         "except gl.RenderUnavailable as err:\n"
@@ -331,9 +332,10 @@ def test_osmesa_is_tried_when_egl_fails():
     env["__EGL_VENDOR_LIBRARY_FILENAMES"] = "/nonexistent/egl_vendor.json"
     code = (
         "import sys\n"
-        "from museum_mj import Scenario, gl\n"
-        "from museum_mj.render import MuseumRenderer\n"
-        "from museum_mj.world import compile_world\n"
+        "from museum_mj import Scenario\n"
+        "from museum_mj.viz import gl\n"
+        "from museum_mj.viz.render import MuseumRenderer\n"
+        "from museum_mj.sim.world import compile_world\n"
         "try:\n"
         "    backend = gl.select_backend()\n"
         "except gl.RenderUnavailable as err:\n"
@@ -366,8 +368,8 @@ def test_backend_is_bound_even_if_mujoco_was_imported_first():
     code = (
         "import mujoco\n"
         "from museum_mj import Scenario\n"
-        "from museum_mj.render import MuseumRenderer\n"
-        "from museum_mj.world import compile_world\n"
+        "from museum_mj.viz.render import MuseumRenderer\n"
+        "from museum_mj.sim.world import compile_world\n"
         "sc = Scenario.preset('1t2r')\n"
         "model, index = compile_world(sc)\n"
         "r = MuseumRenderer(model, index, sc, 64, 48)\n"

@@ -39,7 +39,8 @@ def test_scenario_is_immutable():
 
 def test_toml_overrides_every_section(tmp_path):
     path = tmp_path / "museum.toml"
-    path.write_text(textwrap.dedent("""
+    path.write_text(
+        textwrap.dedent("""
         sensing_range = 0.6
         steps = 500
         control_dt = 0.024
@@ -68,7 +69,8 @@ def test_toml_overrides_every_section(tmp_path):
         [learning]
         actions = [0.5, 2.0]
         reselect_steps = 50
-    """))
+    """)
+    )
     sc = Scenario.from_toml(path, "3t3r", "heterogeneous")
     assert (sc.name, sc.n_targets, sc.n_robots, sc.group) == ("3t3r", 3, 3, "heterogeneous")
     assert sc.sensing_range == 0.6 and sc.steps == 500
@@ -114,26 +116,30 @@ def _refused(make, *names: str) -> str:
     return message
 
 
-@pytest.mark.parametrize("make,field", [
-    (lambda: Scenario.preset("1t2r", sensing_range=-0.5), "sensing_range"),
-    (lambda: Scenario.preset("1t2r", sensing_range=float("nan")), "sensing_range"),
-    (lambda: Scenario.preset("1t2r", sensing_range=2.5), "sensing_range"),
-    (lambda: Scenario.custom(0, 1), "n_robots"),
-    (lambda: Scenario.custom(-2, 1), "n_robots"),
-    (lambda: Scenario.custom(500, 1), "n_robots"),
-    (lambda: Scenario.custom(2, 0), "n_targets"),
-    (lambda: Scenario.preset("1t2r", control_dt=0.03, physics_dt=0.008), "control_dt"),
-    (lambda: Scenario.preset("1t2r", control_dt=0.004, physics_dt=0.008), "control_dt"),
-    (lambda: Scenario.preset("1t2r", physics_dt=0.0), "physics_dt"),
-    (lambda: Scenario.preset("1t2r", steps=0), "steps"),
-    (lambda: Scenario.preset("1t2r", steps=1.5), "steps"),
-    (lambda: Scenario.preset("1t2r", group="mixed"), "group"),
-    (lambda: Scenario.preset("2t2r"), "preset"),
-    (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_radius=-0.03)), "wheel_radius"),
-    (lambda: Scenario.custom(2, 1, robot=RobotSpec(axle_length=0.2)), "axle_length"),
-    (lambda: Scenario.custom(2, 1, robot=RobotSpec(max_wheel_speed=2.0)), "targets.speed"),
-    (lambda: Scenario.preset("1t2r", start_clearance=-0.1), "start_clearance"),
-], ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize(
+    "make,field",
+    [
+        (lambda: Scenario.preset("1t2r", sensing_range=-0.5), "sensing_range"),
+        (lambda: Scenario.preset("1t2r", sensing_range=float("nan")), "sensing_range"),
+        (lambda: Scenario.preset("1t2r", sensing_range=2.5), "sensing_range"),
+        (lambda: Scenario.custom(0, 1), "n_robots"),
+        (lambda: Scenario.custom(-2, 1), "n_robots"),
+        (lambda: Scenario.custom(500, 1), "n_robots"),
+        (lambda: Scenario.custom(2, 0), "n_targets"),
+        (lambda: Scenario.preset("1t2r", control_dt=0.03, physics_dt=0.008), "control_dt"),
+        (lambda: Scenario.preset("1t2r", control_dt=0.004, physics_dt=0.008), "control_dt"),
+        (lambda: Scenario.preset("1t2r", physics_dt=0.0), "physics_dt"),
+        (lambda: Scenario.preset("1t2r", steps=0), "steps"),
+        (lambda: Scenario.preset("1t2r", steps=1.5), "steps"),
+        (lambda: Scenario.preset("1t2r", group="mixed"), "group"),
+        (lambda: Scenario.preset("2t2r"), "preset"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_radius=-0.03)), "wheel_radius"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(axle_length=0.2)), "axle_length"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(max_wheel_speed=2.0)), "targets.speed"),
+        (lambda: Scenario.preset("1t2r", start_clearance=-0.1), "start_clearance"),
+    ],
+    ids=lambda v: v if isinstance(v, str) else "",
+)
 def test_invalid_values_are_refused(make, field):
     _refused(make, field)
 
@@ -145,44 +151,48 @@ def test_too_many_robots_message_gives_the_capacity():
     assert sc.capacity() == 9
     message = _refused(lambda: Scenario.custom(10, 1, robot=big), "n_robots", "10")
     assert str(sc.capacity()) in message
-    Scenario.custom(sc.capacity(), 1, robot=big)       # exactly full is fine
+    Scenario.custom(sc.capacity(), 1, robot=big)  # exactly full is fine
 
 
 def test_robot_count_is_capped_for_the_exact_set_cover():
-    from museum_mj.scenario import MAX_ROBOTS
+    from museum_mj.sim.scenario import MAX_ROBOTS
 
     Scenario.custom(MAX_ROBOTS, 1)
     _refused(lambda: Scenario.custom(MAX_ROBOTS + 1, 1), "n_robots", str(MAX_ROBOTS))
 
 
-@pytest.mark.parametrize("text,field", [
-    ("[apf]\nrepulsion = 1.0\n", "apf.repulsion"),
-    ("[robot]\nwheel_size = 0.03\n", "robot.wheel_size"),
-    ("[learning]\nalpha = 0.1\n", "learning.alpha"),
-    ("sensing_rang = 0.5\n", "sensing_rang"),
-    ("[physics]\ntimestep = 0.002\n", "physics"),
-    ("sensing_range = -0.5\n", "sensing_range"),
-    ("sensing_range = \"far\"\n", "sensing_range"),
-    ("steps = 2.5\n", "steps"),
-    ("steps = \"many\"\n", "steps"),
-    ("steps = true\n", "steps"),
-    ("control_dt = 0.03\nphysics_dt = 0.008\n", "control_dt"),
-    ("[robot]\nmax_wheel_speed = \"fast\"\n", "robot.max_wheel_speed"),
-    ("[robot]\nwheel_radius = -0.01\n", "wheel_radius"),
-    ("[robot]\nwheel_radius = false\n", "robot.wheel_radius"),
-    ("[learning]\nactions = 1.0\n", "learning.actions"),
-    ("[learning]\nactions = [\"a\", 1.0]\n", "learning.actions"),
-    ("[learning]\nactions = [1.0, true]\n", "learning.actions"),
-    ("[learning]\nreselect_steps = 0\n", "learning.reselect_steps"),
-    ("[wander]\nturn_probability = 1.5\n", "wander.turn_probability"),
-    ("[all_adjust]\ndecrease_ratio = 1.0\n", "all_adjust.decrease_ratio"),
-    ("apf = 3\n", "apf"),
-    ("n_robots = 0\n", "n_robots"),
-    ("n_robots = 400\n", "n_robots"),
-    ("group = \"mixed\"\n", "group"),
-    ("preset = \"9t9r\"\n", "preset"),
-    ("sensing_range = nan\n", "sensing_range"),
-], ids=lambda v: v.split("\n")[-2] if "\n" in v else v)
+@pytest.mark.parametrize(
+    "text,field",
+    [
+        ("[apf]\nrepulsion = 1.0\n", "apf.repulsion"),
+        ("[robot]\nwheel_size = 0.03\n", "robot.wheel_size"),
+        ("[learning]\nalpha = 0.1\n", "learning.alpha"),
+        ("sensing_rang = 0.5\n", "sensing_rang"),
+        ("[physics]\ntimestep = 0.002\n", "physics"),
+        ("sensing_range = -0.5\n", "sensing_range"),
+        ('sensing_range = "far"\n', "sensing_range"),
+        ("steps = 2.5\n", "steps"),
+        ('steps = "many"\n', "steps"),
+        ("steps = true\n", "steps"),
+        ("control_dt = 0.03\nphysics_dt = 0.008\n", "control_dt"),
+        ('[robot]\nmax_wheel_speed = "fast"\n', "robot.max_wheel_speed"),
+        ("[robot]\nwheel_radius = -0.01\n", "wheel_radius"),
+        ("[robot]\nwheel_radius = false\n", "robot.wheel_radius"),
+        ("[learning]\nactions = 1.0\n", "learning.actions"),
+        ('[learning]\nactions = ["a", 1.0]\n', "learning.actions"),
+        ("[learning]\nactions = [1.0, true]\n", "learning.actions"),
+        ("[learning]\nreselect_steps = 0\n", "learning.reselect_steps"),
+        ("[wander]\nturn_probability = 1.5\n", "wander.turn_probability"),
+        ("[all_adjust]\ndecrease_ratio = 1.0\n", "all_adjust.decrease_ratio"),
+        ("apf = 3\n", "apf"),
+        ("n_robots = 0\n", "n_robots"),
+        ("n_robots = 400\n", "n_robots"),
+        ('group = "mixed"\n', "group"),
+        ('preset = "9t9r"\n', "preset"),
+        ("sensing_range = nan\n", "sensing_range"),
+    ],
+    ids=lambda v: v.split("\n")[-2] if "\n" in v else v,
+)
 def test_toml_errors_name_the_field(tmp_path, text, field):
     path = tmp_path / "bad.toml"
     path.write_text(text)

@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from museum_mj import Scenario, make_backend
-from museum_mj.sensing import WALLS, sense
+from museum_mj.sim.sensing import WALLS, sense
 
 
 @pytest.fixture
@@ -44,7 +44,7 @@ def test_reading_shapes_and_wall_order(sc):
 
 def test_targets_inside_outside_and_on_the_boundary(sc):
     poses = [[0.0, 0.0, 0.0], [-1.0, -1.0, 0.0]]
-    targets = [[0.3, 0.4]]        # robot 0: distance exactly 0.5 = the range
+    targets = [[0.3, 0.4]]  # robot 0: distance exactly 0.5 = the range
     r = _sense(sc, poses, targets)
     assert r.target_seen[0, 0, 0]
     np.testing.assert_array_equal(r.target_xy[0, 0, 0], [0.3, 0.4])
@@ -84,7 +84,7 @@ def test_readings_are_in_the_robot_frame(sc):
 
 
 def test_robots_see_each_other_symmetrically(sc):
-    poses = [[0.0, 0.0, 0.0], [0.3, 0.4, np.pi]]     # exactly at the range
+    poses = [[0.0, 0.0, 0.0], [0.3, 0.4, np.pi]]  # exactly at the range
     r = _sense(sc, poses, [[1.5, 1.5]])
     assert r.robot_seen[0].tolist() == [[False, True], [True, False]]
     np.testing.assert_array_equal(r.robot_xy[0, 0, 1], [0.3, 0.4])
@@ -128,7 +128,7 @@ def test_mutual_sensing_exactly_at_the_range(sc):
     poses = np.zeros((n, 2, 3))
     poses[:, 0, :2], poses[:, 1, :2] = a, b
     poses[..., 2] = rng.uniform(-np.pi, np.pi, (n, 2))
-    r = sense(poses, b[:, None, :], sc)        # robot 1 stands on the target
+    r = sense(poses, b[:, None, :], sc)  # robot 1 stands on the target
     np.testing.assert_array_equal(r.robot_seen[:, 0, 1], r.robot_seen[:, 1, 0])
     # A robot and a target at the same place are judged alike.
     np.testing.assert_array_equal(r.robot_seen[:, 0, 1], r.target_seen[:, 0, 0])
@@ -151,8 +151,8 @@ def test_walls_seen_only_near_walls(sc):
     north, south, east, west = (WALLS.index(w) for w in ("north", "south", "east", "west"))
     seen = r.wall_seen[0, 1]
     assert seen[north] and seen[east] and not seen[south] and not seen[west]
-    np.testing.assert_array_equal(r.wall_xy[0, 1, north], [0.0, 0.5])   # to its left
-    np.testing.assert_array_equal(r.wall_xy[0, 1, east], [0.25, 0.0])   # ahead
+    np.testing.assert_array_equal(r.wall_xy[0, 1, north], [0.0, 0.5])  # to its left
+    np.testing.assert_array_equal(r.wall_xy[0, 1, east], [0.25, 0.0])  # ahead
     np.testing.assert_array_equal(r.wall_xy[0, 1, south], [0.0, 0.0])
     np.testing.assert_array_equal(r.wall_xy[0, 1, west], [0.0, 0.0])
     # Turned to face +y (north), the north wall is ahead and the east wall on the right.

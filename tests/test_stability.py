@@ -13,12 +13,12 @@ from conftest import GROUP_NAMES, PRESET_NAMES
 from museum_mj import Scenario, make_batch
 
 SIM_SECONDS = 60.0
-COMMAND_EVERY = 20         # control steps between new random wheel commands
-WALL_TOLERANCE = 0.005     # m of contact penetration allowed past a wall face
+COMMAND_EVERY = 20  # control steps between new random wheel commands
+WALL_TOLERANCE = 0.005  # m of contact penetration allowed past a wall face
 # m of chassis-chassis interpenetration allowed: two soft contacts closing at up to 0.69 m/s
 # (at physics_dt 16 ms MuJoCo's contact time constant is at least 2 physics steps)
 OVERLAP_TOLERANCE = 0.01
-MAX_TILT = 0.2             # rad
+MAX_TILT = 0.2  # rad
 SEEDS = [11, 12, 13, 14]
 
 

@@ -2,9 +2,9 @@
 
 import json
 
-from museum_mj.report import write_report
-from museum_mj.store import read_jsonl
-from museum_mj.sweep import grid_configs, run_sweep
+from museum_mj.lab.report import write_report
+from museum_mj.lab.store import read_jsonl
+from museum_mj.lab.sweep import grid_configs, run_sweep
 
 
 def test_sweep_appends_resumes_and_reports(tmp_path):

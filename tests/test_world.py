@@ -11,7 +11,7 @@ import pytest
 
 import museum_mj
 from museum_mj import RobotSpec, Scenario, make_batch
-from museum_mj.world import compile_world, start_poses
+from museum_mj.sim.world import compile_world, start_poses
 
 SIDES = ("left_wheel", "right_wheel")
 
@@ -45,7 +45,7 @@ def test_every_index_resolves_to_the_named_element(n_robots, n_targets):
             assert model.jnt_dofadr[j] == idx.wheel_qvel[i, s]
             actuator = model.actuator(int(idx.wheel_ctrl[i, s]))
             assert actuator.name == f"{p}/{side}"
-            assert actuator.trnid[0] == j   # the motor drives that very wheel
+            assert actuator.trnid[0] == j  # the motor drives that very wheel
         assert model.body(int(idx.chassis_body[i])).name == f"{p}/chassis"
         assert model.geom(int(idx.chassis_geom[i])).name == f"{p}/chassis"
         assert model.geom(int(idx.weight_marker_geom[i])).name == f"{p}/weight_marker"
@@ -86,19 +86,28 @@ def test_model_compiles_and_steps(n_robots, n_targets):
 
 def test_compiled_geometry_matches_the_robot_spec():
     """Non-default numbers, so the check fails if a RobotSpec field were not written."""
-    spec = RobotSpec(wheel_radius=0.025, axle_length=0.09, max_wheel_speed=12.0,
-                     chassis_radius=0.07, chassis_mass=0.6, wheel_mass=0.04,
-                     wheel_friction=0.8, wheel_armature=0.002, motor_gain=0.06,
-                     motor_torque_limit=0.12)
-    sc = Scenario.custom(3, 2, group="heterogeneous", robot=spec, sensing_range=0.6,
-                         arena_size=5.0)
+    spec = RobotSpec(
+        wheel_radius=0.025,
+        axle_length=0.09,
+        max_wheel_speed=12.0,
+        chassis_radius=0.07,
+        chassis_mass=0.6,
+        wheel_mass=0.04,
+        wheel_friction=0.8,
+        wheel_armature=0.002,
+        motor_gain=0.06,
+        motor_torque_limit=0.12,
+    )
+    sc = Scenario.custom(3, 2, group="heterogeneous", robot=spec, sensing_range=0.6, arena_size=5.0)
     model, idx = compile_world(sc)
     default, default_idx = compile_world(Scenario.preset("1t2r"))
     assert sc.robots[0].max_wheel_speed == pytest.approx(12.0 * sc.fast_factor)
     for i, robot in enumerate(sc.robots):
         p = f"robot_{i}"
-        for side, y in (("left_wheel", robot.axle_length / 2),
-                        ("right_wheel", -robot.axle_length / 2)):
+        for side, y in (
+            ("left_wheel", robot.axle_length / 2),
+            ("right_wheel", -robot.axle_length / 2),
+        ):
             geom = model.geom(f"{p}/{side}")
             assert geom.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
             assert geom.size[0] == pytest.approx(robot.wheel_radius)
@@ -110,11 +119,13 @@ def test_compiled_geometry_matches_the_robot_spec():
             assert model.dof_armature[joint.dofadr[0]] == pytest.approx(robot.wheel_armature)
             np.testing.assert_allclose(joint.axis, [0.0, 1.0, 0.0])
             act = model.actuator(f"{p}/{side}")
-            np.testing.assert_allclose(act.ctrlrange, [-robot.max_wheel_speed,
-                                                       robot.max_wheel_speed])
+            np.testing.assert_allclose(
+                act.ctrlrange, [-robot.max_wheel_speed, robot.max_wheel_speed]
+            )
             assert act.ctrllimited[0]
-            np.testing.assert_allclose(act.forcerange, [-robot.motor_torque_limit,
-                                                        robot.motor_torque_limit])
+            np.testing.assert_allclose(
+                act.forcerange, [-robot.motor_torque_limit, robot.motor_torque_limit]
+            )
             assert act.gainprm[0] == pytest.approx(robot.motor_gain)
         chassis = model.geom(f"{p}/chassis")
         assert chassis.size[0] == pytest.approx(robot.chassis_radius)
@@ -130,8 +141,12 @@ def test_compiled_geometry_matches_the_robot_spec():
     assert model.actuator("robot_1/left_wheel").ctrlrange[1] == pytest.approx(12.0)
     # The walls' inner faces are at +-half_size.
     half = sc.half_size
-    for name, axis, sign in (("wall_north", 1, 1), ("wall_south", 1, -1),
-                             ("wall_east", 0, 1), ("wall_west", 0, -1)):
+    for name, axis, sign in (
+        ("wall_north", 1, 1),
+        ("wall_south", 1, -1),
+        ("wall_east", 0, 1),
+        ("wall_west", 0, -1),
+    ):
         wall = model.geom(name)
         assert wall.pos[axis] - sign * wall.size[axis] == pytest.approx(sign * half)
     assert model.opt.timestep == pytest.approx(sc.physics_dt)
@@ -139,7 +154,7 @@ def test_compiled_geometry_matches_the_robot_spec():
 
 def test_heterogeneous_preset_ctrlrange():
     model, idx = compile_world(Scenario.preset("3t3r", group="heterogeneous"))
-    ranges = model.actuator_ctrlrange[idx.wheel_ctrl]        # (R, 2, 2)
+    ranges = model.actuator_ctrlrange[idx.wheel_ctrl]  # (R, 2, 2)
     np.testing.assert_allclose(ranges[..., 1], [[13.0, 13.0], [10.0, 10.0], [10.0, 10.0]])
     np.testing.assert_allclose(ranges[..., 0], -ranges[..., 1])
 
@@ -157,12 +172,18 @@ def test_robot_rests_level_at_its_placed_pose():
     assert np.all(batch.robot_tilt() < 0.02)
 
 
-@pytest.mark.parametrize("sc", [
-    Scenario.preset("1t2r"), Scenario.preset("3t3r", group="heterogeneous"),
-    Scenario.custom(8, 1), Scenario.custom(10, 1),
-    Scenario.custom(9, 1, robot=RobotSpec(chassis_radius=0.6)),
-    Scenario.custom(4, 1, robot=RobotSpec(chassis_radius=0.1), start_clearance=0.3),
-], ids=["1t2r", "3t3r-het", "8r", "10r", "full", "big-robots"])
+@pytest.mark.parametrize(
+    "sc",
+    [
+        Scenario.preset("1t2r"),
+        Scenario.preset("3t3r", group="heterogeneous"),
+        Scenario.custom(8, 1),
+        Scenario.custom(10, 1),
+        Scenario.custom(9, 1, robot=RobotSpec(chassis_radius=0.6)),
+        Scenario.custom(4, 1, robot=RobotSpec(chassis_radius=0.1), start_clearance=0.3),
+    ],
+    ids=["1t2r", "3t3r-het", "8r", "10r", "full", "big-robots"],
+)
 def test_start_poses_never_overlap_and_lie_inside(sc):
     radius = max(r.chassis_radius for r in sc.robots)
     limit = sc.half_size - radius
@@ -211,9 +232,12 @@ def test_no_hard_coded_qpos_indices():
 
 def test_qpos_guard_catches_literals():
     """The guard's patterns flag literal indices and let name-derived ones through."""
+
     def flagged(text: str) -> bool:
-        return any(_LITERAL.match(part) for m in _INDEXED.finditer(text)
-                   for part in m.group(1).split(","))
+        return any(
+            _LITERAL.match(part) for m in _INDEXED.finditer(text) for part in m.group(1).split(",")
+        )
+
     for bad in ("data.qpos[7]", "qpos[:, 0:3]", "self._qvel[e, 6]", "qpos[..., 3:7]", "qpos[:7]"):
         assert flagged(bad), bad
     for good in ("qpos[:, adr]", "self._qpos[:, adr + 1]", "qvel[idx.root_qvel]", "qpos[:]"):

@@ -20,9 +20,10 @@ from museum_mj.control.weighting import (
     FixedWeight,
     WeightPolicy,
 )
-from museum_mj.scenario import ConfigError, Scenario
-from museum_mj.seeding import EpisodeStreams
-from museum_mj.sensing import Readings
+from museum_mj.sim.diffdrive import wheels_to_body
+from museum_mj.sim.scenario import ConfigError, Scenario
+from museum_mj.sim.seeding import EpisodeStreams
+from museum_mj.sim.sensing import Readings
 
 
 def make_policy(mode: str, sc: Scenario, streams: Sequence[EpisodeStreams]) -> WeightPolicy:
@@ -64,7 +65,7 @@ class Controller:
         wheels = drive(
             force, self.sc.drive, self.wheel_radius, self.axle_length, self.max_wheel_speed
         )
-        yaw_rate = self.wheel_radius * (wheels[..., 1] - wheels[..., 0]) / self.axle_length
+        _, yaw_rate = wheels_to_body(wheels, self.wheel_radius, self.axle_length)
         self.wander.turned(yaw_rate, self.sc.control_dt)
         return wheels
 

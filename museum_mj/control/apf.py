@@ -12,7 +12,7 @@ Force profiles (magnitude against distance d, m; parameters in `params.APFParams
 - wall repulsion: the same shape with the `wall_repulsion_*` parameters, d from the wall face.
 
 Vectors point along the unit direction to the object (attraction) or away from it
-(repulsion); contributions add. All arrays are (E, R, ...) as in `museum_mj.sensing.Readings`.
+(repulsion); contributions add. All arrays are (E, R, ...) as in `museum_mj.sim.sensing.Readings`.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from museum_mj.scenario import APFParams
-from museum_mj.sensing import Readings
+from museum_mj.sim.scenario import APFParams
+from museum_mj.sim.sensing import Readings
 
 
 # The profiles are piecewise linear: one np.interp each (knots in m, values dimensionless).

@@ -12,16 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from museum_mj.backends.base import saturate
-from museum_mj.scenario import DriveParams
-
-
-def body_to_wheels(
-    v: np.ndarray, yaw_rate: np.ndarray, wheel_radius: np.ndarray, axle_length: np.ndarray
-) -> np.ndarray:
-    """Unicycle speeds (m/s, rad/s), (E, R), to (E, R, 2) left/right wheel speeds, rad/s."""
-    half = yaw_rate * axle_length / 2
-    return np.stack([(v - half) / wheel_radius, (v + half) / wheel_radius], axis=-1)
+from museum_mj.sim.diffdrive import body_to_wheels, saturate
+from museum_mj.sim.scenario import DriveParams
 
 
 def drive(

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from museum_mj.scenario import WanderParams
-from museum_mj.seeding import BlockNoise
+from museum_mj.sim.scenario import WanderParams
+from museum_mj.sim.seeding import BlockNoise
 
 
 class Wander:

@@ -13,9 +13,9 @@ from typing import Protocol
 
 import numpy as np
 
-from museum_mj.scenario import AllAdjustParams, LearningParams
-from museum_mj.seeding import BlockNoise
-from museum_mj.sensing import Readings
+from museum_mj.sim.scenario import AllAdjustParams, LearningParams
+from museum_mj.sim.seeding import BlockNoise
+from museum_mj.sim.sensing import Readings
 
 MODES = ("apf", "all-adjust", "learning")
 

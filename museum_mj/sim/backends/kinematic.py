@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from museum_mj.backends.base import BatchBackend
-from museum_mj.scenario import Scenario
+from museum_mj.sim.backends.base import BatchBackend
+from museum_mj.sim.diffdrive import wheels_to_body
+from museum_mj.sim.scenario import Scenario
 
 
 def twin_step(poses: np.ndarray, wheel_speeds: np.ndarray, sc: Scenario) -> np.ndarray:
@@ -20,9 +21,7 @@ def twin_step(poses: np.ndarray, wheel_speeds: np.ndarray, sc: Scenario) -> np.n
     (already saturated) `wheel_speeds` (E, R, 2) rad/s: the arc, then the contact rule."""
     r, axle = sc.robot_values("wheel_radius"), sc.robot_values("axle_length")
     dt = sc.control_dt
-    left, right = wheel_speeds[..., 0], wheel_speeds[..., 1]
-    v = r * (right + left) / 2
-    w = r * (right - left) / axle
+    v, w = wheels_to_body(wheel_speeds, r, axle)
     x, y, yaw = poses[..., 0], poses[..., 1], poses[..., 2]
     dyaw = w * dt
     straight = np.abs(dyaw) < 1e-9

@@ -1,4 +1,4 @@
-"""What both backends share: the batch layout, seeding, start poses, targets, saturation.
+"""What both backends share: the batch layout, seeding, start poses, targets.
 
 A backend steps a batch of E episodes of one scenario; every state array has a leading
 episode axis. `Sim` is the single-episode view (a batch of one) with the public API of the
@@ -11,29 +11,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from museum_mj.scenario import Scenario
-from museum_mj.seeding import EpisodeStreams, episode_streams
-from museum_mj.sensing import Readings, sense
-from museum_mj.targets import make_target_motion
-from museum_mj.world import start_poses
+from museum_mj.sim.diffdrive import saturate
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.seeding import EpisodeStreams, episode_streams
+from museum_mj.sim.sensing import Readings, sense
+from museum_mj.sim.targets import make_target_motion
+from museum_mj.sim.world import start_poses
 
 
 class SimulationDiverged(RuntimeError):
     """MuJoCo flagged a warning (bad accelerations, full contact buffer, ...) in an episode."""
-
-
-def saturate(wheel_speeds: np.ndarray, max_wheel_speed: np.ndarray) -> np.ndarray:
-    """Scale each robot's (left, right) pair so neither exceeds its maximum, keeping the ratio.
-
-    Args:
-        wheel_speeds: (..., R, 2) rad/s.
-        max_wheel_speed: (R,) rad/s.
-    Returns:
-        (..., R, 2) rad/s, the turn radius of every pair unchanged.
-    """
-    peak = np.abs(wheel_speeds).max(axis=-1)
-    scale = np.maximum(peak / max_wheel_speed, 1.0)
-    return wheel_speeds / scale[..., None]
 
 
 def _as_seeds(seeds: int | Sequence[int]) -> list[int]:
@@ -119,7 +106,7 @@ class BatchBackend:
         return self._target_positions.copy()
 
     def sense(self) -> Readings:
-        """Each robot's local readings (see `museum_mj.sensing`)."""
+        """Each robot's local readings (see `museum_mj.sim.sensing`)."""
         return sense(self.robot_poses(), self._target_positions, self.scenario)
 
     def robot_poses(self) -> np.ndarray:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from museum_mj.backends.base import BatchBackend, Sim, SimulationDiverged, saturate
-from museum_mj.backends.kinematic import KinematicBackend
-from museum_mj.backends.mujoco import MujocoBackend
-from museum_mj.scenario import ConfigError, Scenario
+from museum_mj.sim.backends.base import BatchBackend, Sim, SimulationDiverged
+from museum_mj.sim.backends.kinematic import KinematicBackend
+from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.scenario import ConfigError, Scenario
 
 BACKENDS: dict[str, type[BatchBackend]] = {"mujoco": MujocoBackend, "kinematic": KinematicBackend}
 
@@ -33,5 +33,4 @@ __all__ = [
     "SimulationDiverged",
     "make_backend",
     "make_batch",
-    "saturate",
 ]

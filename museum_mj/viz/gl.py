@@ -1,6 +1,6 @@
 """Choose MuJoCo's OpenGL backend for headless rendering, once per process.
 
-The user's MUJOCO_GL is honoured when set (museum_mj.world keeps the original value in
+The user's MUJOCO_GL is honoured when set (museum_mj.sim.world keeps the original value in
 `_MUSEUM_MJ_GL_REQUESTED`, since it imports mujoco with rendering disabled); otherwise EGL is
 tried, then OSMesa. Each candidate is probed in a child process, because a backend that fails
 can leave PyOpenGL half set up for a platform it cannot switch away from. The first one that
@@ -11,10 +11,12 @@ handed to child processes through `_MUSEUM_MJ_GL_SELECTED` so that workers do no
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 
 REQUESTED_ENV = "_MUSEUM_MJ_GL_REQUESTED"
 SELECTED_ENV = "_MUSEUM_MJ_GL_SELECTED"
@@ -44,6 +46,24 @@ renderer.close()
 """
 
 _selected: str | None = None
+
+
+@contextlib.contextmanager
+def rendering_disabled() -> Iterator[None]:
+    """Import mujoco and dm_control inside this block: with rendering disabled, and the user's
+    MUJOCO_GL kept for `select_backend`.
+
+    Both bind a GL backend on import (an unset MUJOCO_GL makes dm_control try GLFW, which warns
+    without a display; an invalid value makes both raise), and PyOpenGL cannot switch platform
+    once loaded; the backend is bound on the first render instead.
+    """
+    os.environ.setdefault(REQUESTED_ENV, os.environ.get("MUJOCO_GL", ""))
+    before = os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        yield
+    finally:
+        os.environ["MUJOCO_GL"] = before
 
 
 class RenderUnavailable(RuntimeError):

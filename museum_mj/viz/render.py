@@ -1,7 +1,7 @@
 """Offscreen frames of the museum that tell the story, from any backend's state.
 
 `MuseumRenderer` writes robot poses and target positions into its own MjData, recolours its
-own copy of the model, renders with `mujoco.Renderer` (GL backend from `museum_mj.gl`) and
+own copy of the model, renders with `mujoco.Renderer` (GL backend from `museum_mj.viz.gl`) and
 draws a text overlay and a legend with Pillow. What a frame shows:
 
 - each robot in its colour (`RobotSpec.rgba`) with a translucent disc of its sensing range;
@@ -35,10 +35,11 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw
 
-from museum_mj import gl, overlay
-from museum_mj.camera import Camera, project
-from museum_mj.scenario import Scenario
-from museum_mj.world import TARGET_RGBA, WorldIndex, compile_world
+from museum_mj.sim.diffdrive import pose_to_free_joint
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.world import TARGET_RGBA, WorldIndex, compile_world
+from museum_mj.viz import gl, overlay
+from museum_mj.viz.camera import Camera, project
 
 UNOBSERVED_RGBA = TARGET_RGBA
 OBSERVED_RGBA = (0.95, 0.20, 0.80, 1.0)
@@ -69,7 +70,7 @@ class MuseumRenderer:
     """Frames of one museum from a fixed camera; holds its own model copy, MjData and GL context.
 
     Args:
-        model, index: from `museum_mj.world.compile_world(scenario)` (the model is copied).
+        model, index: from `museum_mj.sim.world.compile_world(scenario)` (the model is copied).
         scenario: the same scenario (robot colours).
         width, height: frame size, pixels; must fit the model's offscreen buffer
             (`<visual><global offwidth offheight>`, 1920x1080 in arena.xml). Multiples of 16
@@ -159,11 +160,7 @@ class MuseumRenderer:
             if observers is None
             else _array(observers, (sc.n_targets,), "observers").astype(int)
         )
-        q = self.data.qpos
-        adr = idx.root_qpos
-        q[adr], q[adr + 1], q[adr + 2] = poses[:, 0], poses[:, 1], 0.0
-        q[adr + 3], q[adr + 4], q[adr + 5] = np.cos(poses[:, 2] / 2), 0.0, 0.0
-        q[adr + 6] = np.sin(poses[:, 2] / 2)
+        self.data.qpos[idx.root_qpos[:, None] + np.arange(7)] = pose_to_free_joint(poses)
         self.data.mocap_pos[idx.target_mocap, :2] = targets
         self.data.mocap_pos[idx.target_mocap, 2] = 0.0
         self._set_weights(w)
@@ -340,7 +337,7 @@ def measure_fps(
         "width", "height", "quality", "gl" (the GL backend)}.
     """
     from museum_mj import make_backend
-    from museum_mj.video import VideoWriter
+    from museum_mj.viz.video import VideoWriter
 
     sim = make_backend(scenario, "mujoco", seed=0)
     model, index = compile_world(scenario)

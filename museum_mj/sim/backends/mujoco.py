@@ -17,9 +17,10 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from museum_mj.backends.base import BatchBackend, SimulationDiverged
-from museum_mj.scenario import Scenario
-from museum_mj.world import compile_world
+from museum_mj.sim.backends.base import BatchBackend, SimulationDiverged
+from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to_free_joint
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.world import compile_world
 
 
 def default_threads(n_episodes: int) -> int:
@@ -40,6 +41,8 @@ class MujocoBackend(BatchBackend):
         self._ctrl = self._batch.bind("ctrl")
         self._mocap = self._batch.bind("mocap_pos")
         self._warnings = self._batch.warning
+        # (R, 7) qpos addresses of each robot's free joint: x y z qw qx qy qz
+        self._free = self.index.root_qpos[:, None] + np.arange(7)
         self._warnings_seen = np.zeros(self._warnings.shape[:2], dtype=np.int64)
         super().__init__(scenario, seeds)
 
@@ -48,16 +51,8 @@ class MujocoBackend(BatchBackend):
         return self._batch.nthread
 
     def _place_robots(self, poses: np.ndarray) -> None:
-        idx = self.index
         self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        adr = idx.root_qpos
-        self._qpos[:, adr] = poses[..., 0]
-        self._qpos[:, adr + 1] = poses[..., 1]
-        self._qpos[:, adr + 2] = 0.0  # the body origin lies on the floor
-        self._qpos[:, adr + 3] = np.cos(poses[..., 2] / 2)
-        self._qpos[:, adr + 4] = 0.0
-        self._qpos[:, adr + 5] = 0.0
-        self._qpos[:, adr + 6] = np.sin(poses[..., 2] / 2)
+        self._qpos[:, self._free] = pose_to_free_joint(poses)
         self._ctrl[:] = 0.0
         self._write_targets()
         self._batch.forward()
@@ -88,16 +83,10 @@ class MujocoBackend(BatchBackend):
             )
 
     def robot_poses(self) -> np.ndarray:
-        adr = self.index.root_qpos
-        q = self._qpos
-        w, qx, qy, qz = q[:, adr + 3], q[:, adr + 4], q[:, adr + 5], q[:, adr + 6]
-        yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-        return np.stack([q[:, adr], q[:, adr + 1], yaw], axis=-1)
+        return free_joint_to_pose(self._qpos[:, self._free])
 
     def robot_tilt(self) -> np.ndarray:
-        adr = self.index.root_qpos
-        qx, qy = self._qpos[:, adr + 4], self._qpos[:, adr + 5]
-        return np.arccos(np.clip(1 - 2 * (qx * qx + qy * qy), -1.0, 1.0))
+        return free_joint_tilt(self._qpos[:, self._free])
 
     def chassis_velocity(self) -> np.ndarray:
         """(E, R, 3): forward speed [m/s] and lateral speed [m/s] in the robot frame, yaw rate

@@ -1,6 +1,6 @@
 """The parameters of robots, targets and controllers, with their units and defaults.
 
-Frozen dataclasses, one per part of the museum; `museum_mj.scenario.Scenario` holds one of
+Frozen dataclasses, one per part of the museum; `museum_mj.sim.scenario.Scenario` holds one of
 each and validates them. All quantities are SI (m, s, rad, rad/s, kg, N m).
 """
 
@@ -155,7 +155,7 @@ class LearningParams:
 
 @dataclass(frozen=True)
 class TargetParams:
-    """Target motion: a random-heading walk reflecting off the walls (`museum_mj.targets`).
+    """Target motion: a random-heading walk reflecting off the walls (`museum_mj.sim.targets`).
 
     Attributes:
         speed: m/s, below the robots' top speed (0.30 m/s).

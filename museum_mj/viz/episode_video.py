@@ -12,10 +12,10 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
-from museum_mj.render import MuseumRenderer
-from museum_mj.scenario import Scenario
-from museum_mj.video import VideoWriter, side_by_side
-from museum_mj.world import compile_world
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.world import compile_world
+from museum_mj.viz.render import MuseumRenderer
+from museum_mj.viz.video import VideoWriter, side_by_side
 
 
 def overlay_lines(state: dict[str, Any], mode: str, backend: str) -> list[str]:

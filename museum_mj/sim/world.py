@@ -9,26 +9,18 @@ uses is looked up by name in `WorldIndex`; nothing relies on qpos offsets.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-# mujoco and dm_control bind a GL backend on import (an unset MUJOCO_GL makes dm_control try
-# GLFW, which warns without a display; an invalid value makes both raise), and PyOpenGL cannot
-# switch platform once loaded. So both are imported with rendering disabled, and museum_mj.gl
-# binds the backend on the first render, from the user's request kept here.
-os.environ.setdefault("_MUSEUM_MJ_GL_REQUESTED", os.environ.get("MUJOCO_GL", ""))
-os.environ.setdefault("MUJOCO_GL", "egl")
-_MUJOCO_GL, os.environ["MUJOCO_GL"] = os.environ["MUJOCO_GL"], "disable"
+from museum_mj.viz.gl import rendering_disabled
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from dm_control import mjcf  # noqa: E402
+with rendering_disabled():
+    import mujoco
+    from dm_control import mjcf
+import numpy as np
 
-os.environ["MUJOCO_GL"] = _MUJOCO_GL
-
-from museum_mj.scenario import RobotSpec, Scenario, start_grid_cells  # noqa: E402
+from museum_mj.sim.scenario import RobotSpec, Scenario, start_grid_cells
 
 TARGET_RGBA = (0.95, 0.85, 0.15, 1.0)
 TARGET_HALF_HEIGHT = 0.08  # m
@@ -39,7 +31,7 @@ def asset_dir() -> Path:
     packaged = resources.files("museum_mj") / "_assets" / "mjcf"
     if packaged.is_dir():
         return Path(str(packaged))
-    checkout = Path(__file__).resolve().parent.parent / "assets" / "mjcf"
+    checkout = Path(__file__).resolve().parents[2] / "assets" / "mjcf"
     if checkout.is_dir():
         return checkout
     raise FileNotFoundError(f"museum_mj: MJCF assets not found in {packaged} or {checkout}")

@@ -12,8 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from museum_mj.scenario import Scenario
-from museum_mj.seeding import BlockNoise
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.seeding import BlockNoise
 
 
 class TargetMotion(Protocol):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from museum_mj.scenario import Scenario
+from museum_mj.sim.scenario import Scenario
 
 WALLS = ("north", "south", "east", "west")
 

@@ -17,7 +17,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from museum_mj.params import (
+from museum_mj.sim.params import (
     AllAdjustParams,
     APFParams,
     DriveParams,

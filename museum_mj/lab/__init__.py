@@ -1,0 +1,1 @@
+"""The experiment tools: grids, sweeps, the results store, reports, fidelity and benchmarks."""

@@ -1,0 +1,199 @@
+"""python -m museum_mj.bench [--json] [--quick]: throughput on this machine, in one run.
+
+Measures, for the 3 targets + 3 robots model with the scenario's substeps:
+- raw batched physics (mujoco.batch.Batch, constant controls, no controller) on 1 and 2 threads;
+- the full pipeline (sensing, learner, APF, drive law, metrics) in learning mode on mujoco,
+  in control steps/s, and its ratio to raw physics on the same batch and threads;
+- the kinematic backend's full pipeline in episode-steps/s;
+- step + render + encode frames/s at 640x480;
+- the estimated wall time of the paper's grid (12 configurations x 100 episodes x 20000 steps)
+  on each backend, from the measured rates of both scenarios.
+Timings on a shared machine are noisy: compare the ratios of one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from museum_mj.sim.scenario import Scenario
+
+PAPER_EPISODES = 100
+PAPER_STEPS = 20000
+PAPER_CONFIGS_PER_SCENARIO = 6  # 3 modes x 2 groups
+
+
+def machine() -> dict[str, Any]:
+    import mujoco
+
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "gl": os.environ.get("MUJOCO_GL"),
+    }
+
+
+def raw_physics(sc: Scenario, nsim: int, nthread: int, control_steps: int) -> float:
+    """Physics steps/s of a batch under constant controls, no Python in the loop."""
+    import mujoco.batch
+
+    from museum_mj.sim.world import compile_world
+
+    model, _ = compile_world(sc)
+    batch = mujoco.batch.Batch(model, nsim, nthread)
+    batch.bind("ctrl")[:] = 0.5 * sc.robots[0].max_wheel_speed
+    batch.step(nstep=sc.substeps)
+    start = time.perf_counter()
+    for _ in range(control_steps):
+        batch.step(nstep=sc.substeps)
+    return nsim * control_steps * sc.substeps / (time.perf_counter() - start)
+
+
+def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int) -> float:
+    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes."""
+    from museum_mj.episode import run_episodes
+    from museum_mj.sim.backends import make_batch
+
+    seeds = list(range(nsim))
+    sim = make_batch(sc, backend, seeds)
+    run_episodes(sc, "learning", sim, seeds, steps=min(50, control_steps))  # warm up
+    start = time.perf_counter()
+    run_episodes(sc, "learning", sim, seeds, steps=control_steps)
+    return nsim * control_steps / (time.perf_counter() - start)
+
+
+def parallel_pipeline(
+    sc: Scenario, backend: str, nsim: int, control_steps: int, workers: int
+) -> float:
+    """Summed episode-steps/s of `workers` processes each running `pipeline` at once, as the
+    kinematic sweep does (numpy in one process uses one core)."""
+    if workers == 1:
+        return pipeline(sc, backend, nsim, control_steps)
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        rates = pool.map(
+            pipeline,
+            [sc] * workers,
+            [backend] * workers,
+            [nsim] * workers,
+            [control_steps] * workers,
+        )
+        return float(sum(rates))
+
+
+def render_fps(sc: Scenario, frames: int) -> float | None:
+    from museum_mj.viz import gl
+
+    try:
+        gl.select_backend()
+    except gl.RenderUnavailable as err:
+        print(f"museum_mj.bench: rendering skipped: {err}", file=sys.stderr)
+        return None
+    from museum_mj.viz.render import measure_fps
+
+    return float(measure_fps(sc, n_frames=frames, width=640, height=480)["fps"])
+
+
+def _median_of(repeats: int, measure: Any) -> float:
+    return float(np.median([measure() for _ in range(repeats)]))
+
+
+def run_bench(quick: bool) -> dict[str, Any]:
+    sc = Scenario.preset("3t3r")
+    small = Scenario.preset("1t2r")
+    nsim = 16 if quick else PAPER_EPISODES
+    steps = 20 if quick else 1000
+    repeats = 1 if quick else 3
+    # interleaved repeats, medians: the machine is shared and its load drifts
+    one, two, ratio, mj = [], [], [], []
+    for _ in range(repeats):
+        one.append(raw_physics(sc, nsim, 1, steps // 2))
+        two.append(raw_physics(sc, nsim, 2, steps))
+        mj.append(pipeline(sc, "mujoco", nsim, steps))
+        ratio.append(mj[-1] / (two[-1] / sc.substeps))
+    one, two, mj_rate = float(np.median(one)), float(np.median(two)), float(np.median(mj))
+    mj_rate_small = _median_of(repeats, lambda: pipeline(small, "mujoco", nsim, steps))
+    kin_rate = _median_of(repeats, lambda: pipeline(sc, "kinematic", nsim, steps * 2))
+    workers = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
+    kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers)
+    kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers)
+    raw_control = two / sc.substeps
+    per_scenario = PAPER_CONFIGS_PER_SCENARIO * PAPER_EPISODES * PAPER_STEPS
+    return {
+        "quick": quick,
+        "repeats": repeats,
+        "machine": machine(),
+        "model": "3t3r",
+        "batch_episodes": nsim,
+        "substeps": sc.substeps,
+        "physics_dt_s": sc.physics_dt,
+        "control_dt_s": sc.control_dt,
+        "raw_physics_steps_per_s": {"1_thread": one, "2_threads": two},
+        "thread_scaling": two / one,
+        "pipeline_control_steps_per_s": mj_rate,
+        "raw_physics_control_steps_per_s": raw_control,
+        "pipeline_to_raw_physics_ratio": float(np.median(ratio)),
+        "kinematic_episode_steps_per_s": kin_rate,
+        "kinematic_sweep_episode_steps_per_s": kin_sweep,
+        "kinematic_sweep_workers": workers,
+        "render_fps": render_fps(sc, 30 if quick else 300),
+        "paper_grid_minutes_mujoco": per_scenario * (1 / mj_rate + 1 / mj_rate_small) / 60,
+        "paper_grid_minutes_kinematic": per_scenario * (1 / kin_sweep + 1 / kin_sweep_small) / 60,
+    }
+
+
+def format_report(r: dict[str, Any]) -> str:
+    raw = r["raw_physics_steps_per_s"]
+    fps = "unavailable" if r["render_fps"] is None else f"{r['render_fps']:.0f} frames/s"
+    return "\n".join(
+        [
+            f"machine: {r['machine']['cpu']}, {r['machine']['cores']} cores, "
+            f"mujoco {r['machine']['mujoco']}",
+            f"3t3r, batch of {r['batch_episodes']}, {r['substeps']} substeps of "
+            f"{r['physics_dt_s'] * 1000:.0f} ms",
+            f"raw physics      {raw['1_thread']:9.0f} steps/s on 1 thread, "
+            f"{raw['2_threads']:9.0f} on 2 ({r['thread_scaling']:.2f}x)",
+            f"full pipeline    {r['pipeline_control_steps_per_s']:9.0f} control steps/s "
+            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics (median of paired runs)",
+            f"kinematic        {r['kinematic_episode_steps_per_s']:9.0f} episode-steps/s "
+            "in one process, "
+            f"{r['kinematic_sweep_episode_steps_per_s']:.0f} in {r['kinematic_sweep_workers']}",
+            f"render + encode  {fps} at 640x480",
+            f"paper grid       {r['paper_grid_minutes_mujoco']:.1f} min on mujoco, "
+            f"{r['paper_grid_minutes_kinematic']:.1f} min on kinematic",
+        ]
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m museum_mj.bench", description=__doc__)
+    parser.add_argument("--json", action="store_true", help="print the results as one JSON line")
+    parser.add_argument("--quick", action="store_true", help="tiny sizes (for CI: runs, not speed)")
+    args = parser.parse_args(argv)
+    report = run_bench(args.quick)
+    print(json.dumps(report) if args.json else format_report(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

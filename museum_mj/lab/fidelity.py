@@ -1,0 +1,229 @@
+"""python -m museum_mj.fidelity: how far real wheel-floor physics is from the ideal twin.
+
+Three measurements, each on the same seeds and wheel commands:
+
+1. steady state: constant wheel speeds (straight, spin, arcs) on mujoco; measured forward
+   speed and yaw rate against the unicycle's r(wr+wl)/2 and r(wr-wl)/L, and the time to reach
+   90 % of the commanded speed from rest;
+2. one-step model error: along closed-loop mujoco episodes, the kinematic twin is advanced one
+   control step from each mujoco pose with the same commands, and compared to where MuJoCo put
+   the robot (position [mm] and heading [mrad] error per step);
+3. open-loop drift: the kinematic twin replays the whole command sequence of a mujoco episode
+   from the same start, and the distance between the two robots' positions grows with time.
+
+Closed-loop metric differences between the backends come from the sweep (`museum_mj.lab.sweep`).
+Writes OUT/fidelity.json, OUT/drift.png and OUT/FIDELITY.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from museum_mj.episode import StepView, run_episodes
+from museum_mj.lab.store import write_atomic
+from museum_mj.sim.backends import make_batch
+from museum_mj.sim.backends.kinematic import twin_step
+from museum_mj.sim.diffdrive import wheels_to_body
+from museum_mj.sim.scenario import Scenario
+
+STEADY_CASES = {
+    "straight": (8.0, 8.0),
+    "spin": (-5.0, 5.0),
+    "arc": (4.0, 8.0),
+    "tight arc": (1.0, 6.0),
+}
+
+
+def steady_state(sc: Scenario, steps: int = 120, settle: int = 40) -> list[dict[str, Any]]:
+    """Measured against ideal speeds for constant wheel commands, robot 0 of a 1-robot museum."""
+    solo = Scenario.custom(1, 1, physics_dt=sc.physics_dt, control_dt=sc.control_dt)
+    spec = solo.robots[0]
+    rows = []
+    for name, (left, right) in STEADY_CASES.items():
+        sim = make_batch(solo, "mujoco", [0])
+        sim.reset(robot_poses=np.array([[[-1.2, -1.2, 0.0]]]))
+        sim.set_wheel_speeds(np.array([[[left, right]]]))
+        v_ideal, w_ideal = map(
+            float, wheels_to_body(np.array([left, right]), spec.wheel_radius, spec.axle_length)
+        )
+        speeds, rise = [], None
+        for k in range(steps):
+            sim.step()
+            vel = sim.chassis_velocity()[0, 0]
+            speeds.append(vel)
+            if rise is None and abs(v_ideal) > 0 and vel[0] >= 0.9 * v_ideal:
+                rise = (k + 1) * sc.control_dt
+        v = np.array(speeds[settle:])
+        rows.append(
+            {
+                "case": name,
+                "wheels_rad_s": [left, right],
+                "speed_ideal_m_s": v_ideal,
+                "speed_measured_m_s": float(v[:, 0].mean()),
+                "yaw_rate_ideal_rad_s": w_ideal,
+                "yaw_rate_measured_rad_s": float(v[:, 2].mean()),
+                "lateral_slip_m_s": float(np.abs(v[:, 1]).mean()),
+                "rise_time_90_s": rise,
+            }
+        )
+    return rows
+
+
+def closed_loop(sc: Scenario, mode: str, seeds: list[int], steps: int) -> dict[str, Any]:
+    """One-step model error and open-loop drift along mujoco episodes of `mode`."""
+    poses, wheels = [], []
+
+    def record(view: StepView) -> None:
+        poses.append(view.robot_poses)
+        wheels.append(view.wheel_speeds.copy())
+
+    sim = make_batch(sc, "mujoco", seeds)
+    start = sim.robot_poses()
+    run_episodes(sc, mode, sim, seeds, steps, on_step=record)
+    track = np.concatenate([start[None], np.stack(poses)])  # (T+1, E, R, 3)
+    commands = np.stack(wheels)  # (T, E, R, 2)
+    # one-step error: the twin from every mujoco pose, all steps at once as one big batch
+    t, e, r = commands.shape[:3]
+    predicted = twin_step(track[:-1].reshape(t * e, r, 3), commands.reshape(t * e, r, 2), sc)
+    actual = track[1:].reshape(t * e, r, 3)
+    position_error = np.hypot(*(predicted[..., :2] - actual[..., :2]).transpose(2, 0, 1))
+    heading_error = np.abs(np.angle(np.exp(1j * (predicted[..., 2] - actual[..., 2]))))
+    # open-loop drift: the twin replays the whole command sequence from the same start
+    twin = make_batch(sc, "kinematic", seeds)
+    twin.reset(robot_poses=start)
+    drift = np.empty((t, e, r))
+    for k in range(t):
+        twin.set_wheel_speeds(commands[k])
+        twin.step()
+        drift[k] = np.hypot(
+            *(twin.robot_poses()[..., :2] - track[k + 1, ..., :2]).transpose(2, 0, 1)
+        )
+    return {
+        "mode": mode,
+        "seeds": seeds,
+        "steps": steps,
+        "one_step_position_error_mm": {
+            "median": 1000 * float(np.median(position_error)),
+            "p99": 1000 * float(np.percentile(position_error, 99)),
+        },
+        "one_step_heading_error_mrad": {
+            "median": 1000 * float(np.median(heading_error)),
+            "p99": 1000 * float(np.percentile(heading_error, 99)),
+        },
+        "drift_m": drift.reshape(t, -1),
+    }
+
+
+def plot_drift(result: dict[str, Any], sc: Scenario, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    drift = result["drift_m"]
+    time = (np.arange(drift.shape[0]) + 1) * sc.control_dt
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.plot(time, np.median(drift, axis=1), label="median robot")
+    ax.fill_between(
+        time,
+        np.percentile(drift, 10, axis=1),
+        np.percentile(drift, 90, axis=1),
+        alpha=0.3,
+        label="10-90 %",
+    )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("twin vs physics position [m]")
+    ax.set_title(f"Open-loop drift, {result['mode']} commands, {sc.name}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m museum_mj.fidelity", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--scenario", default="1t2r")
+    p.add_argument("--mode", default="learning")
+    p.add_argument("--episodes", type=int, default=16)
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--out", type=Path, default=Path("experiments/results/fidelity"))
+    args = p.parse_args(argv)
+    if args.episodes < 1 or args.steps < 1:
+        print(
+            "museum_mj.fidelity: error: --episodes and --steps must be positive",
+            file=sys.stderr,
+        )
+        return 2
+    sc = Scenario.preset(args.scenario)
+    args.out.mkdir(parents=True, exist_ok=True)
+    steady = steady_state(sc)
+    loop = closed_loop(sc, args.mode, list(range(args.episodes)), args.steps)
+    plot_drift(loop, sc, args.out / "drift.png")
+    drift = loop.pop("drift_m")
+    checkpoints = {
+        f"{s:g} s": float(np.median(drift[min(int(s / sc.control_dt), len(drift)) - 1]))
+        for s in (1, 10, 30, 60)
+        if s / sc.control_dt <= len(drift)
+    }
+    loop["drift_median_m"] = checkpoints
+    report = {
+        "scenario": sc.name,
+        "physics_dt_s": sc.physics_dt,
+        "control_dt_s": sc.control_dt,
+        "steady_state": steady,
+        "closed_loop": loop,
+    }
+    write_atomic(args.out / "fidelity.json", json.dumps(report, indent=2))
+    write_atomic(args.out / "FIDELITY.md", format_markdown(report))
+    print(format_markdown(report))
+    return 0
+
+
+def format_markdown(r: dict[str, Any]) -> str:
+    lines = [
+        f"# Physics fidelity: mujoco against the kinematic twin ({r['scenario']})",
+        "",
+        f"physics_dt {r['physics_dt_s'] * 1000:.0f} ms, control_dt "
+        f"{r['control_dt_s'] * 1000:.0f} ms. Generated by `python -m museum_mj.fidelity`.",
+        "",
+        "## Steady state under constant wheel speeds",
+        "",
+        "| case | wheels [rad/s] | speed ideal / measured [m/s] | yaw rate ideal / measured "
+        "[rad/s] | lateral slip [m/s] | 90 % rise [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in r["steady_state"]:
+        rise = "-" if s["rise_time_90_s"] is None else f"{s['rise_time_90_s']:.3f}"
+        lines.append(
+            f"| {s['case']} | {s['wheels_rad_s']} | {s['speed_ideal_m_s']:.4f} / "
+            f"{s['speed_measured_m_s']:.4f} | {s['yaw_rate_ideal_rad_s']:.3f} / "
+            f"{s['yaw_rate_measured_rad_s']:.3f} | {s['lateral_slip_m_s']:.4f} | {rise} |"
+        )
+    c = r["closed_loop"]
+    lines += [
+        "",
+        f"## Along closed-loop episodes ({c['mode']}, {len(c['seeds'])} seeds, {c['steps']} steps)",
+        "",
+        f"- one-step position error: median {c['one_step_position_error_mm']['median']:.2f} mm, "
+        f"99th percentile {c['one_step_position_error_mm']['p99']:.2f} mm",
+        f"- one-step heading error: median {c['one_step_heading_error_mrad']['median']:.2f} mrad, "
+        f"99th percentile {c['one_step_heading_error_mrad']['p99']:.2f} mrad",
+        "- open-loop drift (median robot): "
+        + ", ".join(f"{k}: {v:.3f} m" for k, v in c["drift_median_m"].items()),
+        "",
+        "![drift](drift.png)",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Rendering: GL backend choice, cameras, overlays, frames from state, MP4 videos."""
