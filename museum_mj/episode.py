@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from museum_mj.control import Controller
-from museum_mj.control.weighting import ConcurrentLearner
+from museum_mj.control.weighting import policy_reports
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.scenario import ConfigError, Scenario
@@ -38,9 +38,13 @@ class StepView:
 class EpisodeResult:
     """One episode's outcome; JSON-ready through `summary()`.
 
-    learned_weights: per robot, {"(robots, targets)": preferred weight} for every visited state
-    (learning mode; None otherwise). weight_difference_11: robot 0's minus robot 1's preferred
-    weight in state (1, 1), None if either never visited it; draw_11: whether they are equal.
+    policy_report: what the weight policy reports for the episode (its optional `report()`),
+    JSON values only; `summary()` merges them into the row. The learner reports
+    `learned_weights` (per robot, {"(robots, targets)": preferred weight} for every visited
+    state), `weight_difference_11` (robot 0's minus robot 1's preferred weight in state (1, 1),
+    None if either never decided it) and `draw_11` (whether they are equal).
+    arrays: the policy's array results (the learner's final `state_action_values`,
+    (R, S, S, A)); `weight_trace`: (steps, R) weights in force, when recorded.
     """
 
     mode: str
@@ -55,31 +59,19 @@ class EpisodeResult:
     mean_targets_observed: float
     targets_observed_fraction: float
     mean_free_robots: float
-    learned_weights: list[dict[str, float]] | None = None
-    weight_difference_11: float | None = None
-    draw_11: bool | None = None
+    policy_report: dict[str, Any] = field(default_factory=dict)
     video: str | None = None
     weight_trace: np.ndarray | None = field(default=None, repr=False)  # (steps, R)
-    state_action_values: np.ndarray | None = field(default=None, repr=False)  # (R, S, S, A)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict[str, Any]:
-        """Everything but the arrays, as plain JSON types."""
-        out = asdict(self)
-        out.pop("weight_trace")
-        out.pop("state_action_values")
-        return out
-
-
-def _learned(preferred: np.ndarray) -> tuple[list[dict[str, float]], float | None, bool | None]:
-    """Per-robot tables of preferred weights and the (1, 1) difference, from (R, S, S)."""
-    learned = []
-    for r in range(preferred.shape[0]):
-        visited = np.argwhere(~np.isnan(preferred[r]))
-        learned.append({f"({a}, {b})": float(preferred[r, a, b]) for a, b in visited})
-    if preferred.shape[0] < 2 or np.isnan(preferred[:2, 1, 1]).any():
-        return learned, None, None
-    diff = float(preferred[0, 1, 1] - preferred[1, 1, 1])
-    return learned, diff, diff == 0.0
+        """Everything but the arrays, as plain JSON types; the policy's report merged in."""
+        out = {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name not in ("weight_trace", "arrays", "policy_report")
+        }
+        return {**out, **self.policy_report}
 
 
 def run_episodes(
@@ -132,10 +124,9 @@ def run_episodes(
                     sim.wheel_speeds,
                 )
             )
-    policy = controller.policy
-    preferred = policy.preferred_weights() if isinstance(policy, ConcurrentLearner) else None
+    reports = policy_reports(controller.policy, sim.n_episodes)
     return [
-        _result(scenario, mode, sim, policy, preferred, metrics, trace, e, steps)
+        _result(scenario, mode, sim, reports[e], metrics, trace, e, steps)
         for e in range(sim.n_episodes)
     ]
 
@@ -144,17 +135,14 @@ def _result(
     sc: Scenario,
     mode: str,
     sim: BatchBackend,
-    policy: object,
-    preferred: np.ndarray | None,
+    report: dict[str, Any],
     metrics: EpisodeMetrics,
     trace: np.ndarray | None,
     e: int,
     steps: int,
 ) -> EpisodeResult:
-    learned = diff = draw = values = None
-    if isinstance(policy, ConcurrentLearner) and preferred is not None:
-        learned, diff, draw = _learned(preferred[e])
-        values = policy.state_action_value[e].copy()
+    arrays = {k: v for k, v in report.items() if isinstance(v, np.ndarray)}
+    values = {k: v for k, v in report.items() if k not in arrays}
     result = EpisodeResult(
         mode=mode,
         backend=sim.name,
@@ -168,11 +156,9 @@ def _result(
         mean_targets_observed=float(metrics.mean_targets_observed[e]),
         targets_observed_fraction=float(metrics.targets_observed_fraction[e]),
         mean_free_robots=float(metrics.mean_free_robots[e]),
-        learned_weights=learned,
-        weight_difference_11=diff,
-        draw_11=draw,
+        policy_report=values,
         weight_trace=None if trace is None else trace[:, e].copy(),
-        state_action_values=values,
+        arrays=arrays,
     )
     assert all(math.isfinite(v) for v in (result.waste_time_s, result.mean_free_robots))
     return result

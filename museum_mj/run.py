@@ -21,7 +21,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from museum_mj.control.weighting import MODES
+from museum_mj.control.weighting import MODES, policy_class
 from museum_mj.lab.store import append_jsonl, write_atomic
 from museum_mj.sim.backends import BACKENDS, SimulationDiverged
 from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario
@@ -40,7 +40,11 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m museum_mj.run", description=__doc__.split("\n")[0])
-    p.add_argument("--mode", choices=MODES, default="learning", help="weight policy")
+    p.add_argument(
+        "--mode",
+        default="learning",
+        help=f"weight policy: one of {', '.join(MODES)}, or package.module:ClassName",
+    )
     p.add_argument(
         "--scenario",
         choices=sorted(PRESETS),
@@ -98,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check(args: argparse.Namespace) -> Scenario:
+    policy_class(args.mode)  # an unknown mode or a user class that does not import: fail now
     if args.steps is not None and args.steps < 1:
         raise ConfigError(f"--steps: must be a positive integer, got {args.steps}")
     if args.seed < 0:
@@ -113,7 +118,8 @@ def _check(args: argparse.Namespace) -> Scenario:
 
 
 def run_name(args: argparse.Namespace, sc: Scenario) -> str:
-    return f"{args.mode}_{sc.name}_{sc.group}_{args.backend}_seed{args.seed}"
+    mode = args.mode.replace(":", "-")  # a user's package.module:Class, safe in a file name
+    return f"{mode}_{sc.name}_{sc.group}_{args.backend}_seed{args.seed}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,9 +217,7 @@ class _Recorder:
 
 
 def _save_trace(path: Path, result: Any) -> None:
-    arrays = {"weight_trace": result.weight_trace}
-    if result.state_action_values is not None:
-        arrays["state_action_values"] = result.state_action_values
+    arrays = {"weight_trace": result.weight_trace, **result.arrays}
     tmp = path.with_suffix(".npz.part")
     with open(tmp, "wb") as f:
         np.savez_compressed(f, **arrays)
@@ -231,12 +235,12 @@ def format_summary(s: dict[str, Any]) -> str:
         f"({100 * s['targets_observed_fraction']:.1f} %)",
         f"  free robots       {s['mean_free_robots']:.3f}",
     ]
-    if s["learned_weights"] is not None:
+    if s.get("learned_weights") is not None:
         for r, table in enumerate(s["learned_weights"]):
             lines.append(
                 f"  robot {r} prefers   " + ", ".join(f"{k}: {v}" for k, v in table.items())
             )
-        if s["weight_difference_11"] is not None:
+        if s.get("weight_difference_11") is not None:
             draw = " (draw)" if s["draw_11"] else ""
             lines.append(f"  weight difference in (1, 1): {s['weight_difference_11']:+.1f}{draw}")
     if s.get("video"):

@@ -13,7 +13,7 @@ import pytest
 from handmade import hand_readings, stack_episodes
 
 from museum_mj import Scenario
-from museum_mj.control.weighting import AllAdjust, robot_near_sensed_target
+from museum_mj.control.all_adjust import AllAdjust, robot_near_sensed_target
 from museum_mj.sim.scenario import AllAdjustParams
 from museum_mj.sim.sensing import sense
 
@@ -74,7 +74,7 @@ def test_from_sense_is_mutual_for_two_robots_on_one_target():
 
 
 def test_weight_decreases_by_095_per_crowded_step(p):
-    policy = AllAdjust(1, 2, p)
+    policy = AllAdjust(Scenario.custom(2, 1, all_adjust=p), 1)
     np.testing.assert_array_equal(policy.weights, 1.0)
     for k in range(1, 40):
         w = policy.update(CROWDED)
@@ -83,7 +83,7 @@ def test_weight_decreases_by_095_per_crowded_step(p):
 
 
 def test_weight_floors_at_min_weight(p):
-    policy = AllAdjust(1, 2, p)
+    policy = AllAdjust(Scenario.custom(2, 1, all_adjust=p), 1)
     # 0.95**58 = 0.0510 > 0.05 > 0.95**59 = 0.0485: the floor is reached at step 59
     k_floor = math.ceil(math.log(0.05) / math.log(0.95))
     assert k_floor == 59
@@ -96,7 +96,7 @@ def test_weight_floors_at_min_weight(p):
 
 
 def test_weight_recovers_up_to_one(p):
-    policy = AllAdjust(1, 2, p)
+    policy = AllAdjust(Scenario.custom(2, 1, all_adjust=p), 1)
     for _ in range(10):
         policy.update(CROWDED)
     assert policy.weights[0, 0] == pytest.approx(0.95**10, rel=1e-12)
@@ -110,7 +110,7 @@ def test_weight_recovers_up_to_one(p):
 
 
 def test_recovery_from_the_floor(p):
-    policy = AllAdjust(1, 2, p)
+    policy = AllAdjust(Scenario.custom(2, 1, all_adjust=p), 1)
     for _ in range(80):
         policy.update(CROWDED)
     assert policy.weights[0, 0] == 0.05
@@ -120,7 +120,7 @@ def test_recovery_from_the_floor(p):
 
 
 def test_alternating_steps(p):
-    policy = AllAdjust(1, 2, p)
+    policy = AllAdjust(Scenario.custom(2, 1, all_adjust=p), 1)
     # down, down, up, down: 0.95, 0.9025, 0.95, 0.9025
     expected = [0.95, 0.95**2, 0.95, 0.95**2]
     for readings, w in zip([CROWDED, CROWDED, APART, CROWDED], expected, strict=True):
@@ -128,7 +128,9 @@ def test_alternating_steps(p):
 
 
 def test_other_ratio_and_floor():
-    policy = AllAdjust(1, 2, AllAdjustParams(decrease_ratio=0.5, min_weight=0.2))
+    policy = AllAdjust(
+        Scenario.custom(2, 1, all_adjust=AllAdjustParams(decrease_ratio=0.5, min_weight=0.2)), 1
+    )
     # 1 -> 0.5 -> 0.25 -> max(0.125, 0.2) = 0.2 -> 0.2; then 0.2/0.5 = 0.4 -> 0.8 -> 1.0
     got = [policy.update(CROWDED)[0, 0] for _ in range(4)]
     got += [policy.update(NOTHING)[0, 0] for _ in range(3)]
@@ -137,7 +139,7 @@ def test_other_ratio_and_floor():
 
 def test_episodes_and_robots_are_independent(p):
     both = stack_episodes(CROWDED, NOTHING)
-    policy = AllAdjust(2, 2, p)
+    policy = AllAdjust(Scenario.custom(2, 1, all_adjust=p), 2)
     for _ in range(3):
         w = policy.update(both)
     np.testing.assert_allclose(w, [[0.95**3, 1.0], [1.0, 1.0]], rtol=1e-12)

@@ -37,11 +37,9 @@ SUMMARY_KEYS = {
     "mean_targets_observed",
     "targets_observed_fraction",
     "mean_free_robots",
-    "learned_weights",
-    "weight_difference_11",
-    "draw_11",
     "video",
 }
+LEARNER_KEYS = {"learned_weights", "weight_difference_11", "draw_11"}
 
 
 @cache
@@ -53,8 +51,10 @@ def single(mode: str, backend: str, seed: int, steps: int = SHORT) -> EpisodeRes
 def assert_same(a: EpisodeResult, b: EpisodeResult) -> None:
     """Bit-identical metrics, learned tables and weight traces."""
     assert a.summary() == b.summary()
-    for name in ("weight_trace", "state_action_values"):
-        x, y = getattr(a, name), getattr(b, name)
+    assert a.arrays.keys() == b.arrays.keys()
+    for name in ("weight_trace", *a.arrays):
+        x = getattr(a, name, None) if name == "weight_trace" else a.arrays[name]
+        y = getattr(b, name, None) if name == "weight_trace" else b.arrays[name]
         if x is None or y is None:
             assert x is None and y is None, name
         else:
@@ -92,7 +92,7 @@ def check_result(
         )
         assert res.waste_steps <= round(res.mean_targets_observed * steps)
     summary = res.summary()
-    assert set(summary) == SUMMARY_KEYS
+    assert set(summary) == SUMMARY_KEYS | (LEARNER_KEYS if mode == "learning" else set())
     json.dumps(summary)  # plain JSON types only
     assert res.video is None
 
@@ -106,25 +106,30 @@ def check_result(
         else:
             assert set(np.unique(trace).tolist()) <= ACTIONS
     if mode == "learning":
+        assert res.policy_report.keys() == LEARNER_KEYS
         size = sc.learning.max_count + 1
-        assert res.state_action_values.shape == (sc.n_robots, size, size, len(ACTIONS))
-        assert np.isfinite(res.state_action_values).all()
-        assert len(res.learned_weights) == sc.n_robots
-        for table in res.learned_weights:
+        assert res.arrays["state_action_values"].shape == (sc.n_robots, size, size, len(ACTIONS))
+        assert np.isfinite(res.arrays["state_action_values"]).all()
+        assert len(res.policy_report["learned_weights"]) == sc.n_robots
+        for table in res.policy_report["learned_weights"]:
             for key, w in table.items():
                 a, b = (int(x) for x in key.strip("()").split(","))
                 assert 0 <= a <= sc.learning.max_count and 0 <= b <= sc.learning.max_count
                 assert w in ACTIONS
-        if res.weight_difference_11 is None:
-            assert res.draw_11 is None
+        if res.policy_report["weight_difference_11"] is None:
+            assert res.policy_report["draw_11"] is None
         else:
-            assert type(res.draw_11) is bool
-            assert res.draw_11 == (res.weight_difference_11 == 0.0)
-            t0, t1 = res.learned_weights[0], res.learned_weights[1]
-            assert res.weight_difference_11 == t0["(1, 1)"] - t1["(1, 1)"]
+            assert type(res.policy_report["draw_11"]) is bool
+            assert res.policy_report["draw_11"] == (
+                res.policy_report["weight_difference_11"] == 0.0
+            )
+            t0, t1 = (
+                res.policy_report["learned_weights"][0],
+                res.policy_report["learned_weights"][1],
+            )
+            assert res.policy_report["weight_difference_11"] == t0["(1, 1)"] - t1["(1, 1)"]
     else:
-        assert res.learned_weights is None and res.state_action_values is None
-        assert res.weight_difference_11 is None and res.draw_11 is None
+        assert res.policy_report == {} and res.arrays == {}
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

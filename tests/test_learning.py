@@ -14,7 +14,7 @@ import pytest
 from handmade import hand_readings, stack_episodes
 
 from museum_mj import Scenario
-from museum_mj.control.weighting import ConcurrentLearner
+from museum_mj.control.learner import ConcurrentLearner
 from museum_mj.sim.scenario import ConfigError, LearningParams
 
 ACTIONS = (0.5, 1.0, 1.5)
@@ -30,7 +30,7 @@ def pick(action: int, n_episodes: int = 1, n_robots: int = 2) -> np.ndarray:
 def learner(n_episodes: int = 1, n_robots: int = 2, **overrides) -> ConcurrentLearner:
     p = LearningParams(**overrides)
     gens = [np.random.default_rng(100 + e) for e in range(n_episodes)]
-    return ConcurrentLearner(n_episodes, n_robots, p, gens)
+    return ConcurrentLearner(Scenario.custom(n_robots, 1, learning=p), n_episodes, gens)
 
 
 NOTHING = hand_readings()
@@ -274,8 +274,9 @@ def test_own_noise_streams_batch_equals_alone():
     # Without scripted noise, each episode draws from its own generator (BlockNoise).
     script = [NOTHING, TARGET_ONLY, BOTH_NEAR, BOTH_FAR] * 300  # > one 512-step block
     gens = [np.random.default_rng(s) for s in (1, 2, 3)]
-    batch = ConcurrentLearner(3, 2, LearningParams(), gens)
-    alone = ConcurrentLearner(1, 2, LearningParams(), [np.random.default_rng(2)])
+    sc = Scenario.preset("1t2r")
+    batch = ConcurrentLearner(sc, 3, gens)
+    alone = ConcurrentLearner(sc, 1, [np.random.default_rng(2)])
     for readings in script:
         three = stack_episodes(readings, readings, readings)
         batch.update(three)
@@ -312,14 +313,6 @@ def test_counts_clip_at_max_count():
     assert lrn.state_action_value.shape == (1, 2, 2, 2, 3)
 
 
-def test_nan_exploration_selects_action_0_forever():
-    # What the learner does with exploration = NaN: every noisy value is NaN and argmax of an
-    # all-NaN row is 0, so weight 0.5 is chosen whatever the values (a silent failure).
-    lrn = learner(exploration=float("nan"))
-    lrn.update(NOTHING, noise=pick(2))
-    np.testing.assert_array_equal(lrn.action, [[0, 0]])
-
-
 def test_nan_exploration_is_rejected():
     with pytest.raises(ConfigError, match="exploration"):
         Scenario.preset("1t2r", learning=LearningParams(exploration=float("nan")))
@@ -328,7 +321,7 @@ def test_nan_exploration_is_rejected():
 def test_current_credit_rewards_the_new_state_and_its_new_action():
     # (0,0) -> (1,1) with the robot at 0.3 m: reward -1.5 + 0.005 - 0.01 = -1.505, credited
     # to Q[(1,1), action chosen there] instead of Q[(0,0), action in force before].
-    lrn = ConcurrentLearner(1, 2, LearningParams(credit="current"), [np.random.default_rng(0)])
+    lrn = learner(credit="current")
     lrn.update(hand_readings(), noise=pick(0))
     lrn.update(
         hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.3, 0.0)}),

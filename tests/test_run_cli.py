@@ -64,7 +64,7 @@ def test_json_run_and_results_jsonl(tmp_path):
     second = run_cli(*base, "--mode", "apf", "--seed", "1", cwd=tmp_path)
     assert second.returncode == 0, second.stderr
     s2 = json.loads(second.stdout.strip().splitlines()[-1])
-    assert (s2["mode"], s2["seed"], s2["learned_weights"]) == ("apf", 1, None)
+    assert (s2["mode"], s2["seed"]) == ("apf", 1) and "learned_weights" not in s2
     rows = (out / "results.jsonl").read_text().splitlines()
     assert len(rows) == 2  # appended, not overwritten
     assert json.loads(rows[0]) == summary and json.loads(rows[1]) == s2

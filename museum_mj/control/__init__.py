@@ -13,29 +13,11 @@ import numpy as np
 from museum_mj.control.apf import APFForces, apf_forces
 from museum_mj.control.drive import drive
 from museum_mj.control.wander import Wander
-from museum_mj.control.weighting import (
-    MODES,
-    AllAdjust,
-    ConcurrentLearner,
-    FixedWeight,
-    WeightPolicy,
-)
+from museum_mj.control.weighting import MODES, POLICIES, make_policy, policy_class
 from museum_mj.sim.diffdrive import wheels_to_body
-from museum_mj.sim.scenario import ConfigError, Scenario
+from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.seeding import EpisodeStreams
 from museum_mj.sim.sensing import Readings
-
-
-def make_policy(mode: str, sc: Scenario, streams: Sequence[EpisodeStreams]) -> WeightPolicy:
-    """The weight policy of `mode` ('apf', 'all-adjust', 'learning') for len(streams) episodes."""
-    n, r = len(streams), sc.n_robots
-    if mode == "apf":
-        return FixedWeight(n, r)
-    if mode == "all-adjust":
-        return AllAdjust(n, r, sc.all_adjust)
-    if mode == "learning":
-        return ConcurrentLearner(n, r, sc.learning, [s.learner for s in streams])
-    raise ConfigError(f"mode: unknown mode {mode!r}; choose from {MODES}")
 
 
 class Controller:
@@ -44,7 +26,7 @@ class Controller:
     def __init__(self, mode: str, sc: Scenario, streams: Sequence[EpisodeStreams]):
         self.sc = sc
         self.mode = mode
-        self.policy = make_policy(mode, sc, streams)
+        self.policy = make_policy(mode, sc, [s.learner for s in streams])
         self.wander = Wander(len(streams), sc.n_robots, sc.wander, [s.wander for s in streams])
         self.wheel_radius = sc.robot_values("wheel_radius")
         self.axle_length = sc.robot_values("axle_length")
@@ -70,4 +52,4 @@ class Controller:
         return wheels
 
 
-__all__ = ["MODES", "Controller", "make_policy"]
+__all__ = ["MODES", "POLICIES", "Controller", "make_policy", "policy_class"]

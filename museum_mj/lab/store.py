@@ -12,6 +12,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+from museum_mj.lab.atomic import write_atomic
+
+__all__ = ["append_jsonl", "read_jsonl", "write_atomic"]
+
 
 def append_jsonl(path: Path, row: dict[str, Any]) -> None:
     """Append one JSON object as a line, flushed to disk."""
@@ -33,11 +37,3 @@ def read_jsonl(path: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError:
             continue
     return rows
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write text to `path` through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)

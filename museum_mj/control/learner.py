@@ -1,0 +1,153 @@
+"""The paper's concurrent learner of the attraction weight (Sections 4.2 and 5.2)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.seeding import BlockNoise
+from museum_mj.sim.sensing import Readings
+
+
+class ConcurrentLearner:
+    """The paper's learner: one independent table per robot, nothing shared.
+
+    State: (number of other robots sensed, number of targets sensed), each clipped at
+    `max_count`. Actions: the weights in `actions`. Every state-action value starts at
+    `initial_value`. Each step the value of the pair in force during the step just taken
+    (previous state, current action) is increased by that step's reward, observed now
+    (`credit="previous"`; with `credit="current"` the reward goes instead to the current state
+    and the action chosen in it, the other reading of the paper's "current state-action"):
+
+        Reward_TT = +0.005 if a target is in range now,
+        Reward_NR = -0.01  if another robot is within `nearby` m now,
+        Reward_SC = (m - a) * 0.5 - (n - b) * 2.0 if the state changed,
+
+    m, n the current target and robot counts and a, b the previous ones. The action is
+    reselected when the state changes or after `reselect_steps` (N = 100) steps without a
+    change: uniform noise in [-1, 1] is added to each action's value in the current state and
+    the highest wins. The first step only selects.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        n_episodes: int,
+        rngs: Sequence[np.random.Generator],
+    ):
+        p = self.p = scenario.learning
+        n_robots = scenario.n_robots
+        if len(rngs) != n_episodes:
+            raise ValueError(f"rngs: need one generator per episode, got {len(rngs)}")
+        self.actions = np.asarray(p.actions, dtype=float)
+        size = p.max_count + 1
+        shape = (n_episodes, n_robots, size, size, len(self.actions))
+        self.state_action_value = np.full(shape, p.initial_value)
+        self.visits = np.zeros(shape[:-1], dtype=np.int64)
+        self.action = np.zeros((n_episodes, n_robots), dtype=np.int64)
+        self.state = np.zeros((n_episodes, n_robots, 2), dtype=np.int64)
+        self.unchanged = np.zeros((n_episodes, n_robots), dtype=np.int64)
+        self.started = False
+        self.last_reward: dict[str, np.ndarray] = {}
+        self._noise = BlockNoise(rngs, (n_robots, len(self.actions)))
+        self._e, self._r = np.meshgrid(np.arange(n_episodes), np.arange(n_robots), indexing="ij")
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.actions[self.action]
+
+    def observe(self, readings: Readings) -> np.ndarray:
+        """(E, R, 2) state: (robots sensed, targets sensed), clipped."""
+        counts = np.stack([readings.n_robots_seen, readings.n_targets_seen], axis=-1)
+        return np.minimum(counts, self.p.max_count)
+
+    def rewards(self, readings: Readings, state: np.ndarray) -> dict[str, np.ndarray]:
+        """The reward terms of the step just taken, (E, R) each; they sum to the reward."""
+        p = self.p
+        d = np.hypot(readings.robot_xy[..., 0], readings.robot_xy[..., 1])
+        near = (readings.robot_seen & (d <= p.nearby)).any(axis=-1)
+        changed = (state != self.state).any(axis=-1)
+        delta = state - self.state
+        sc = (
+            delta[..., 1] * p.reward_state_change_targets
+            - delta[..., 0] * p.reward_state_change_robots
+        )
+        return {
+            "track_target": np.where(readings.n_targets_seen > 0, p.reward_track_target, 0.0),
+            "near_robot": np.where(near, p.reward_near_robot, 0.0),
+            "state_change": np.where(changed, sc, 0.0),
+        }
+
+    def update(self, readings: Readings, noise: np.ndarray | None = None) -> np.ndarray:
+        """One step of learning and action selection; returns the (E, R) weights to use.
+
+        `noise` (E, R, A) in [0, 1) replaces this step's random draw (for scripted tests).
+        """
+        noise = self._noise.next() if noise is None else noise
+        state = self.observe(readings)
+        e, r = self._e, self._r
+        q = self.state_action_value
+        reward = None
+        if not self.started:
+            reselect = np.ones(state.shape[:-1], dtype=bool)
+            self.started = True
+        else:
+            terms = self.rewards(readings, state)
+            self.last_reward = terms
+            reward = terms["track_target"] + terms["near_robot"] + terms["state_change"]
+            s = self.state
+            if self.p.credit == "previous":
+                q[e, r, s[..., 0], s[..., 1], self.action] += reward
+            changed = (state != s).any(axis=-1)
+            self.unchanged = np.where(changed, 0, self.unchanged + 1)
+            reselect = changed | (self.unchanged >= self.p.reselect_steps)
+            self.unchanged = np.where(reselect, 0, self.unchanged)
+        values = q[e, r, state[..., 0], state[..., 1]]  # (E, R, A)
+        explored = values + (2 * noise - 1) * self.p.exploration
+        self.action = np.where(reselect, explored.argmax(axis=-1), self.action)
+        if reward is not None and self.p.credit == "current":
+            q[e, r, state[..., 0], state[..., 1], self.action] += reward
+        self.visits[e, r, state[..., 0], state[..., 1]] += 1
+        self.state = state
+        return self.weights
+
+    def preferred_weights(self) -> np.ndarray:
+        """(E, R, S, S) the weight each robot prefers in each state (highest value, no noise);
+        NaN for states never visited or whose highest value is shared by several actions."""
+        values = self.state_action_value
+        best = self.actions[values.argmax(axis=-1)]
+        unique = (values == values.max(axis=-1, keepdims=True)).sum(axis=-1) == 1
+        return np.where((self.visits > 0) & unique, best, np.nan)
+
+    def report(self) -> list[dict[str, Any]]:
+        """Per episode: each robot's preferred weight in every visited state
+        (`learned_weights`), robot 0's minus robot 1's in state (1, 1)
+        (`weight_difference_11`, None unless both decided) and whether they are equal
+        (`draw_11`), and the final `state_action_values` (R, S, S, A) array."""
+        preferred = self.preferred_weights()
+        return [
+            {
+                **learned_weights(preferred[e]),
+                "state_action_values": self.state_action_value[e].copy(),
+            }
+            for e in range(preferred.shape[0])
+        ]
+
+
+def learned_weights(preferred: np.ndarray) -> dict[str, Any]:
+    """The JSON summary of one episode's (R, S, S) preferred weights (see `report`)."""
+    learned = []
+    for r in range(preferred.shape[0]):
+        visited = np.argwhere(~np.isnan(preferred[r]))
+        learned.append({f"({a}, {b})": float(preferred[r, a, b]) for a, b in visited})
+    diff = None
+    if preferred.shape[0] >= 2 and not np.isnan(preferred[:2, 1, 1]).any():
+        diff = float(preferred[0, 1, 1] - preferred[1, 1, 1])
+    return {
+        "learned_weights": learned,
+        "weight_difference_11": diff,
+        "draw_11": None if diff is None else diff == 0.0,
+    }

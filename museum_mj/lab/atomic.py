@@ -1,0 +1,42 @@
+"""Every file the tools write appears whole or not at all: a temporary name, then a rename.
+
+    with atomic_path(out / "figure.png") as tmp:
+        fig.savefig(tmp)           # any writer that takes a path
+    write_atomic(out / "summary.json", text)
+
+The temporary file sits beside the target (same file system, so the rename is atomic) under
+a name ending in `.part` and keeping the target's suffix (writers such as matplotlib and
+imageio choose the format from it). If the writer fails or is interrupted, the temporary file
+is removed and the target is untouched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside `path`; on success it is renamed over `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.part{path.suffix}")
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:  # on disk before the rename makes it visible
+            os.fsync(f.fileno())
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write text (UTF-8) or bytes to `path` through a temporary file and a rename."""
+    with atomic_path(path) as tmp:
+        if isinstance(data, str):
+            tmp.write_text(data, encoding="utf-8")
+        else:
+            tmp.write_bytes(data)
