@@ -1,224 +1,311 @@
-"""Tables, figures and REPORT.md from a sweep's results.jsonl.
+"""python -m museum_mj.report DIR: tables, verdicts, figures and REPORT.md from a sweep.
 
-Figures: `waste_time.png` (the paper's Figure 3: mean waste time per configuration, both
-backends), `weight_difference.png` (Figures 4 and 5: distribution of robot 0's minus robot 1's
-learned weight in state (1, 1), 1 target + 2 robots; in a heterogeneous group robot 0 is the
-fast one), `cooperation_3t3r.png` (targets observed and free robots, 3 targets + 3 robots).
+Rows are grouped by configuration fingerprint, mode and backend: different configurations are
+never pooled. For each (variant, backend) the paper's five claims get a verdict with its
+statistic (`museum_mj.lab.claims`); every mean carries a 95 % interval. For each configuration
+the report prints the `python -m museum_mj.run` command that reproduces one of its episodes,
+with the configuration's overrides written to DIR/configs/<fingerprint>.toml.
+
+Written: summary.json, summary.csv, REPORT.md, configs/*.toml, waste_time*.png (Figure 3),
+weight_difference*.png (Figures 4 and 5), cooperation_3t3r*.png (the 3 + 3 table), one set
+per variant.
 """
 
 from __future__ import annotations
 
+import argparse
+import csv
+import io
+import json
+import sys
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-import numpy as np
+from museum_mj.lab import claims, figures, stats
+from museum_mj.lab.atomic import write_atomic
+from museum_mj.lab.figures import plot_trace
+from museum_mj.lab.grid import to_toml
+from museum_mj.lab.store import read_rows
+from museum_mj.sim.scenario import ConfigError
 
-from museum_mj.control.weighting import MODES
-from museum_mj.lab.store import read_jsonl, write_atomic
-from museum_mj.sim.scenario import GROUPS
+__all__ = ["plot_trace", "rerun_command", "summarise", "write_report"]
 
-Key = tuple[str, str, str, str]
+Key = tuple[str, str, str]  # (fingerprint, mode, backend)
+PAPER_MODES = claims.MODES
 
 
 def group_rows(rows: list[dict[str, Any]]) -> dict[Key, list[dict[str, Any]]]:
     groups: dict[Key, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
-        groups[(r["scenario"], r["group"], r["mode"], r["backend"])].append(r)
+        groups[(r.get("fingerprint", "-"), r["mode"], r["backend"])].append(r)
     return groups
 
 
-def mean_sem(values: list[float]) -> tuple[float, float]:
-    a = np.asarray(values, dtype=float)
-    sem = float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else float("nan")
-    return float(a.mean()), sem
+def _mode_order(modes: set[str]) -> list[str]:
+    """The paper's modes in its order, then any others alphabetically."""
+    return [m for m in PAPER_MODES if m in modes] + sorted(modes - set(PAPER_MODES))
 
 
 def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """One entry per (fingerprint, mode, backend): means with 95 % CI bounds, draw rates."""
     table = []
     for key in sorted(groups):
         rows = groups[key]
-        waste, waste_sem = mean_sem([r["waste_time_s"] for r in rows])
-        diffs = [r["weight_difference_11"] for r in rows if r["weight_difference_11"] is not None]
-        table.append(
-            {
-                "scenario": key[0],
-                "group": key[1],
-                "mode": key[2],
-                "backend": key[3],
-                "episodes": len(rows),
-                "steps": rows[0]["steps"],
-                "waste_time_s": waste,
-                "waste_time_sem": waste_sem,
-                "waste_fraction": float(np.mean([r["waste_steps"] / r["steps"] for r in rows])),
-                "targets_observed": mean_sem([r["mean_targets_observed"] for r in rows])[0],
-                "free_robots": mean_sem([r["mean_free_robots"] for r in rows])[0],
-                "draw_rate": float(np.mean([d == 0 for d in diffs])) if diffs else None,
-                "decided_11": len(diffs),
-            }
-        )
+        first = rows[0]
+        entry: dict[str, Any] = {
+            "variant": first.get("variant", "default"),
+            "scenario": first["scenario"],
+            "group": first["group"],
+            "mode": key[1],
+            "backend": key[2],
+            "fingerprint": key[0],
+            "episodes": len(rows),
+            "steps": first["steps"],
+        }
+        for name in (
+            "waste_time_s",
+            "mean_targets_observed",
+            "mean_free_robots",
+            "mean_unneeded_robots",
+        ):
+            values = [r[name] for r in rows if r.get(name) is not None]
+            if values:
+                ci = stats.mean_interval(values)
+                entry[name] = ci.estimate
+                entry[f"{name}_ci95"] = [ci.low, ci.high]
+        decided = [r["draw_11"] for r in rows if r.get("draw_11") is not None]
+        if decided:
+            rate = stats.wilson(sum(decided), len(decided))
+            entry["draw_rate"] = rate.estimate
+            entry["draw_rate_ci95"] = [rate.low, rate.high]
+            entry["decided_11"] = len(decided)
+        table.append(entry)
     return table
 
 
-def _markdown_table(table: list[dict[str, Any]]) -> str:
+def _cell(t: dict[str, Any], name: str, digits: int) -> str:
+    if name not in t:
+        return ""
+    low, high = t[f"{name}_ci95"]
+    return f"{t[name]:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def markdown_table(table: list[dict[str, Any]]) -> str:
     head = (
-        "| scenario | group | mode | backend | episodes | waste time [s] | waste % | "
-        "targets observed | free robots | (1,1) draws |"
+        "| variant | scenario | group | mode | backend | episodes | waste time [s] | "
+        "targets observed | free robots | unneeded robots | (1,1) draws |"
     )
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * 11]
     for t in table:
-        draws = (
-            "" if t["draw_rate"] is None else f"{100 * t['draw_rate']:.0f} % of {t['decided_11']}"
-        )
+        draws = ""
+        if "draw_rate" in t:
+            low, high = t["draw_rate_ci95"]
+            draws = (
+                f"{100 * t['draw_rate']:.0f} % [{100 * low:.0f}, {100 * high:.0f}] of "
+                f"{t['decided_11']}"
+            )
         lines.append(
-            f"| {t['scenario']} | {t['group']} | {t['mode']} | {t['backend']} | {t['episodes']} | "
-            f"{t['waste_time_s']:.1f} ± {t['waste_time_sem']:.1f} | "
-            f"{100 * t['waste_fraction']:.1f} | "
-            f"{t['targets_observed']:.2f} | {t['free_robots']:.2f} | {draws} |"
+            f"| {t['variant']} | {t['scenario']} | {t['group']} | {t['mode']} | {t['backend']} "
+            f"| {t['episodes']} | {_cell(t, 'waste_time_s', 1)} | "
+            f"{_cell(t, 'mean_targets_observed', 2)} | {_cell(t, 'mean_free_robots', 2)} | "
+            f"{_cell(t, 'mean_unneeded_robots', 2)} | {draws} |"
         )
     return "\n".join(lines)
 
 
-def _claims(table: list[dict[str, Any]]) -> list[str]:
-    """The paper's central claim per (group, backend): all-adjust and learning waste less
-    than APF in 1 target + 2 robots."""
-    by = {(t["scenario"], t["group"], t["mode"], t["backend"]): t for t in table}
-    lines = []
-    for backend in sorted({t["backend"] for t in table}):
-        for group in GROUPS:
-            cells = [by.get(("1t2r", group, m, backend)) for m in MODES]
-            if any(c is None for c in cells):
-                continue
-            apf, adjust, learn = (c["waste_time_s"] for c in cells)
-            holds = adjust < apf and learn < apf
-            lines.append(
-                f"- {backend}, {group}: APF {apf:.1f} s, all-adjust {adjust:.1f} s, learning "
-                f"{learn:.1f} s -> {'holds' if holds else 'does NOT hold'}"
-                f"; learning {'beats' if learn < adjust else 'does not beat'} all-adjust"
-            )
-    return lines
+def csv_table(table: list[dict[str, Any]]) -> str:
+    columns = [
+        "variant",
+        "scenario",
+        "group",
+        "mode",
+        "backend",
+        "fingerprint",
+        "episodes",
+        "steps",
+        "waste_time_s",
+        "waste_time_s_ci95",
+        "mean_targets_observed",
+        "mean_targets_observed_ci95",
+        "mean_free_robots",
+        "mean_free_robots_ci95",
+        "mean_unneeded_robots",
+        "mean_unneeded_robots_ci95",
+        "draw_rate",
+        "draw_rate_ci95",
+        "decided_11",
+    ]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, columns, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for t in table:
+        writer.writerow(
+            {
+                k: (" ".join(f"{x:.6g}" for x in v) if isinstance(v, list) else v)
+                for k, v in t.items()
+            }
+        )
+    return buffer.getvalue()
 
 
-def plot(
-    table: list[dict[str, Any]], groups: dict[Key, list[dict[str, Any]]], out: Path
-) -> list[str]:
-    import matplotlib
+def rerun_command(row: dict[str, Any], config_file: Path | None) -> str:
+    """The `python -m museum_mj.run` command that reproduces this row's episode."""
+    parts = [
+        "python -m museum_mj.run",
+        f"--mode {row['mode']}",
+        f"--scenario {row['scenario']}",
+        f"--group {row['group']}",
+        f"--backend {row['backend']}",
+        f"--steps {row['steps']}",
+        f"--seed {row['seed']}",
+    ]
+    if config_file is not None:
+        parts.append(f"--config {config_file}")
+    return " ".join(parts + ["--json"])
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def write_configs(out: Path, manifest: dict[str, Any], fingerprints: set[str]) -> dict[str, Path]:
+    """configs/<fingerprint>.toml for every configuration with overrides; returns the paths."""
+    paths = {}
+    for fp in sorted(fingerprints):
+        overrides = manifest.get(fp, {}).get("overrides")
+        if overrides:
+            path = out / "configs" / f"{fp}.toml"
+            write_atomic(path, to_toml(overrides))
+            paths[fp] = path
+    return paths
+
+
+def _families(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """(variant, backend) -> rows: the sets of rows the claims are judged on."""
+    out: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        out[(r.get("variant", "default"), r["backend"])].append(r)
+    return out
+
+
+def claims_section(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
+    """Markdown lines with one verdict line per claim and (variant, backend); JSON verdicts."""
+    lines, data = [], {}
+    for (variant, backend), family in sorted(_families(rows).items()):
+        lines += [f"### {variant}, {backend}", ""]
+        found = claims.verdicts(family)
+        for v in found:
+            lines.append(f"- **{v.claim} {v.verdict}**: {claims.CLAIMS[v.claim]}. {v.statistic}")
+        lines.append("")
+        data[f"{variant}/{backend}"] = {v.claim: [v.verdict, v.statistic] for v in found}
+    return lines, data
+
+
+def _figures(rows: list[dict[str, Any]], out: Path) -> list[str]:
     written = []
-    backends = sorted({t["backend"] for t in table})
-    by = {(t["scenario"], t["group"], t["mode"], t["backend"]): t for t in table}
-    scenarios = sorted({t["scenario"] for t in table})
-    fig, axes = plt.subplots(1, len(scenarios), figsize=(6 * len(scenarios), 4), squeeze=False)
-    for ax, scenario in zip(axes[0], scenarios, strict=True):
-        labels = [f"{g[:6]}.\n{b}" for g in GROUPS for b in backends]
-        x = np.arange(len(labels))
-        for i, mode in enumerate(MODES):
-            cells = [by.get((scenario, g, mode, b)) for g in GROUPS for b in backends]
-            means = [c["waste_time_s"] if c else np.nan for c in cells]
-            sems = [c["waste_time_sem"] if c else 0 for c in cells]
-            ax.bar(x + (i - 1) * 0.27, means, 0.27, yerr=sems, label=mode, capsize=2)
-        ax.set_xticks(x, labels)
-        ax.set_ylabel("waste time [s]")
-        ax.set_title(f"Waste time, {scenario}")
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "waste_time.png", dpi=120)
-    plt.close(fig)
-    written.append("waste_time.png")
-
-    fig, axes = plt.subplots(1, len(GROUPS), figsize=(10, 3.6), squeeze=False)
-    bins = np.arange(-1.25, 1.5, 0.5)
-    for ax, group in zip(axes[0], GROUPS, strict=True):
-        for backend in backends:
-            diffs = [
-                r["weight_difference_11"]
-                for r in groups.get(("1t2r", group, "learning", backend), [])
-                if r["weight_difference_11"] is not None
-            ]
-            if diffs:
-                ax.hist(
-                    diffs,
-                    bins=bins,
-                    weights=np.full(len(diffs), 1 / len(diffs)),
-                    histtype="step",
-                    linewidth=2,
-                    label=f"{backend} (n={len(diffs)})",
-                )
-        ax.set_xlabel("learned weight, robot 0 - robot 1, state (1, 1)")
-        ax.set_ylabel("probability")
-        ax.set_title(group)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "weight_difference.png", dpi=120)
-    plt.close(fig)
-    written.append("weight_difference.png")
+    by_variant: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        by_variant[r.get("variant", "default")].append(r)
+    for variant, vrows in sorted(by_variant.items()):
+        suffix = "" if len(by_variant) == 1 else f"_{variant}"
+        modes = _mode_order({r["mode"] for r in vrows})
+        backends = sorted({r["backend"] for r in vrows})
+        waste: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        draws: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        coop: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        for r in vrows:
+            if r["scenario"] == "1t2r":
+                waste[(r["group"], r["mode"], r["backend"])].append(r)
+                if r.get("weight_difference_11") is not None:
+                    draws[(r["group"], r["backend"])].append(r)
+            elif r["scenario"] == "3t3r":
+                coop[(r["mode"], r["backend"])].append(r)
+        if waste:
+            name = f"waste_time{suffix}.png"
+            figures.waste_figure(
+                waste, modes, backends, out / name, f"Waste time, 1 target + 2 robots ({variant})"
+            )
+            written.append(name)
+        if draws:
+            name = f"weight_difference{suffix}.png"
+            figures.draws_figure(
+                draws, backends, out / name, f"Learned weights in state (1, 1) ({variant})"
+            )
+            written.append(name)
+        if coop:
+            name = f"cooperation_3t3r{suffix}.png"
+            figures.cooperation_figure(
+                coop, modes, backends, out / name, f"3 targets + 3 robots, both groups ({variant})"
+            )
+            written.append(name)
     return written
 
 
-def plot_trace(weight_trace: np.ndarray, control_dt: float, title: str, path: Path) -> None:
-    """Each robot's attraction weight over an episode, (steps, R), as a figure at `path`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps, n_robots = weight_trace.shape
-    time = np.arange(steps) * control_dt
-    fig, axes = plt.subplots(
-        n_robots, 1, figsize=(7, 1.2 + 1.1 * n_robots), sharex=True, squeeze=False
-    )
-    for r, ax in enumerate(axes[:, 0]):
-        ax.plot(
-            time,
-            weight_trace[:, r],
-            drawstyle="steps-post",
-            linewidth=0.8,
-            color=f"C{r}",
-            label=f"robot {r}",
-        )
-        ax.set_ylabel("weight")
-        ax.legend(loc="upper right")
-    ax = axes[-1, 0]
-    ax.set_xlabel("time [s]")
-    axes[0, 0].set_title(f"attraction weight over time: {title}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def write_report(out: Path) -> Path:
-    """Write OUT/summary.json, the figures and OUT/REPORT.md; returns the report's path."""
-    import json
+    """Write OUT/summary.json, summary.csv, the figures and OUT/REPORT.md; returns its path.
 
-    rows = read_jsonl(out / "results.jsonl")
+    Raises ConfigError when OUT has no results or holds anything but result rows.
+    """
+    rows, torn = read_rows(out / "results.jsonl")
     if not rows:
-        raise FileNotFoundError(f"no results in {out / 'results.jsonl'}")
+        raise ConfigError(f"no results in {out / 'results.jsonl'}")
+    manifest_path = out / "configs.json"
+    try:
+        manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ConfigError(f"{manifest_path}: unreadable: {err}") from None
     groups = group_rows(rows)
     table = summarise(groups)
-    figures = plot(table, groups, out)
-    write_atomic(out / "summary.json", json.dumps(table, indent=2))
+    configs = write_configs(out, manifest, {k[0] for k in groups})
+    verdict_lines, verdicts = claims_section(rows)
+    figure_names = _figures(rows, out)
+    write_atomic(
+        out / "summary.json", json.dumps({"configurations": table, "claims": verdicts}, indent=1)
+    )
+    write_atomic(out / "summary.csv", csv_table(table))
+    reruns = []
+    for key in sorted(groups):
+        row = min(groups[key], key=lambda r: r["seed"])
+        cfg = configs.get(key[0])
+        reruns.append(
+            f"- `{row.get('variant', 'default')}` {row['scenario']} {row['group']} "
+            f"{key[1]} {key[2]} (`{key[0]}`): "
+            f"`{rerun_command(row, cfg.relative_to(out) if cfg else None)}`"
+        )
     text = "\n".join(
         [
             f"# museum_mj sweep report ({out})",
             "",
-            "Generated by `python -m museum_mj.report` from results.jsonl; means ± standard error "
-            "over episodes. Waste time: seconds with two or more robots observing one target.",
+            "Generated by `python -m museum_mj.report` from results.jsonl. Means over episodes "
+            "with 95 % confidence intervals in brackets (Student t); draw rates with Wilson "
+            "intervals; orderings from seed-paired differences. Waste time: seconds with two or "
+            "more robots observing one target. Free robots: robots with no target in range (the "
+            "paper's count). Unneeded robots: robots minus the smallest set that keeps every "
+            "observed target observed.",
+            *(
+                [
+                    "",
+                    "**Note:** results.jsonl ends in a torn line (a run was killed mid-write); "
+                    "it is left out.",
+                ]
+                if torn
+                else []
+            ),
             "",
-            "## The paper's central claim (1 target + 2 robots)",
+            "## The paper's claims",
             "",
-            *_claims(table),
-            "",
+            *verdict_lines,
             "## All configurations",
             "",
-            _markdown_table(table),
+            markdown_table(table),
             "",
             "## Figures",
             "",
-            *[f"![{f}]({f})" for f in figures],
+            *[f"![{f}]({f})" for f in figure_names],
+            "",
+            "## Rerun one episode",
+            "",
+            "Each command reproduces the configuration's first seed bit for bit (run it from this "
+            "folder; `--config` files hold the configuration's overrides).",
+            "",
+            *reruns,
             "",
         ]
     )
@@ -227,20 +314,33 @@ def write_report(out: Path) -> Path:
     return path
 
 
-def main(argv: list[str] | None = None) -> int:
-    import sys
+class _UsageError(ConfigError):
+    pass
 
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 1:
-        print("usage: python -m museum_mj.report RESULTS_DIR", file=sys.stderr)
-        return 2
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(message)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _Parser(prog="python -m museum_mj.report", description=__doc__.split("\n")[0])
+    p.add_argument("results", type=Path, help="a sweep's output folder (holds results.jsonl)")
     try:
-        print(write_report(Path(args[0])))
-    except FileNotFoundError as err:
+        args = p.parse_args(argv)
+        if not args.results.is_dir():
+            raise ConfigError(f"{args.results}: not a folder")
+        print(write_report(args.results))
+        return 0
+    except ConfigError as err:
         print(f"museum_mj.report: error: {err}", file=sys.stderr)
         return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    except OSError as err:
+        print(
+            f"museum_mj.report: error: cannot write in {err.filename or ''}: {err.strerror}",
+            file=sys.stderr,
+        )
+        return 2
+    except KeyboardInterrupt:
+        print("museum_mj.report: interrupted", file=sys.stderr)
+        return 130

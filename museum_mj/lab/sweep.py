@@ -1,119 +1,253 @@
-"""python -m museum_mj.sweep: grids of episodes, stored append-only, resumable.
+"""python -m museum_mj.sweep GRID.toml: a grid of episodes, stored append-only, resumable.
 
-    python -m museum_mj.sweep --grid paper --backend kinematic       # 12 configs x 100 x 20000
-    python -m museum_mj.sweep --grid paper --backend mujoco --episodes 20
-    python -m museum_mj.sweep --grid smoke                           # seconds, both backends
+    python -m museum_mj.sweep experiments/paper.toml --backend kinematic
+    python -m museum_mj.sweep experiments/paper.toml --backend mujoco --episodes 20
+    python -m museum_mj.sweep experiments/smoke.toml            # seconds, both backends
 
-A configuration is (scenario, group, mode, backend); its episodes (seeds 0..N-1) run as one
-batch: on mujoco one `mujoco.batch.Batch` on every core (GIL released), on kinematic one
-process per core over the configurations. Each episode's summary
-is appended to OUT/results.jsonl as soon as its batch ends; a rerun skips the (configuration,
-seed) pairs already there. `museum_mj.lab.report` turns the rows into tables, figures and REPORT.md.
+Every (variant, scenario, group) of the grid (`museum_mj.lab.grid`) runs under every mode and
+backend, for the grid's seeds. Episodes of one configuration run as batches of at most 100:
+on mujoco one `mujoco.batch.Batch` on every core (GIL released), on kinematic one process per
+core. Each episode's row is appended to OUT/results.jsonl as its batch ends, carrying the
+configuration's fingerprint, variant, grid name, steps, seed and package version.
+
+Resume and safety: a rerun skips exactly the (fingerprint, mode, backend, seed, steps) rows
+already present; a folder that holds rows of another grid or of a different configuration
+under the same name is refused (exit 2, one line naming what differs); a torn last line is
+cut off into results.jsonl.torn first; a lock makes a second concurrent sweep into the same
+folder exit 2; Ctrl-C stops with one line and exit code 130, and workers never outlive the
+sweep (they watch their parent and exit when it dies, even by SIGKILL).
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
+import json
 import multiprocessing
 import os
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+import threading
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NoReturn
 
-from museum_mj.control.weighting import MODES
-from museum_mj.lab.store import append_jsonl, read_jsonl
-from museum_mj.sim.backends import BACKENDS
-from museum_mj.sim.scenario import GROUPS, ConfigError, Scenario
+from museum_mj.lab import grid as grids
+from museum_mj.lab.atomic import write_atomic
+from museum_mj.lab.grid import Configuration, Grid
+from museum_mj.lab.store import append_jsonl, folder_lock, read_rows, repair_torn_tail
+from museum_mj.sim.backends import SimulationDiverged
+from museum_mj.sim.scenario import ConfigError, Scenario
 
-GRIDS = {
-    "paper": {"scenarios": ("1t2r", "3t3r"), "episodes": 100, "steps": 20000},
-    "smoke": {"scenarios": ("1t2r",), "episodes": 2, "steps": 300},
-}
+MANIFEST = "configs.json"  # fingerprint -> the configuration it names
 
 
 @dataclass(frozen=True)
-class Config:
-    scenario: str
-    group: str
+class Task:
+    """One batch: some seeds of one configuration under one mode on one backend."""
+
+    configuration: Configuration
     mode: str
     backend: str
-
-    def key(self) -> tuple[str, str, str, str]:
-        return (self.scenario, self.group, self.mode, self.backend)
-
-
-def grid_configs(
-    scenarios: tuple[str, ...], backends: tuple[str, ...], modes: tuple[str, ...] = MODES
-) -> list[Config]:
-    return [
-        Config(s, g, m, b) for b, s, g, m in itertools.product(backends, scenarios, GROUPS, modes)
-    ]
+    seeds: tuple[int, ...]
+    grid: str
 
 
-def run_config(
-    config: Config, seeds: list[int], steps: int, config_file: Path | None
-) -> list[dict[str, Any]]:
-    """Run one configuration's episodes as a batch; returns their summaries."""
+def run_task(task: Task) -> list[dict[str, Any]]:
+    """Run one batch; returns its rows, in seed order."""
+    from museum_mj import __version__
     from museum_mj.episode import run_episodes
 
-    sc = (
-        Scenario.from_toml(config_file, config.scenario, config.group)
-        if config_file
-        else Scenario.preset(config.scenario, config.group)
-    )
-    results = run_episodes(sc, config.mode, config.backend, seeds, steps)
-    return [r.summary() for r in results]
-
-
-def done_keys(path: Path) -> set[tuple[Any, ...]]:
-    return {
-        (r["scenario"], r["group"], r["mode"], r["backend"], r["seed"], r["steps"])
-        for r in read_jsonl(path)
+    c = task.configuration
+    results = run_episodes(c.scenario, task.mode, task.backend, task.seeds, c.scenario.steps)
+    meta = {
+        "grid": task.grid,
+        "variant": c.variant,
+        "fingerprint": c.fingerprint,
+        "version": __version__,
     }
+    return [{**r.summary(), **meta} for r in results]
+
+
+def row_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    """What identifies an episode: (fingerprint, mode, backend, seed, steps)."""
+    return (row.get("fingerprint"), row["mode"], row["backend"], row["seed"], row["steps"])
+
+
+def check_folder(
+    rows: list[dict[str, Any]], manifest: dict[str, Any], grid: Grid, configs: list[Configuration]
+) -> None:
+    """Refuse a folder whose rows belong to another grid or to a different configuration."""
+    planned = {c.label: c for c in configs}
+    for row in rows:
+        if "fingerprint" not in row or "grid" not in row:
+            raise ConfigError(
+                "--out: the folder holds rows without a configuration fingerprint (an older "
+                "museum_mj); choose another --out"
+            )
+        if row["grid"] != grid.name:
+            raise ConfigError(
+                f"--out: the folder holds rows of grid {row['grid']!r}, not {grid.name!r}; "
+                "choose another --out"
+            )
+        c = planned.get((row["variant"], row["scenario"], row["group"]))
+        if c is None or row["fingerprint"] == c.fingerprint:
+            continue
+        old = manifest.get(row["fingerprint"], {}).get("resolved", {})
+        diff = grids.differences(old, grids.resolved(c.scenario)) or ["unrecorded parameters"]
+        more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
+        raise ConfigError(
+            f"--out: variant {c.variant!r} {c.scenario.name} {c.scenario.group} was run with "
+            f"another configuration: {'; '.join(diff[:3])}{more}; choose another --out"
+        )
+
+
+def plan(
+    grid: Grid,
+    configs: list[Configuration],
+    modes: Iterable[str],
+    backends: Iterable[str],
+    done: set[tuple[Any, ...]],
+) -> list[Task]:
+    """The batches still to run, each of at most `BATCH_EPISODES` missing seeds."""
+    tasks = []
+    for c in configs:
+        for mode in modes:
+            for backend in backends:
+                missing = [
+                    s
+                    for s in grid.seeds
+                    if (c.fingerprint, mode, backend, s, c.scenario.steps) not in done
+                ]
+                for i in range(0, len(missing), grids.BATCH_EPISODES):
+                    chunk = tuple(missing[i : i + grids.BATCH_EPISODES])
+                    tasks.append(Task(c, mode, backend, chunk, grid.name))
+    return tasks
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)  # the sweep is gone: stop computing at once
+        time.sleep(0.2)
+
+
+def _worker_init(parent: int) -> None:
+    """Workers ignore Ctrl-C (the sweep handles it) and exit when the sweep dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: cancel what is queued and kill the workers."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.kill()
+
+
+def execute(
+    tasks: list[Task], on_rows: Callable[[list[dict[str, Any]]], None], workers: int
+) -> None:
+    """Run tasks: mujoco batches here (their threads use every core), the rest in worker
+    processes; `on_rows` receives each batch's rows as it ends."""
+    physics = [t for t in tasks if t.backend == "mujoco"]
+    twin = [t for t in tasks if t.backend != "mujoco"]
+    for task in physics:
+        on_rows(run_task(task))
+    if not twin:
+        return
+    if workers == 1:
+        for task in twin:
+            on_rows(run_task(task))
+        return
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_worker_init, initargs=(os.getpid(),)
+    )
+    try:
+        pending: set[Future[list[dict[str, Any]]]] = {pool.submit(run_task, t) for t in twin}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                on_rows(future.result())
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_sweep(
-    configs: list[Config],
-    episodes: int,
-    steps: int,
+    grid: Grid,
     out: Path,
-    config_file: Path | None = None,
+    *,
+    modes: tuple[str, ...] | None = None,
+    backends: tuple[str, ...] | None = None,
+    config: dict[str, Any] | None = None,
     workers: int | None = None,
+    say: Callable[[str], None] = print,
 ) -> int:
-    """Run every configuration's missing episodes; returns the number of episodes run."""
+    """Run every missing episode of `grid` into OUT/results.jsonl; returns the number run.
+
+    Raises ConfigError (before anything runs) for a folder of another grid or configuration,
+    a folder in use by another sweep, or unreadable results.
+    """
+    from museum_mj.control.weighting import policy_class
     from museum_mj.lab.progress import progress_bar
 
+    modes = modes or grid.modes
+    backends = backends or grid.backends
+    for mode in modes:
+        policy_class(mode)
+    configs = grids.configurations(grid, grid.steps, config)
     store = out / "results.jsonl"
-    done = done_keys(store)
-    todo = []
-    for c in configs:
-        seeds = [s for s in range(episodes) if (*c.key(), s, steps) not in done]
-        if seeds:
-            todo.append((c, seeds))
-    total = sum(len(s) for _, s in todo)
-    workers = workers or min(2, os.cpu_count() or 1)
-    physics = [t for t in todo if t[0].backend == "mujoco"]
-    twin = [t for t in todo if t[0].backend != "mujoco"]
-    with progress_bar(total, "episodes") as bar:
-        for config, seeds in physics:  # Batch threads already use every core
-            for row in run_config(config, seeds, steps, config_file):
-                append_jsonl(store, row)
-            bar.update(len(seeds))
-        if twin:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(workers, mp_context=context) as pool:
-                futures = {pool.submit(run_config, c, s, steps, config_file): s for c, s in twin}
-                for future in as_completed(futures):
-                    for row in future.result():
-                        append_jsonl(store, row)
-                    bar.update(len(futures[future]))
+    with folder_lock(out):
+        cut = repair_torn_tail(store)
+        if cut:
+            say(f"museum_mj.sweep: cut a torn last line ({cut} bytes) into {store}.torn")
+        rows, _ = read_rows(store)
+        manifest = _read_manifest(out)
+        check_folder(rows, manifest, grid, configs)
+        for c in configs:
+            manifest[c.fingerprint] = {
+                "variant": c.variant,
+                "scenario": c.scenario.name,
+                "group": c.scenario.group,
+                "steps": c.scenario.steps,
+                "overrides": c.overrides,
+                "resolved": grids.resolved(c.scenario),
+            }
+        write_atomic(out / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
+        tasks = plan(grid, configs, modes, backends, {row_key(r) for r in rows})
+        total = sum(len(t.seeds) for t in tasks)
+        with progress_bar(total, f"{grid.name} episodes") as bar:
+
+            def write(batch: list[dict[str, Any]]) -> None:
+                for row in batch:
+                    append_jsonl(store, row)
+                bar.update(len(batch))
+                bar.unit = "episode"
+
+            execute(tasks, write, workers or min(2, os.cpu_count() or 1))
     return total
 
 
-class _UsageError(Exception):
+def _read_manifest(out: Path) -> dict[str, Any]:
+    path = out / MANIFEST
+    if not path.exists():
+        return {}
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ConfigError(f"--out: {path} is unreadable: {err}") from None
+    if not isinstance(manifest, dict):
+        raise ConfigError(f"--out: {path} is not a table of configurations")
+    return manifest
+
+
+class _UsageError(ConfigError):
     pass
 
 
@@ -122,49 +256,107 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(message)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = _Parser(prog="python -m museum_mj.sweep", description=__doc__.split("\n")[0])
-    p.add_argument("--grid", choices=sorted(GRIDS), default="paper")
-    p.add_argument("--backend", choices=[*sorted(BACKENDS), "both"], default="both")
+class _Terminated(Exception):
+    pass
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="python -m museum_mj.sweep",
+        description=__doc__.split("\n")[0],
+        epilog=f"Bounds: --episodes <= {grids.MAX_EPISODES}, --steps <= {grids.MAX_STEPS}; "
+        f"memory is bounded by batches of {grids.BATCH_EPISODES} episodes.",
+    )
+    p.add_argument("grid", type=Path, help="grid file, e.g. experiments/paper.toml")
+    p.add_argument(
+        "--backend",
+        choices=["kinematic", "mujoco", "both"],
+        default=None,
+        help="backends to run (default: the grid's)",
+    )
     p.add_argument(
         "--modes",
         nargs="+",
-        choices=MODES,
-        default=list(MODES),
-        help="weight policies to run (default: all three)",
+        default=None,
+        help="weight policies (default: the grid's): apf, all-adjust, learning or "
+        "package.module:ClassName",
     )
     p.add_argument("--episodes", type=int, default=None, help="episodes per configuration")
     p.add_argument("--steps", type=int, default=None, help="control steps per episode")
-    p.add_argument("--config", type=Path, default=None, help="TOML scenario overrides")
+    p.add_argument("--seeds", default=None, metavar="A:B", help="seeds A .. B-1")
+    p.add_argument("--config", type=Path, default=None, help="TOML overrides for every variant")
     p.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="output directory (default experiments/results/<grid>)",
+        "--out", type=Path, default=None, help="output folder (default experiments/results/<grid>)"
     )
+    p.add_argument("--workers", type=int, default=None, help="processes for kinematic batches")
     p.add_argument("--no-report", action="store_true", help="skip REPORT.md and figures")
+    return p
+
+
+def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]:
+    """The grid with the command line's overrides, and the --config table."""
+    grid = grids.load_grid(args.grid)
+    changes: dict[str, Any] = {}
+    if args.episodes is not None:
+        changes["episodes"] = grids.positive_count("--episodes", args.episodes, grids.MAX_EPISODES)
+    if args.steps is not None:
+        changes["steps"] = grids.positive_count("--steps", args.steps, grids.MAX_STEPS)
+    if args.seeds is not None:
+        changes["first_seed"], changes["episodes"] = grids.parse_seeds(args.seeds)
+    if args.backend is not None:
+        changes["backends"] = ("kinematic", "mujoco") if args.backend == "both" else (args.backend,)
+    if args.modes is not None:
+        changes["modes"] = tuple(dict.fromkeys(args.modes))
+    if args.workers is not None:
+        grids.positive_count("--workers", args.workers, 64)
+    config = None
+    if args.config is not None:
+        config = grids._toml_file(args.config, "--config")
+        grids.check_overrides(config, "--config")
+    return replace(grid, **changes), config
+
+
+def main(argv: list[str] | None = None) -> int:
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    out = None
     try:
-        args = p.parse_args(argv)
-        grid = GRIDS[args.grid]
-        episodes = args.episodes or grid["episodes"]
-        steps = args.steps or grid["steps"]
-        if episodes < 1 or steps < 1:
-            raise ConfigError("--episodes and --steps: must be positive integers")
-        if args.config is not None:
-            Scenario.from_toml(args.config)  # fail now, not in a worker
-        backends = tuple(sorted(BACKENDS)) if args.backend == "both" else (args.backend,)
-        out = args.out or Path("experiments") / "results" / args.grid
-        configs = grid_configs(grid["scenarios"], backends, tuple(args.modes))
-        n = run_sweep(configs, episodes, steps, out, args.config)
+        args = build_parser().parse_args(argv)
+        grid, config = resolve_grid(args)
+        out = args.out or Path("experiments") / "results" / grid.name
+        Scenario.preset(grid.scenarios[0])  # the package imports before anything runs
+        n = run_sweep(grid, out, config=config, workers=args.workers)
         print(f"museum_mj.sweep: {n} episodes run; results in {out / 'results.jsonl'}")
         if not args.no_report:
             from museum_mj.lab.report import write_report
 
             print(f"museum_mj.sweep: report {write_report(out)}")
         return 0
-    except (_UsageError, ConfigError) as err:
+    except ConfigError as err:
         print(f"museum_mj.sweep: error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:
+        print(f"museum_mj.sweep: error: {err.filename or ''}: {err.strerror}", file=sys.stderr)
+        return 2
+    except SimulationDiverged as err:
+        print(f"museum_mj.sweep: simulation diverged: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(_stopped("interrupted", out), file=sys.stderr)
+        return 130
+    except _Terminated:
+        print(_stopped("terminated", out), file=sys.stderr)
+        return 143
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _stopped(how: str, out: Path | None) -> str:
+    where = f" in {out / 'results.jsonl'}" if out else ""
+    return f"museum_mj.sweep: {how}; finished episodes are kept{where}, rerun to resume"
 
 
 if __name__ == "__main__":

@@ -1,0 +1,200 @@
+"""The paper's five claims, each tested on a set of rows with a verdict and its statistic.
+
+    C1  waste time: learning < all-adjust < APF, 1 target + 2 robots, both groups (Figure 3)
+    C2  draws in state (1, 1) are rarer than chance (1/3 for two robots picking among three
+        weights), homogeneous 24 %, heterogeneous 15 %, heterogeneous < homogeneous (Figs 4, 5)
+    C3  homogeneous pairs prefer highly different weights (|difference| 1.0), heterogeneous
+        pairs slightly different ones (|difference| 0.5)
+    C4  3 targets + 3 robots: targets observed about equal across the modes (2.66, 2.68, 2.59)
+    C5  3 targets + 3 robots: free robots learning 0.26 > all-adjust 0.15 > APF 0.10
+
+Verdicts: **reproduced** when every comparison the claim makes holds with its 95 % interval
+clear of the boundary, **not reproduced** when at least one is contradicted with its interval
+clear of the boundary the other way, **inconclusive** otherwise (or when rows are missing).
+Orderings use seed-paired differences; "about equal" (C4) uses an equivalence margin of
+`EQUAL_MARGIN` targets.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Any
+
+from museum_mj.lab import stats
+
+MODES = ("apf", "all-adjust", "learning")  # the paper's three, which the claims compare
+CHANCE_DRAW = 1 / 3  # two robots that each lock in one of three weights at random
+EQUAL_MARGIN = 0.15  # targets: 5 % of three targets; the paper's spread is 0.09
+PAPER = {
+    "waste": "learning < all-adjust < APF",
+    "draws": {"homogeneous": 0.24, "heterogeneous": 0.15},
+    "targets_observed": {"apf": 2.66, "all-adjust": 2.68, "learning": 2.59},
+    "free_robots": {"apf": 0.10, "all-adjust": 0.15, "learning": 0.26},
+}
+CLAIMS = {
+    "C1": "waste: learning < all-adjust < APF (1t2r, both groups)",
+    "C2": "draws in (1,1) below chance 1/3, heterogeneous < homogeneous",
+    "C3": "homogeneous: highly different weights; heterogeneous: slightly different",
+    "C4": "3t3r targets observed about equal across modes",
+    "C5": "3t3r free robots: learning > all-adjust > APF",
+}
+REPRODUCED, FAILED, UNSURE = "reproduced", "not reproduced", "inconclusive"
+
+Rows = dict[tuple[str, str, str], dict[int, dict[str, Any]]]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    claim: str
+    verdict: str
+    statistic: str  # the figures behind the verdict, in one line
+
+
+def index(rows: list[dict[str, Any]]) -> Rows:
+    """(scenario, group, mode) -> {seed: row}."""
+    out: Rows = defaultdict(dict)
+    for r in rows:
+        out[(r["scenario"], r["group"], r["mode"])][r["seed"]] = r
+    return out
+
+
+def _metric(rows: dict[int, dict[str, Any]], key: str) -> dict[int, float]:
+    return {s: float(r[key]) for s, r in rows.items() if r.get(key) is not None}
+
+
+def _combine(parts: list[str]) -> str:
+    if not parts:
+        return UNSURE
+    if FAILED in parts:
+        return FAILED
+    return REPRODUCED if all(p == REPRODUCED for p in parts) else UNSURE
+
+
+def _order(d: stats.Interval) -> str:
+    """A difference that should be positive."""
+    if d.n < 2:
+        return UNSURE
+    return REPRODUCED if d.above(0) else FAILED if d.below(0) else UNSURE
+
+
+def claim_waste(ix: Rows) -> Verdict:
+    """Per group: all-adjust - learning > 0 and APF - all-adjust > 0, paired on seeds."""
+    parts, text = [], []
+    for group in ("homogeneous", "heterogeneous"):
+        got = {m: _metric(ix.get(("1t2r", group, m), {}), "waste_time_s") for m in MODES}
+        if not all(got.values()):
+            return Verdict("C1", UNSURE, f"1t2r {group}: rows missing")
+        means = {m: stats.mean_interval(list(v.values())).estimate for m, v in got.items()}
+        d1 = stats.paired_difference(got["all-adjust"], got["learning"])
+        d2 = stats.paired_difference(got["apf"], got["all-adjust"])
+        parts += [_order(d1), _order(d2)]
+        text.append(
+            f"{group[:3]}: L {means['learning']:.0f}, A {means['all-adjust']:.0f}, "
+            f"P {means['apf']:.0f} s; A-L {d1.text(0)}, P-A {d2.text(0)}"
+        )
+    return Verdict("C1", _combine(parts), "; ".join(text))
+
+
+def _draws(ix: Rows, group: str) -> tuple[int, int]:
+    rows = ix.get(("1t2r", group, "learning"), {})
+    decided = [r["draw_11"] for r in rows.values() if r.get("draw_11") is not None]
+    return sum(decided), len(decided)
+
+
+def claim_draws(ix: Rows) -> Verdict:
+    parts, text = [], []
+    counts = {g: _draws(ix, g) for g in ("homogeneous", "heterogeneous")}
+    for group, (k, n) in counts.items():
+        if n == 0:
+            return Verdict("C2", UNSURE, f"{group}: no episode decided state (1, 1)")
+        rate = stats.wilson(k, n)
+        p = stats.binomial_p(k, n, CHANCE_DRAW, "less")
+        below, above = rate.below(CHANCE_DRAW), rate.above(CHANCE_DRAW)
+        parts.append(REPRODUCED if below else FAILED if above else UNSURE)
+        text.append(
+            f"{group[:3]}: {100 * rate.estimate:.0f} % [{100 * rate.low:.0f}, "
+            f"{100 * rate.high:.0f}] of {n} (paper {100 * PAPER['draws'][group]:.0f} %), "
+            f"p(< 1/3) = {p:.3g}"
+        )
+    (kh, nh), (ke, ne) = counts["homogeneous"], counts["heterogeneous"]
+    diff = stats.rate_difference(kh, nh, ke, ne)
+    parts.append(_order(diff))
+    text.append(
+        f"hom - het {100 * diff.estimate:+.0f} pp [{100 * diff.low:+.0f}, {100 * diff.high:+.0f}]"
+    )
+    return Verdict("C2", _combine(parts), "; ".join(text))
+
+
+def claim_difference_size(ix: Rows) -> Verdict:
+    """Among pairs that differ in (1, 1): share of |difference| = 1.0 (highly different)."""
+    parts, text = [], []
+    for group, want_high in (("homogeneous", True), ("heterogeneous", False)):
+        rows = ix.get(("1t2r", group, "learning"), {})
+        values = [r.get("weight_difference_11") for r in rows.values()]
+        diffs = [abs(d) for d in values if d is not None and d != 0]
+        if not diffs:
+            return Verdict("C3", UNSURE, f"{group}: no pair with different weights")
+        high = sum(d > 0.75 for d in diffs)  # |d| is 0.5 or 1.0 with the paper's weights
+        share = stats.wilson(high if want_high else len(diffs) - high, len(diffs))
+        parts.append(REPRODUCED if share.above(0.5) else FAILED if share.below(0.5) else UNSURE)
+        label = "|d| = 1.0" if want_high else "|d| = 0.5"
+        text.append(
+            f"{group[:3]}: {label} in {100 * share.estimate:.0f} % "
+            f"[{100 * share.low:.0f}, {100 * share.high:.0f}] of {len(diffs)} differing pairs"
+        )
+    return Verdict("C3", _combine(parts), "; ".join(text))
+
+
+def _pooled(ix: Rows, mode: str, key: str) -> dict[tuple[str, int], float]:
+    """3t3r values of both groups, keyed by (group, seed) for pairing."""
+    out = {}
+    for group in ("homogeneous", "heterogeneous"):
+        for seed, v in _metric(ix.get(("3t3r", group, mode), {}), key).items():
+            out[(group, seed)] = v
+    return out
+
+
+def claim_targets_equal(ix: Rows) -> Verdict:
+    got = {m: _pooled(ix, m, "mean_targets_observed") for m in MODES}
+    if not all(got.values()):
+        return Verdict("C4", UNSURE, "3t3r rows missing")
+    means = {m: stats.mean_interval(list(v.values())) for m, v in got.items()}
+    parts, text = [], []
+    for a, b in (("apf", "all-adjust"), ("apf", "learning"), ("all-adjust", "learning")):
+        d = stats.paired_difference(got[a], got[b])
+        inside = d.low > -EQUAL_MARGIN and d.high < EQUAL_MARGIN
+        outside = d.low > EQUAL_MARGIN or d.high < -EQUAL_MARGIN
+        parts.append(REPRODUCED if inside else FAILED if outside else UNSURE)
+        text.append(f"{a[:1].upper()}-{b[:1].upper()} {d.text(2)}")
+    head = ", ".join(
+        f"{m} {means[m].estimate:.2f} (paper {PAPER['targets_observed'][m]})" for m in means
+    )
+    return Verdict("C4", _combine(parts), f"{head}; {'; '.join(text)}; margin ±{EQUAL_MARGIN}")
+
+
+def claim_free_robots(ix: Rows) -> Verdict:
+    got = {m: _pooled(ix, m, "mean_free_robots") for m in MODES}
+    if not all(got.values()):
+        return Verdict("C5", UNSURE, "3t3r rows missing")
+    means = {m: stats.mean_interval(list(v.values())).estimate for m, v in got.items()}
+    d1 = stats.paired_difference(got["learning"], got["all-adjust"])
+    d2 = stats.paired_difference(got["all-adjust"], got["apf"])
+    head = ", ".join(f"{m} {means[m]:.2f} (paper {PAPER['free_robots'][m]})" for m in means)
+    return Verdict(
+        "C5",
+        _combine([_order(d1), _order(d2)]),
+        f"{head}; L-A {d1.text(2)}, A-P {d2.text(2)}",
+    )
+
+
+def verdicts(rows: list[dict[str, Any]]) -> list[Verdict]:
+    """All five claims on the rows of one configuration family (one variant, one backend)."""
+    ix = index(rows)
+    return [
+        claim_waste(ix),
+        claim_draws(ix),
+        claim_difference_size(ix),
+        claim_targets_equal(ix),
+        claim_free_robots(ix),
+    ]

@@ -1,0 +1,197 @@
+"""The paper's figures regenerated from sweep rows, beside the paper's numbers.
+
+Every figure is written atomically (`museum_mj.lab.atomic`). Error bars are 95 % confidence
+intervals over episodes (Student t); draw rates carry Wilson intervals.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from museum_mj.lab import stats
+from museum_mj.lab.atomic import atomic_path
+from museum_mj.lab.claims import CHANCE_DRAW, PAPER
+
+GROUPS = ("homogeneous", "heterogeneous")
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig: Any, path: Path, dpi: int = 120) -> None:
+    """Save and close a figure through a temporary file and a rename."""
+    plt = _pyplot()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _values(rows: list[dict[str, Any]], key: str) -> list[float]:
+    return [float(r[key]) for r in rows if r.get(key) is not None]
+
+
+def waste_figure(
+    cells: dict[tuple[str, str, str], list[dict[str, Any]]],
+    modes: list[str],
+    backends: list[str],
+    path: Path,
+    title: str,
+) -> None:
+    """Figure 3: mean waste time per mode, 1 target + 2 robots, per group and backend.
+
+    cells: (group, mode, backend) -> rows.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(GROUPS) * len(backends), 3.8))
+    labels = [f"{g}\n{b}" for g in GROUPS for b in backends]
+    x = np.arange(len(labels))
+    width = 0.8 / max(len(modes), 1)
+    for i, mode in enumerate(modes):
+        est = [
+            stats.mean_interval(_values(cells.get((g, mode, b), []), "waste_time_s"))
+            for g in GROUPS
+            for b in backends
+        ]
+        means = [e.estimate for e in est]
+        errs = [0 if np.isnan(e.half_width) else e.half_width for e in est]
+        ax.bar(
+            x + (i - (len(modes) - 1) / 2) * width,
+            means,
+            width,
+            yerr=errs,
+            capsize=3,
+            label=mode,
+            color=f"C{i}",
+        )
+    ax.set_xticks(x, labels)
+    ax.set_ylabel("waste time [s of 640 s]")
+    ax.set_title(title)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), title="mode", frameon=False)
+    fig.text(
+        0.01,
+        -0.02,
+        "Bars: mean over episodes; error bars: 95 % CI. Paper (Fig. 3): "
+        "learning < all-adjust < APF.",
+        fontsize=8,
+        ha="left",
+        va="top",
+    )
+    save(fig, path)
+
+
+def draws_figure(
+    cells: dict[tuple[str, str], list[dict[str, Any]]], backends: list[str], path: Path, title: str
+) -> None:
+    """Figures 4 and 5: robot 0's minus robot 1's learned weight in state (1, 1), per group,
+    with the draw rate and its Wilson interval; the paper's draw rates marked.
+
+    cells: (group, backend) -> rows of the learning mode, 1 target + 2 robots.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(GROUPS), figsize=(11, 3.8), squeeze=False, sharey=True)
+    values = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+    for ax, group in zip(axes[0], GROUPS, strict=True):
+        width = 0.8 / max(len(backends), 1)
+        for i, backend in enumerate(backends):
+            diffs = _values(cells.get((group, backend), []), "weight_difference_11")
+            if not diffs:
+                continue
+            share = [np.mean(np.isclose(diffs, v)) for v in values]
+            rate = stats.wilson(int(np.isclose(diffs, 0).sum()), len(diffs))
+            ax.bar(
+                np.arange(5) + (i - (len(backends) - 1) / 2) * width,
+                share,
+                width,
+                color=f"C{i}",
+                label=f"{backend}: draws {100 * rate.estimate:.0f} % "
+                f"[{100 * rate.low:.0f}, {100 * rate.high:.0f}], n = {len(diffs)}",
+            )
+        paper = PAPER["draws"][group]
+        ax.plot(
+            [1.6, 2.4],
+            [paper, paper],
+            color="k",
+            linewidth=2,
+            label=f"paper: draws {100 * paper:.0f} %",
+        )
+        ax.plot([1.6, 2.4], [CHANCE_DRAW] * 2, color="grey", linestyle=":", label="chance 1/3")
+        ax.set_xticks(np.arange(5), [f"{v:+.1f}" for v in values])
+        ax.set_xlabel("learned weight in (1, 1): robot 0 - robot 1")
+        ax.set_title(group)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=8, frameon=False)
+    axes[0, 0].set_ylabel("probability")
+    fig.suptitle(title)
+    save(fig, path)
+
+
+def cooperation_figure(
+    cells: dict[tuple[str, str], list[dict[str, Any]]],
+    modes: list[str],
+    backends: list[str],
+    path: Path,
+    title: str,
+) -> None:
+    """3 targets + 3 robots: targets observed and free robots per mode (both groups pooled),
+    95 % CIs, the paper's values marked."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    keys = (
+        ("mean_targets_observed", "targets observed", "targets_observed"),
+        ("mean_free_robots", "free robots", "free_robots"),
+    )
+    for ax, (key, label, paper_key) in zip(axes, keys, strict=True):
+        x = np.arange(len(modes))
+        width = 0.8 / (len(backends) + 1)
+        for i, backend in enumerate(backends):
+            est = [stats.mean_interval(_values(cells.get((m, backend), []), key)) for m in modes]
+            ax.bar(
+                x + i * width,
+                [e.estimate for e in est],
+                width,
+                yerr=[0 if np.isnan(e.half_width) else e.half_width for e in est],
+                capsize=3,
+                color=f"C{i}",
+                label=backend,
+            )
+        paper = [PAPER[paper_key].get(m, np.nan) for m in modes]
+        ax.bar(x + len(backends) * width, paper, width, color="k", alpha=0.35, label="paper")
+        ax.set_xticks(x + width * len(backends) / 2, modes)
+        ax.set_ylabel(label)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def plot_trace(weight_trace: np.ndarray, control_dt: float, title: str, path: Path) -> None:
+    """Each robot's attraction weight over an episode, (steps, R), as a figure at `path`."""
+    plt = _pyplot()
+    steps, n_robots = weight_trace.shape
+    time = np.arange(steps) * control_dt
+    fig, axes = plt.subplots(
+        n_robots, 1, figsize=(7, 1.2 + 1.1 * n_robots), sharex=True, squeeze=False
+    )
+    for r, ax in enumerate(axes[:, 0]):
+        ax.plot(
+            time,
+            weight_trace[:, r],
+            drawstyle="steps-post",
+            linewidth=0.8,
+            color=f"C{r}",
+            label=f"robot {r}",
+        )
+        ax.set_ylabel("weight")
+        ax.legend(loc="upper right")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title(f"attraction weight over time: {title}")
+    fig.tight_layout()
+    save(fig, path, dpi=110)

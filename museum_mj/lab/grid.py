@@ -1,0 +1,252 @@
+"""Grid files: what a sweep runs, and the fingerprint that names each configuration.
+
+A grid is a TOML file (`experiments/paper.toml`, `experiments/smoke.toml`):
+
+    name = "paper"                          # default output folder experiments/results/<name>
+    scenarios = ["1t2r", "3t3r"]            # the paper's presets
+    groups = ["homogeneous", "heterogeneous"]
+    modes = ["apf", "all-adjust", "learning"]   # or package.module:ClassName
+    backends = ["kinematic", "mujoco"]
+    episodes = 100                          # seeds first_seed .. first_seed + episodes - 1
+    first_seed = 0
+    steps = 20000                           # control steps per episode
+
+    [variants.nearby_040]                   # optional named variants: scenario overrides in
+    learning = { nearby = 0.40 }            # the keys of a --config file
+
+Without `[variants]` the grid has one variant, "default", with no overrides. Every variant
+runs on every (scenario, group, mode, backend).
+
+A configuration is (variant, scenario, group) with its steps; its **fingerprint** is a stable
+hash of the fully resolved `Scenario` (every parameter after preset, variant and --config
+overrides, with the episode length), so two rows with the same fingerprint were made under
+exactly the same museum and controllers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario, apply_overrides
+
+MAX_EPISODES = 100_000  # per configuration; episodes run in batches of at most BATCH_EPISODES
+MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memory does not grow
+BATCH_EPISODES = 100  # episodes stepped together: memory is bounded by this, not --episodes
+# Keys a grid owns: set them in the grid, not in a variant or --config (they would mislabel rows).
+GRID_KEYS = ("preset", "group", "n_robots", "n_targets", "steps", "name")
+_FIELDS = {"name", "scenarios", "groups", "modes", "backends", "episodes", "first_seed", "steps"}
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A parsed grid file; see the module docstring for the keys."""
+
+    name: str
+    scenarios: tuple[str, ...]
+    groups: tuple[str, ...] = GROUPS
+    modes: tuple[str, ...] = ("apf", "all-adjust", "learning")
+    backends: tuple[str, ...] = ("kinematic", "mujoco")
+    episodes: int = 100
+    first_seed: int = 0
+    steps: int = 20000
+    variants: dict[str, dict[str, Any]] = field(default_factory=lambda: {"default": {}})
+
+    @property
+    def seeds(self) -> range:
+        return range(self.first_seed, self.first_seed + self.episodes)
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One (variant, scenario, group) of a grid, resolved: the scenario every mode and backend
+    of it runs, and the overrides (variant, then --config) that made it from the preset."""
+
+    variant: str
+    scenario: Scenario
+    overrides: dict[str, Any]
+    fingerprint: str
+
+    @property
+    def label(self) -> tuple[str, str, str]:
+        return (self.variant, self.scenario.name, self.scenario.group)
+
+
+def positive_count(where: str, value: Any, upper: int) -> int:
+    """An integer in [1, upper] (booleans refused), else a one-line ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= upper:
+        raise ConfigError(f"{where}: must be an integer in [1, {upper}], got {value!r}")
+    return value
+
+
+def _strings(where: str, value: Any, allowed: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{where}: must be a non-empty list of strings, got {value!r}")
+    if allowed is not None:
+        for v in value:
+            if v not in allowed:
+                raise ConfigError(f"{where}: unknown {v!r}; choose from {list(allowed)}")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{where}: repeated entries in {value!r}")
+    return tuple(value)
+
+
+def _toml_file(path: Path, what: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{what}: file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{what}: {path} is a folder, not a TOML file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{what}: {path} is not valid TOML: {err}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{what}: cannot read {path}: {err}") from None
+
+
+def load_grid(path: Path) -> Grid:
+    """Parse and check a grid file; any problem is a one-line ConfigError."""
+    from museum_mj.sim.backends import BACKENDS
+
+    table = _toml_file(path, "grid")
+    variants = table.pop("variants", {"default": {}})
+    unknown = set(table) - _FIELDS
+    if unknown:
+        raise ConfigError(f"grid: unknown key {sorted(unknown)[0]!r}; known: {sorted(_FIELDS)}")
+    name = table.get("name", Path(path).stem)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(f"grid.name: must be a non-empty name without '/', got {name!r}")
+    if "scenarios" not in table:
+        raise ConfigError("grid.scenarios: missing (a list of presets such as ['1t2r'])")
+    if not isinstance(variants, dict) or not variants:
+        raise ConfigError("grid.variants: must be a table of named override tables")
+    for vname, over in variants.items():
+        if not isinstance(over, dict):
+            raise ConfigError(f"grid.variants.{vname}: must be a table of overrides")
+        check_overrides(over, f"grid.variants.{vname}")
+    grid = Grid(
+        name=name,
+        scenarios=_strings("grid.scenarios", table["scenarios"], tuple(PRESETS)),
+        groups=_strings("grid.groups", table.get("groups", list(GROUPS)), GROUPS),
+        modes=_strings("grid.modes", table.get("modes", list(Grid.modes))),
+        backends=_strings(
+            "grid.backends", table.get("backends", list(Grid.backends)), tuple(BACKENDS)
+        ),
+        episodes=positive_count("grid.episodes", table.get("episodes", 100), MAX_EPISODES),
+        first_seed=_seed("grid.first_seed", table.get("first_seed", 0)),
+        steps=positive_count("grid.steps", table.get("steps", 20000), MAX_STEPS),
+        variants=dict(variants),
+    )
+    return grid
+
+
+def _seed(where: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
+        raise ConfigError(f"{where}: must be a non-negative integer, got {value!r}")
+    return value
+
+
+def parse_seeds(text: str) -> tuple[int, int]:
+    """'A:B' -> (first seed A, episodes B - A): seeds A .. B-1."""
+    first, sep, stop = text.partition(":")
+    try:
+        a, b = int(first), int(stop)
+    except ValueError:
+        raise ConfigError(f"--seeds: expected A:B (seeds A to B-1), got {text!r}") from None
+    if not sep or a < 0 or b <= a:
+        raise ConfigError(f"--seeds: expected A:B with 0 <= A < B, got {text!r}")
+    positive_count("--seeds", b - a, MAX_EPISODES)
+    return a, b - a
+
+
+def check_overrides(table: dict[str, Any], where: str) -> None:
+    """Refuse the keys a grid owns (preset, group, counts, steps) in a variant or --config."""
+    for key in GRID_KEYS:
+        if key in table:
+            raise ConfigError(
+                f"{where}: {key!r} is set by the grid (scenarios, groups, steps) or the "
+                "command line, not by overrides"
+            )
+
+
+def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """Nested override tables: `extra` wins, key by key."""
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def resolved(scenario: Scenario) -> dict[str, Any]:
+    """Every parameter of a scenario as plain JSON types (tuples as lists)."""
+    return json.loads(json.dumps(asdict(scenario)))
+
+
+def fingerprint(scenario: Scenario) -> str:
+    """A stable 16-hex-digit hash of the fully resolved scenario (steps included)."""
+    text = json.dumps(resolved(scenario), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def configurations(
+    grid: Grid, steps: int, config: dict[str, Any] | None = None
+) -> list[Configuration]:
+    """Every (variant, scenario, group) of the grid, resolved, with `config` applied last."""
+    out = []
+    for (vname, over), preset, group in itertools.product(
+        grid.variants.items(), grid.scenarios, grid.groups
+    ):
+        table = merge(over, config or {})
+        try:
+            sc = replace(apply_overrides(table, preset, group), steps=steps)
+        except ConfigError as err:
+            raise ConfigError(f"variant {vname!r} ({preset} {group}): {err}") from None
+        out.append(Configuration(vname, sc, table, fingerprint(sc)))
+    return out
+
+
+def differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+    """'key: old -> new' for every parameter that differs between two resolved scenarios."""
+    lines = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        where = f"{prefix}{key}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            lines += differences(a, b, where + ".")
+        elif a != b:
+            lines.append(f"{where}: {a!r} -> {b!r}")
+    return lines
+
+
+def to_toml(table: dict[str, Any]) -> str:
+    """Overrides as a TOML file `--config` reads back (scalars, lists, nested tables)."""
+
+    def value(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, int | str):
+            return json.dumps(v)
+        if isinstance(v, float):
+            if not math.isfinite(v):
+                raise ConfigError(f"config: cannot write {v!r} to TOML")
+            return repr(v)
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        raise ConfigError(f"config: cannot write {v!r} to TOML")
+
+    scalars = [f"{k} = {value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    tables = [
+        f"\n[{k}]\n" + "\n".join(f"{kk} = {value(vv)}" for kk, vv in v.items())
+        for k, v in table.items()
+        if isinstance(v, dict)
+    ]
+    return "\n".join(scalars + tables).strip() + "\n"
