@@ -24,6 +24,7 @@ from typing import Any
 from museum_mj.lab import stats
 
 MODES = ("apf", "all-adjust", "learning")  # the paper's three, which the claims compare
+LETTER = {"apf": "P", "all-adjust": "A", "learning": "L"}  # P for pure APF
 CHANCE_DRAW = 1 / 3  # two robots that each lock in one of three weights at random
 EQUAL_MARGIN = 0.15  # targets: 5 % of three targets; the paper's spread is 0.09
 PAPER = {
@@ -49,6 +50,7 @@ class Verdict:
     claim: str
     verdict: str
     statistic: str  # the figures behind the verdict, in one line
+    short: str = ""  # the key figures in a few characters, for a map cell
 
 
 def index(rows: list[dict[str, Any]]) -> Rows:
@@ -80,7 +82,7 @@ def _order(d: stats.Interval) -> str:
 
 def claim_waste(ix: Rows) -> Verdict:
     """Per group: all-adjust - learning > 0 and APF - all-adjust > 0, paired on seeds."""
-    parts, text = [], []
+    parts, text, short = [], [], []
     for group in ("homogeneous", "heterogeneous"):
         got = {m: _metric(ix.get(("1t2r", group, m), {}), "waste_time_s") for m in MODES}
         if not all(got.values()):
@@ -93,7 +95,8 @@ def claim_waste(ix: Rows) -> Verdict:
             f"{group[:3]}: L {means['learning']:.0f}, A {means['all-adjust']:.0f}, "
             f"P {means['apf']:.0f} s; A-L {d1.text(0)}, P-A {d2.text(0)}"
         )
-    return Verdict("C1", _combine(parts), "; ".join(text))
+        short.append("/".join(f"{means[m]:.0f}" for m in ("learning", "all-adjust", "apf")))
+    return Verdict("C1", _combine(parts), "; ".join(text), " ".join(short))
 
 
 def _draws(ix: Rows, group: str) -> tuple[int, int]:
@@ -123,12 +126,13 @@ def claim_draws(ix: Rows) -> Verdict:
     text.append(
         f"hom - het {100 * diff.estimate:+.0f} pp [{100 * diff.low:+.0f}, {100 * diff.high:+.0f}]"
     )
-    return Verdict("C2", _combine(parts), "; ".join(text))
+    rates = [100 * k / n for k, n in counts.values()]
+    return Verdict("C2", _combine(parts), "; ".join(text), "{:.0f}/{:.0f} %".format(*rates))
 
 
 def claim_difference_size(ix: Rows) -> Verdict:
     """Among pairs that differ in (1, 1): share of |difference| = 1.0 (highly different)."""
-    parts, text = [], []
+    parts, text, short = [], [], []
     for group, want_high in (("homogeneous", True), ("heterogeneous", False)):
         rows = ix.get(("1t2r", group, "learning"), {})
         values = [r.get("weight_difference_11") for r in rows.values()]
@@ -143,7 +147,8 @@ def claim_difference_size(ix: Rows) -> Verdict:
             f"{group[:3]}: {label} in {100 * share.estimate:.0f} % "
             f"[{100 * share.low:.0f}, {100 * share.high:.0f}] of {len(diffs)} differing pairs"
         )
-    return Verdict("C3", _combine(parts), "; ".join(text))
+        short.append(f"{100 * share.estimate:.0f}")
+    return Verdict("C3", _combine(parts), "; ".join(text), "/".join(short) + " %")
 
 
 def _pooled(ix: Rows, mode: str, key: str) -> dict[tuple[str, int], float]:
@@ -160,17 +165,19 @@ def claim_targets_equal(ix: Rows) -> Verdict:
     if not all(got.values()):
         return Verdict("C4", UNSURE, "3t3r rows missing")
     means = {m: stats.mean_interval(list(v.values())) for m, v in got.items()}
-    parts, text = [], []
+    parts, text, spread = [], [], 0.0
     for a, b in (("apf", "all-adjust"), ("apf", "learning"), ("all-adjust", "learning")):
         d = stats.paired_difference(got[a], got[b])
         inside = d.low > -EQUAL_MARGIN and d.high < EQUAL_MARGIN
         outside = d.low > EQUAL_MARGIN or d.high < -EQUAL_MARGIN
         parts.append(REPRODUCED if inside else FAILED if outside else UNSURE)
-        text.append(f"{a[:1].upper()}-{b[:1].upper()} {d.text(2)}")
+        text.append(f"{LETTER[a]}-{LETTER[b]} {d.text(2)}")
+        spread = max(spread, abs(d.estimate))
     head = ", ".join(
         f"{m} {means[m].estimate:.2f} (paper {PAPER['targets_observed'][m]})" for m in means
     )
-    return Verdict("C4", _combine(parts), f"{head}; {'; '.join(text)}; margin ±{EQUAL_MARGIN}")
+    stat = f"{head}; {'; '.join(text)}; margin ±{EQUAL_MARGIN}"
+    return Verdict("C4", _combine(parts), stat, f"±{spread:.2f}")
 
 
 def claim_free_robots(ix: Rows) -> Verdict:
@@ -185,6 +192,7 @@ def claim_free_robots(ix: Rows) -> Verdict:
         "C5",
         _combine([_order(d1), _order(d2)]),
         f"{head}; L-A {d1.text(2)}, A-P {d2.text(2)}",
+        "/".join(f"{means[m]:.2f}" for m in ("learning", "all-adjust", "apf")),
     )
 
 

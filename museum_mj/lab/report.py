@@ -22,7 +22,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, NoReturn
 
-from museum_mj.lab import claims, figures, stats
+from museum_mj.lab import claims, figures, physics, sensitivity, stats
 from museum_mj.lab.atomic import write_atomic
 from museum_mj.lab.figures import plot_trace
 from museum_mj.lab.grid import to_toml
@@ -47,10 +47,26 @@ def _mode_order(modes: set[str]) -> list[str]:
     return [m for m in PAPER_MODES if m in modes] + sorted(modes - set(PAPER_MODES))
 
 
+def _sort_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    """Default variant first, then by name; scenario, group, the paper's mode order, backend."""
+    variant = row.get("variant", "default")
+    mode = row["mode"]
+    rank = PAPER_MODES.index(mode) if mode in PAPER_MODES else len(PAPER_MODES)
+    return (
+        variant != "default",
+        variant,
+        row["scenario"],
+        row["group"],
+        rank,
+        mode,
+        row["backend"],
+    )
+
+
 def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """One entry per (fingerprint, mode, backend): means with 95 % CI bounds, draw rates."""
     table = []
-    for key in sorted(groups):
+    for key in sorted(groups, key=lambda k: _sort_key(groups[k][0])):
         rows = groups[key]
         first = rows[0]
         entry: dict[str, Any] = {
@@ -185,10 +201,15 @@ def _families(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str
     return out
 
 
-def claims_section(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
-    """Markdown lines with one verdict line per claim and (variant, backend); JSON verdicts."""
+def claims_section(
+    rows: list[dict[str, Any]], variants: set[str] | None = None
+) -> tuple[list[str], dict[str, Any]]:
+    """Markdown lines with one verdict line per claim and (variant, backend) of `variants`
+    (default: all); the verdicts as JSON."""
     lines, data = [], {}
     for (variant, backend), family in sorted(_families(rows).items()):
+        if variants is not None and variant not in variants:
+            continue
         lines += [f"### {variant}, {backend}", ""]
         found = claims.verdicts(family)
         for v in found:
@@ -198,11 +219,13 @@ def claims_section(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any
     return lines, data
 
 
-def _figures(rows: list[dict[str, Any]], out: Path) -> list[str]:
+def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[str]:
+    """The paper's figures for each variant in `variants`."""
     written = []
     by_variant: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
-        by_variant[r.get("variant", "default")].append(r)
+        if r.get("variant", "default") in variants:
+            by_variant[r.get("variant", "default")].append(r)
     for variant, vrows in sorted(by_variant.items()):
         suffix = "" if len(by_variant) == 1 else f"_{variant}"
         modes = _mode_order({r["mode"] for r in vrows})
@@ -254,14 +277,20 @@ def write_report(out: Path) -> Path:
     groups = group_rows(rows)
     table = summarise(groups)
     configs = write_configs(out, manifest, {k[0] for k in groups})
-    verdict_lines, verdicts = claims_section(rows)
-    figure_names = _figures(rows, out)
+    variants = {r.get("variant", "default") for r in rows}
+    # A sensitivity grid (many variants): full verdicts and figures for the default reading,
+    # and the map of every claim under every variant.
+    focus = variants if len(variants) <= 3 or "default" not in variants else {"default"}
+    verdict_lines, verdicts = claims_section(rows, focus)
+    _, verdicts = claims_section(rows)
+    figure_names = _figures(rows, out, focus)
+    map_lines = sensitivity.section(rows, manifest, out) if len(variants) > 1 else []
     write_atomic(
         out / "summary.json", json.dumps({"configurations": table, "claims": verdicts}, indent=1)
     )
     write_atomic(out / "summary.csv", csv_table(table))
     reruns = []
-    for key in sorted(groups):
+    for key in sorted(groups, key=lambda k: _sort_key(groups[k][0])):
         row = min(groups[key], key=lambda r: r["seed"])
         cfg = configs.get(key[0])
         reruns.append(
@@ -292,6 +321,8 @@ def write_report(out: Path) -> Path:
             "## The paper's claims",
             "",
             *verdict_lines,
+            *map_lines,
+            *physics.section(rows),
             "## All configurations",
             "",
             markdown_table(table),
