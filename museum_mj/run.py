@@ -4,42 +4,156 @@
     python -m museum_mj.run --mode apf --scenario 3t3r --group heterogeneous --backend kinematic \
         --steps 5000 --seed 3 --json
 
-Results are appended to OUT/results.jsonl (one JSON line per run, flushed); the run's full
-summary goes to OUT/<run name>.json, its learning trace (weights over time, final state-action
-values) to OUT/<run name>.npz, each written to a temporary file and renamed, and a plot of the
-weights over time to OUT/<run name>_weights.png. Bad arguments: exit code 2 and one line on
-standard error.
+Results are appended to OUT/results.jsonl (one JSON line per run, flushed, once the run's other
+files are written); the run's full summary goes to OUT/<run name>.json, its learning trace
+(weights over time, final state-action values) to OUT/<run name>.npz, a plot of the weights
+over time to OUT/<run name>_weights.png and, with --video, the video to OUT/<run name>.mp4;
+each file is written under a temporary name and renamed (`museum_mj.lab.atomic`), so a file
+under its final name is always whole.
+
+Exit status, with one line on standard error for every failure:
+  0  done;
+  1  the simulation diverged, or an output could not be written (disk full, I/O error): the
+     command line was right but the run failed;
+  2  bad arguments, configuration, video options or output paths, all detected before
+     anything is simulated;
+  130  interrupted (Ctrl-C).
+
+This module also holds what the other commands (fidelity, bench) share: the one-line argument
+parser `Parser`, the output-path checks and `cli_main`, which maps failures to exit codes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
 
-from museum_mj.control.weighting import MODES, policy_class
-from museum_mj.lab.store import append_jsonl, write_atomic
+from museum_mj.control.weighting import MODES, make_policy, policy_class
+from museum_mj.lab.atomic import atomic_path, write_atomic
+from museum_mj.lab.store import append_jsonl
 from museum_mj.sim.backends import BACKENDS, SimulationDiverged
 from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario
 
 DEFAULT_VIDEO_EVERY = 10  # 20000 steps -> 2000 frames -> 67 s at 30 frames/s (9.6x real time)
+# The weight trace is kept in memory as steps x robots float32: 10^7 steps of 3 robots are
+# 120 MB (twice that side by side), 3.7 days of museum time.
+MAX_STEPS = 10_000_000
+# The recorded states wait in memory (about 1 kB each) until the episode ends and they are
+# rendered (about 100 frames/s): 10^5 frames are 100 MB, 17 min of rendering, 56 min of video.
+MAX_VIDEO_FRAMES = 100_000
+MAX_VIDEO_FPS = 1000  # frames/s; libx264 takes it (checked), far beyond what players show
 
 
 class UsageError(Exception):
-    """A bad command line; reported in one line with exit code 2."""
+    """A bad command line or output path; reported in one line with exit code 2."""
 
 
-class _Parser(argparse.ArgumentParser):
+class OutputError(Exception):
+    """An output could not be written (disk full, I/O error); one line, exit code 1."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors raise UsageError (one line) instead of printing usage."""
+
     def error(self, message: str) -> NoReturn:
         raise UsageError(message)
 
 
+def cli_main(name: str, body: Callable[[], int]) -> int:
+    """Run a command's `body`, turning each failure into one line on stderr and an exit code.
+
+    Args:
+        name: the command's name in the messages, e.g. "museum_mj.run".
+        body: parses the arguments, checks them and runs; returns the exit code.
+    Returns:
+        body's code, or 2 (UsageError, ConfigError), 1 (OutputError, SimulationDiverged),
+        130 (KeyboardInterrupt). `--help` still exits 0 through SystemExit.
+    """
+    try:
+        return body()
+    except (UsageError, ConfigError) as err:
+        _say(f"{name}: error: {err}")
+        return 2
+    except OutputError as err:
+        _say(f"{name}: error: {err}")
+        return 1
+    except SimulationDiverged as err:
+        _say(f"{name}: simulation diverged: {err}")
+        return 1
+    except KeyboardInterrupt:
+        _say(f"{name}: interrupted")
+        return 130
+
+
+def _say(message: str) -> None:
+    print(" ".join(message.split()), file=sys.stderr)
+
+
+def check_output_dir(path: Path, flag: str) -> None:
+    """Create the folder `path` if missing and make sure a file can be created in it.
+
+    Raises:
+        UsageError naming `flag`: a file in the way, no permission, a read-only file system.
+    """
+    try:
+        if path.exists() and not path.is_dir():
+            raise UsageError(f"{flag}: {path} is a file, not a directory")
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        raise UsageError(f"{flag}: cannot write in {path}: {_reason(err)}") from None
+
+
+def check_output_file(path: Path, flag: str) -> None:
+    """`check_output_dir` for the folder of the file `path`, which must not be a directory."""
+    if path.is_dir():
+        raise UsageError(f"{flag}: {path} is a directory, not a file name")
+    check_output_dir(path.parent, flag)
+
+
+@contextlib.contextmanager
+def writing(path: Path) -> Iterator[None]:
+    """Turn an OSError raised inside the block into an OutputError naming `path`."""
+    try:
+        yield
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
+
+
+def _reason(err: OSError) -> str:
+    if err.strerror:
+        return err.strerror
+    lines = [line for line in str(err).splitlines() if line.strip()]
+    return lines[0] if lines else type(err).__name__
+
+
+def check_mode(mode: str, sc: Scenario) -> None:
+    """ConfigError (one line) unless `mode` names a weight policy that can be built for `sc`."""
+    policy_class(mode)
+    try:
+        make_policy(mode, sc, [np.random.default_rng(0)])
+    except ConfigError:
+        raise
+    except Exception as err:  # a user's class that cannot be built: a bad --mode
+        raise ConfigError(f"mode: {mode} cannot be built: {type(err).__name__}: {err}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m museum_mj.run", description=__doc__.split("\n")[0])
+    p = Parser(
+        prog="python -m museum_mj.run",
+        description=__doc__.split("\n")[0],
+        epilog="Exit status: 0 done, 1 simulation diverged or an output could not be written, "
+        "2 bad arguments or output paths (before anything runs), 130 interrupted.",
+    )
     p.add_argument(
         "--mode",
         default="learning",
@@ -62,7 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--steps",
         type=int,
         default=None,
-        help="control steps (default: the scenario's, the paper's 20000)",
+        help=f"control steps (default: the scenario's, the paper's 20000); at most {MAX_STEPS}, "
+        "since the weight trace is kept in memory as steps x robots float32",
     )
     p.add_argument("--seed", type=int, default=0, help="episode seed (start poses, targets, noise)")
     p.add_argument("--config", type=Path, default=None, help="TOML file of scenario overrides")
@@ -76,16 +191,32 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PATH",
         help="write an MP4 (default path: OUT/<run name>.mp4)",
     )
-    p.add_argument("--video-fps", type=int, default=30, help="frames per second of the video")
+    p.add_argument(
+        "--video-fps",
+        type=int,
+        default=30,
+        help=f"frames per second of the video, at most {MAX_VIDEO_FPS}",
+    )
     p.add_argument(
         "--video-every",
         type=int,
         default=DEFAULT_VIDEO_EVERY,
         metavar="K",
-        help="one frame every K control steps",
+        help=f"one frame every K control steps; at most {MAX_VIDEO_FRAMES} frames "
+        "(they are kept in memory until the episode ends)",
     )
-    p.add_argument("--width", type=int, default=640, help="frame width, pixels")
-    p.add_argument("--height", type=int, default=480, help="frame height, pixels")
+    p.add_argument(
+        "--width",
+        type=int,
+        default=640,
+        help="frame width, pixels: even (H.264), at most the model's offscreen buffer (1920)",
+    )
+    p.add_argument(
+        "--height",
+        type=int,
+        default=480,
+        help="frame height, pixels: even (H.264), at most the model's offscreen buffer (1080)",
+    )
     p.add_argument("--camera", default="overview", help="camera name: overview or perspective")
     p.add_argument(
         "--quality",
@@ -102,19 +233,47 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check(args: argparse.Namespace) -> Scenario:
-    policy_class(args.mode)  # an unknown mode or a user class that does not import: fail now
-    if args.steps is not None and args.steps < 1:
-        raise ConfigError(f"--steps: must be a positive integer, got {args.steps}")
+    """Everything about the command line that can be known without running: ConfigError."""
+    if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
+        raise ConfigError(f"--steps: must lie in [1, {MAX_STEPS}], got {args.steps}")
     if args.seed < 0:
         raise ConfigError(f"--seed: must be a non-negative integer, got {args.seed}")
     for name in ("video_fps", "video_every", "width", "height"):
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')}: must be a positive integer")
+    if args.video_fps > MAX_VIDEO_FPS:
+        raise ConfigError(f"--video-fps: at most {MAX_VIDEO_FPS}, got {args.video_fps}")
     if args.side_by_side and args.video is None:
         raise ConfigError("--side-by-side: needs --video")
     if args.config is not None:
-        return Scenario.from_toml(args.config, args.scenario, args.group)
-    return Scenario.preset(args.scenario, args.group)
+        sc = Scenario.from_toml(args.config, args.scenario, args.group)
+    else:
+        sc = Scenario.preset(args.scenario, args.group)
+    if sc.steps > MAX_STEPS:
+        raise ConfigError(f"steps (from --config): at most {MAX_STEPS}, got {sc.steps}")
+    check_mode(args.mode, sc)
+    if args.video is not None:
+        steps = args.steps or sc.steps
+        frames = -(-steps // args.video_every)
+        if frames > MAX_VIDEO_FRAMES:
+            raise ConfigError(
+                f"--video: {steps} steps, one frame every {args.video_every} steps, give "
+                f"{frames} frames, more than {MAX_VIDEO_FRAMES}; raise --video-every"
+            )
+        from museum_mj.viz.episode_video import check_video_options
+
+        try:
+            check_video_options(
+                sc,
+                width=args.width,
+                height=args.height,
+                camera=args.camera,
+                quality=args.quality,
+                panels=2 if args.side_by_side else 1,
+            )
+        except ValueError as err:
+            raise ConfigError(f"--video: {err}") from None
+    return sc
 
 
 def run_name(args: argparse.Namespace, sc: Scenario) -> str:
@@ -123,19 +282,11 @@ def run_name(args: argparse.Namespace, sc: Scenario) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
+    def body() -> int:
         args = build_parser().parse_args(argv)
-        sc = _check(args)
-        return _run(args, sc)
-    except (UsageError, ConfigError) as err:
-        print(f"museum_mj.run: error: {err}", file=sys.stderr)
-        return 2
-    except SimulationDiverged as err:
-        print(f"museum_mj.run: simulation diverged: {err}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("museum_mj.run: interrupted", file=sys.stderr)
-        return 130
+        return _run(args, _check(args))
+
+    return cli_main("museum_mj.run", body)
 
 
 def _run(args: argparse.Namespace, sc: Scenario) -> int:
@@ -144,27 +295,36 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
 
     steps = args.steps or sc.steps
     name = run_name(args, sc)
+    files = {
+        "trace": args.out / f"{name}.npz",
+        "plot": args.out / f"{name}_weights.png",
+        "summary": args.out / f"{name}.json",
+        "results": args.out / "results.jsonl",
+    }
+    check_output_dir(args.out, "--out")
+    for path in files.values():
+        if path.is_dir():
+            raise UsageError(f"--out: {path} is a directory, in the way of an output file")
     video_path = None
     if args.video is not None:
+        video_path = Path(args.video) if args.video else args.out / f"{name}.mp4"
+        check_output_file(video_path, "--video")
         from museum_mj.viz import gl
 
         try:
             gl.select_backend()
         except gl.RenderUnavailable as err:
             raise ConfigError(f"--video: {err}") from None
-        video_path = Path(args.video) if args.video else args.out / f"{name}.mp4"
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ConfigError(f"--out: cannot create {args.out}: {err}") from None
+
+    from museum_mj.viz.episode_video import FrameRecorder
 
     backends = ["mujoco", "kinematic"] if args.side_by_side else [args.backend]
     results, recordings = {}, {}
     for backend in backends:
-        recorder = _Recorder(args.video_every) if video_path else None
+        recorder = FrameRecorder(args.video_every) if video_path else None
         with progress_bar(steps, f"{args.mode} {sc.name} {backend}") as bar:
 
-            def on_step(view: Any, recorder: _Recorder | None = recorder) -> None:
+            def on_step(view: Any, recorder: FrameRecorder | None = recorder) -> None:
                 bar.update(1)
                 if recorder is not None:
                     recorder(view)
@@ -175,20 +335,22 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
         recordings[backend] = recorder
     result = results[args.backend]
     if video_path is not None:
-        from museum_mj.viz.episode_video import write_episode_video
-
-        write_episode_video(video_path, sc, args, {b: recordings[b].frames for b in backends})
+        _write_video(video_path, sc, args, {b: recordings[b].frames for b in backends})
         result.video = str(video_path)
 
     summary = result.summary()
     if args.side_by_side:
         summary["side_by_side"] = {b: results[b].summary() for b in backends}
-    append_jsonl(args.out / "results.jsonl", summary)
-    write_atomic(args.out / f"{name}.json", json.dumps(summary, indent=2))
-    _save_trace(args.out / f"{name}.npz", result)
     from museum_mj.lab.report import plot_trace
 
-    plot_trace(result.weight_trace, sc.control_dt, name, args.out / f"{name}_weights.png")
+    with writing(files["trace"]):
+        _save_trace(files["trace"], result)
+    with writing(files["plot"]):
+        plot_trace(result.weight_trace, sc.control_dt, name, files["plot"])
+    with writing(files["summary"]):
+        write_atomic(files["summary"], json.dumps(summary, indent=2))
+    with writing(files["results"]):  # last: a row always has its run's files beside it
+        append_jsonl(files["results"], summary)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -196,32 +358,33 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
     return 0
 
 
-class _Recorder:
-    """Keeps every K-th step's state (poses, targets, weights, observers) of episode 0."""
+def _write_video(
+    path: Path, sc: Scenario, args: argparse.Namespace, recordings: dict[str, list[Any]]
+) -> None:
+    from museum_mj.viz import gl
+    from museum_mj.viz.episode_video import write_episode_video
 
-    def __init__(self, every: int):
-        self.every = every
-        self.frames: list[dict[str, Any]] = []
-
-    def __call__(self, view: Any) -> None:
-        if view.step % self.every == 0:
-            self.frames.append(
-                {
-                    "time": view.time,
-                    "poses": view.robot_poses[0].copy(),
-                    "targets": view.target_positions[0].copy(),
-                    "weights": view.weights[0].copy(),
-                    "observers": view.observers[0].copy(),
-                }
+    try:
+        with writing(path):
+            write_episode_video(
+                path,
+                sc,
+                recordings,
+                mode=args.mode,
+                fps=args.video_fps,
+                width=args.width,
+                height=args.height,
+                camera=args.camera,
+                quality=args.quality,
             )
+    except gl.RenderUnavailable as err:
+        raise ConfigError(f"--video: {err}") from None
 
 
 def _save_trace(path: Path, result: Any) -> None:
     arrays = {"weight_trace": result.weight_trace, **result.arrays}
-    tmp = path.with_suffix(".npz.part")
-    with open(tmp, "wb") as f:
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(f, **arrays)
-    tmp.replace(path)
 
 
 def format_summary(s: dict[str, Any]) -> str:

@@ -17,15 +17,18 @@ REQUIRED = {
 }
 
 
-def test_quick_bench_json_is_complete():
+def test_quick_bench_json_is_complete(tmp_path):
+    path = tmp_path / "results" / "bench.json"
     out = subprocess.run(
-        [sys.executable, "-m", "museum_mj.bench", "--quick", "--json"],
+        [sys.executable, "-m", "museum_mj.bench", "--quick", "--json", "--out", str(path)],
         capture_output=True,
         text=True,
         timeout=600,
         check=True,
     )
     report = json.loads(out.stdout.strip().splitlines()[-1])
+    assert json.loads(path.read_text()) == report  # --out: the same report, as a file
+    assert list(path.parent.iterdir()) == [path]
     assert report.keys() >= REQUIRED
     raw = report["raw_physics_steps_per_s"]
     assert raw["1_thread"] > 0 and raw["2_threads"] > 0

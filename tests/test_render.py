@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from museum_mj import Scenario
+from museum_mj.lab.bench import measure_fps
 from museum_mj.sim.world import TARGET_HALF_HEIGHT, compile_world
 from museum_mj.viz import gl
 from museum_mj.viz.render import (
@@ -22,10 +23,9 @@ from museum_mj.viz.render import (
     UNOBSERVED_RGBA,
     WASTE_RGBA,
     MuseumRenderer,
-    measure_fps,
     weight_grey,
 )
-from museum_mj.viz.video import VideoWriter, side_by_side
+from museum_mj.viz.video import VideoWriter, encoded_frames, side_by_side
 
 SC = Scenario.preset("3t3r")
 # Away from the text box (top left) and the legend (bottom right).
@@ -234,7 +234,8 @@ def test_mp4_round_trip(tmp_path):
             frames.append(r.frame(POSES, TARGETS + 0.02 * k, lines=[f"frame {k}"]))
             video.append(frames[-1])
         assert not path.exists(), "the final name appears only once the file is complete"
-    assert path.exists() and not (tmp_path / "clip.mp4.part").exists()
+    assert path.exists() and list(tmp_path.iterdir()) == [path], "no temporary file left"
+    assert encoded_frames(path) == 20
     decoded = iio.imread(path, plugin="FFMPEG", index=None)
     assert decoded.shape == (20, 480, 640, 3)
     assert np.abs(decoded[10].astype(int) - frames[10]).mean() < 4
@@ -257,6 +258,32 @@ def test_video_writer_leaves_no_file_on_error(tmp_path):
             video.append(np.zeros((480, 640, 3), dtype=np.uint8))
         raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_video_writer_refuses_a_directory_and_keeps_an_old_file_on_error(tmp_path):
+    with pytest.raises(ValueError, match="directory"):
+        VideoWriter(tmp_path)
+    old = tmp_path / "old.mp4"
+    old.write_bytes(b"the previous video")
+    with pytest.raises(RuntimeError, match="boom"), VideoWriter(old) as video:
+        video.append(np.zeros((48, 64, 3), dtype=np.uint8))
+        raise RuntimeError("boom")
+    assert old.read_bytes() == b"the previous video" and list(tmp_path.iterdir()) == [old]
+
+
+def test_a_video_the_encoder_did_not_finish_is_an_error(tmp_path, monkeypatch):
+    # imageio does not check ffmpeg's exit status; VideoWriter counts the frames in the file
+    from museum_mj.viz import video as video_module
+
+    monkeypatch.setattr(video_module, "encoded_frames", lambda path: 1)
+    path = tmp_path / "short.mp4"
+    with pytest.raises(OSError, match="1 of 3 frames"), VideoWriter(path) as video:
+        for _ in range(3):
+            video.append(np.zeros((48, 64, 3), dtype=np.uint8))
+    assert list(tmp_path.iterdir()) == []
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"\x00\x00\x00\x18ftypisom")
+    assert encoded_frames(broken) == 0
 
 
 def test_video_writer_rejects_mixed_sizes_and_empty_videos(tmp_path):

@@ -59,7 +59,7 @@ def test_json_run_and_results_jsonl(tmp_path):
     name = "learning_1t2r_homogeneous_kinematic_seed0"
     assert json.loads((out / f"{name}.json").read_text()) == summary
     assert (out / f"{name}.npz").exists()
-    assert not list(out.glob("*.part"))
+    assert not list(out.glob("*.part*"))
 
     second = run_cli(*base, "--mode", "apf", "--seed", "1", cwd=tmp_path)
     assert second.returncode == 0, second.stderr
@@ -201,7 +201,7 @@ def test_video_is_written_with_mujoco_gl_unset(tmp_path):
     assert res.returncode == 0, res.stderr
     video = json.loads(res.stdout.strip().splitlines()[-1])["video"]
     assert video.endswith(".mp4") and Path(video).exists()
-    assert not Path(video + ".part").exists()
+    assert not list(tmp_path.glob("*.part*"))
     import imageio.v3 as iio
 
     frames = iio.imread(video)

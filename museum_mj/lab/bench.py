@@ -1,14 +1,15 @@
-"""python -m museum_mj.bench [--json] [--quick]: throughput on this machine, in one run.
+"""python -m museum_mj.bench [--json] [--quick] [--out FILE]: this machine's throughput, in one run.
 
 Measures, for the 3 targets + 3 robots model with the scenario's substeps:
 - raw batched physics (mujoco.batch.Batch, constant controls, no controller) on 1 and 2 threads;
 - the full pipeline (sensing, learner, APF, drive law, metrics) in learning mode on mujoco,
   in control steps/s, and its ratio to raw physics on the same batch and threads;
 - the kinematic backend's full pipeline in episode-steps/s;
-- step + render + encode frames/s at 640x480;
+- step + render + encode frames/s at 640x480 (`measure_fps`);
 - the estimated wall time of the paper's grid (12 configurations x 100 episodes x 20000 steps)
   on each backend, from the measured rates of both scenarios.
-Timings on a shared machine are noisy: compare the ratios of one run.
+Timings on a shared machine are noisy: compare the ratios of one run. With --out FILE the
+report is also written, as JSON, to FILE (a temporary file, then a rename).
 """
 
 from __future__ import annotations
@@ -18,11 +19,15 @@ import json
 import os
 import platform
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from museum_mj.lab.atomic import write_atomic
+from museum_mj.run import Parser, check_output_file, cli_main, writing
 from museum_mj.sim.scenario import Scenario
 
 PAPER_EPISODES = 100
@@ -101,7 +106,80 @@ def parallel_pipeline(
         return float(sum(rates))
 
 
+def measure_fps(
+    scenario: Scenario,
+    n_frames: int = 300,
+    width: int = 640,
+    height: int = 480,
+    quality: str = "fast",
+) -> dict[str, float | int | str]:
+    """Frames per second of step + render + encode on the mujoco backend.
+
+    Each frame: one control step of the mujoco backend (all wheels at 5 rad/s), a frame of
+    the overview camera with a 3-line overlay, and an H.264 encode into a temporary MP4. The
+    renderer's set-up is not timed; closing the video (ffmpeg finishing) is.
+
+    Args:
+        n_frames: frames to time; width, height: frame size, pixels; quality: "fast" or "high".
+    Returns:
+        {"fps": frames per second of the whole loop, "step_fps", "render_fps", "encode_fps"
+        (each stage alone, frames/s; the encoder runs in a separate ffmpeg process, so its
+        figure is the time spent handing it frames), "frames", "seconds" (wall time, s),
+        "width", "height", "quality", "gl" (the GL backend)}.
+    """
+    from museum_mj import make_backend
+    from museum_mj.sim.world import compile_world
+    from museum_mj.viz import gl
+    from museum_mj.viz.render import MuseumRenderer
+    from museum_mj.viz.video import VideoWriter
+
+    sim = make_backend(scenario, "mujoco", seed=0)
+    model, index = compile_world(scenario)
+    speeds = np.full((scenario.n_robots, 2), 5.0)
+    weights = np.ones(scenario.n_robots)
+    observers = np.zeros(scenario.n_targets, dtype=int)
+    spent = {"step": 0.0, "render": 0.0, "encode": 0.0}
+    with (
+        MuseumRenderer(model, index, scenario, width, height, quality=quality) as renderer,
+        tempfile.TemporaryDirectory() as tmp,
+    ):
+        start = time.perf_counter()
+        with VideoWriter(Path(tmp) / "fps.mp4") as video:
+            for k in range(n_frames):
+                t0 = time.perf_counter()
+                sim.set_wheel_speeds(speeds)
+                sim.step()
+                poses, targets = sim.robot_poses(), sim.target_positions()
+                t1 = time.perf_counter()
+                image = renderer.frame(
+                    poses,
+                    targets,
+                    weights,
+                    observers,
+                    [f"t = {sim.time:6.2f} s", "mode fps", f"frame {k}"],
+                )
+                t2 = time.perf_counter()
+                video.append(image)
+                spent["step"] += t1 - t0
+                spent["render"] += t2 - t1
+                spent["encode"] += time.perf_counter() - t2
+            t3 = time.perf_counter()
+        spent["encode"] += time.perf_counter() - t3
+        seconds = time.perf_counter() - start
+    return {
+        "fps": n_frames / seconds,
+        **{f"{k}_fps": n_frames / max(v, 1e-12) for k, v in spent.items()},
+        "frames": n_frames,
+        "seconds": seconds,
+        "width": width,
+        "height": height,
+        "quality": quality,
+        "gl": gl.select_backend(),
+    }
+
+
 def render_fps(sc: Scenario, frames: int) -> float | None:
+    """`measure_fps` at 640x480, frames/s; None (and a line on stderr) without GL."""
     from museum_mj.viz import gl
 
     try:
@@ -109,8 +187,6 @@ def render_fps(sc: Scenario, frames: int) -> float | None:
     except gl.RenderUnavailable as err:
         print(f"museum_mj.bench: rendering skipped: {err}", file=sys.stderr)
         return None
-    from museum_mj.viz.render import measure_fps
-
     return float(measure_fps(sc, n_frames=frames, width=640, height=480)["fps"])
 
 
@@ -185,12 +261,33 @@ def format_report(r: dict[str, Any]) -> str:
     )
 
 
+def build_parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="python -m museum_mj.bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Exit status: 0 done, 1 the report could not be written, 2 bad arguments or "
+        "--out (before anything is measured), 130 interrupted.",
+    )
+    p.add_argument("--json", action="store_true", help="print the results as one JSON line")
+    p.add_argument("--quick", action="store_true", help="tiny sizes (for CI: runs, not speed)")
+    p.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="also write the report as JSON"
+    )
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m museum_mj.bench", description=__doc__)
-    parser.add_argument("--json", action="store_true", help="print the results as one JSON line")
-    parser.add_argument("--quick", action="store_true", help="tiny sizes (for CI: runs, not speed)")
-    args = parser.parse_args(argv)
+    return cli_main("museum_mj.bench", lambda: _main(build_parser().parse_args(argv)))
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.out is not None:
+        check_output_file(args.out, "--out")
     report = run_bench(args.quick)
+    if args.out is not None:
+        with writing(args.out):
+            write_atomic(args.out, json.dumps(report, indent=2) + "\n")
     print(json.dumps(report) if args.json else format_report(report))
     return 0
 

@@ -12,7 +12,7 @@ Three measurements, each on the same seeds and wheel commands:
    from the same start, and the distance between the two robots' positions grows with time.
 
 Closed-loop metric differences between the backends come from the sweep (`museum_mj.lab.sweep`).
-Writes OUT/fidelity.json, OUT/drift.png and OUT/FIDELITY.md.
+Writes OUT/fidelity.json, OUT/drift.png and OUT/FIDELITY.md, each under a temporary name first.
 """
 
 from __future__ import annotations
@@ -25,12 +25,19 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj.control.weighting import MODES
 from museum_mj.episode import StepView, run_episodes
-from museum_mj.lab.store import write_atomic
+from museum_mj.lab.atomic import atomic_path, write_atomic
+from museum_mj.run import Parser, UsageError, check_mode, check_output_dir, cli_main, writing
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.backends.kinematic import twin_step
 from museum_mj.sim.diffdrive import wheels_to_body
-from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.scenario import PRESETS, Scenario
+
+# Every mujoco pose and wheel command of the closed-loop episodes stays in memory, with the
+# twin's predictions: a peak of about 0.6 kB per robot and episode-step (measured), so
+# 5 x 10^5 episode-steps of 3 robots take 0.9 GB (the default 16 x 3000 of 2 robots: 50 MB).
+MAX_EPISODE_STEPS = 500_000
 
 STEADY_CASES = {
     "straight": (8.0, 8.0),
@@ -146,44 +153,75 @@ def plot_drift(result: dict[str, Any], sc: Scenario, path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m museum_mj.fidelity", description=__doc__.split("\n")[0]
+def build_parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="python -m museum_mj.fidelity",
+        description=__doc__.split("\n")[0],
+        epilog="Exit status: 0 done, 1 simulation diverged or an output could not be written, "
+        "2 bad arguments or output folder (before anything runs), 130 interrupted.",
     )
-    p.add_argument("--scenario", default="1t2r")
-    p.add_argument("--mode", default="learning")
-    p.add_argument("--episodes", type=int, default=16)
-    p.add_argument("--steps", type=int, default=3000)
-    p.add_argument("--out", type=Path, default=Path("experiments/results/fidelity"))
-    args = p.parse_args(argv)
-    if args.episodes < 1 or args.steps < 1:
-        print(
-            "museum_mj.fidelity: error: --episodes and --steps must be positive",
-            file=sys.stderr,
+    p.add_argument("--scenario", choices=sorted(PRESETS), default="1t2r")
+    p.add_argument(
+        "--mode",
+        default="learning",
+        help=f"weight policy of the closed-loop episodes: one of {', '.join(MODES)}, or "
+        "package.module:ClassName",
+    )
+    p.add_argument("--episodes", type=int, default=16, help="closed-loop episodes (seeds 0..N-1)")
+    p.add_argument("--steps", type=int, default=3000, help="control steps of each episode")
+    p.add_argument(
+        "--out", type=Path, default=Path("experiments/results/fidelity"), help="output directory"
+    )
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    return cli_main("museum_mj.fidelity", lambda: _main(build_parser().parse_args(argv)))
+
+
+def _main(args: argparse.Namespace) -> int:
+    for name in ("episodes", "steps"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name}: must be a positive integer, got {getattr(args, name)}")
+    if args.episodes * args.steps > MAX_EPISODE_STEPS:
+        raise UsageError(
+            f"--episodes x --steps: at most {MAX_EPISODE_STEPS} episode-steps (every pose and "
+            f"command is kept in memory), got {args.episodes * args.steps}"
         )
-        return 2
     sc = Scenario.preset(args.scenario)
-    args.out.mkdir(parents=True, exist_ok=True)
+    check_mode(args.mode, sc)
+    files = {name: args.out / name for name in ("drift.png", "fidelity.json", "FIDELITY.md")}
+    check_output_dir(args.out, "--out")
+    for path in files.values():
+        if path.is_dir():
+            raise UsageError(f"--out: {path} is a directory, in the way of an output file")
+
     steady = steady_state(sc)
     loop = closed_loop(sc, args.mode, list(range(args.episodes)), args.steps)
-    plot_drift(loop, sc, args.out / "drift.png")
-    drift = loop.pop("drift_m")
+    drift = loop["drift_m"]
     checkpoints = {
         f"{s:g} s": float(np.median(drift[min(int(s / sc.control_dt), len(drift)) - 1]))
         for s in (1, 10, 30, 60)
         if s / sc.control_dt <= len(drift)
     }
-    loop["drift_median_m"] = checkpoints
     report = {
         "scenario": sc.name,
         "physics_dt_s": sc.physics_dt,
         "control_dt_s": sc.control_dt,
         "steady_state": steady,
-        "closed_loop": loop,
+        "closed_loop": {
+            **{k: v for k, v in loop.items() if k != "drift_m"},
+            "drift_median_m": checkpoints,
+        },
     }
-    write_atomic(args.out / "fidelity.json", json.dumps(report, indent=2))
-    write_atomic(args.out / "FIDELITY.md", format_markdown(report))
-    print(format_markdown(report))
+    markdown = format_markdown(report)
+    with writing(files["drift.png"]), atomic_path(files["drift.png"]) as tmp:
+        plot_drift(loop, sc, tmp)
+    with writing(files["fidelity.json"]):
+        write_atomic(files["fidelity.json"], json.dumps(report, indent=2))
+    with writing(files["FIDELITY.md"]):
+        write_atomic(files["FIDELITY.md"], markdown)
+    print(markdown)
     return 0
 
 

@@ -15,9 +15,9 @@ draws a text overlay and a legend with Pillow. What a frame shows:
 
 Quality: "fast" keeps arena.xml's CPU settings (no shadows, no multisampling) and draws
 cylinders with fewer subdivisions; "high" turns on 4x multisampling and the sun's shadow with
-a 2048^2 shadow map. Measured with `measure_fps` at 640x480 on 2 cores with llvmpipe, a
-3-robot museum: "fast" renders about 120 frames/s, 100 frames/s with the physics step and the
-H.264 encode; "high" about 19 frames/s.
+a 2048^2 shadow map. Measured with `museum_mj.lab.bench.measure_fps` at 640x480 on 2 cores
+with llvmpipe, a 3-robot museum: "fast" renders about 120 frames/s, 100 frames/s with the
+physics step and the H.264 encode; "high" about 19 frames/s.
 
 Frames narrower than tall (side-by-side panels) get a wider vertical field of view, so the
 horizontal view stays that of a square frame and the overview still holds the whole museum.
@@ -26,10 +26,7 @@ horizontal view stays that of a square frame and the overview still holds the wh
 from __future__ import annotations
 
 import copy
-import tempfile
-import time
 from collections.abc import Sequence
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -37,7 +34,7 @@ from PIL import Image, ImageDraw
 
 from museum_mj.sim.diffdrive import pose_to_free_joint
 from museum_mj.sim.scenario import Scenario
-from museum_mj.sim.world import TARGET_RGBA, WorldIndex, compile_world
+from museum_mj.sim.world import TARGET_RGBA, WorldIndex
 from museum_mj.viz import gl, overlay
 from museum_mj.viz.camera import Camera, project
 
@@ -94,14 +91,11 @@ class MuseumRenderer:
         quality: str = "fast",
         legend: bool = True,
     ):
-        _check_size(model, width, height)
-        if quality not in QUALITIES:
-            raise ValueError(f"quality: must be one of {QUALITIES}, got {quality!r}")
+        self.camera_id = check_settings(model, width, height, camera, quality)
         self.model = copy.deepcopy(model)
         self.index = index
         self.scenario = scenario
         self.width, self.height = int(width), int(height)
-        self.camera_id = _camera_id(self.model, camera)
         self.quality = quality
         self._tune(quality)
         self.data = mujoco.MjData(self.model)
@@ -250,6 +244,19 @@ class MuseumRenderer:
         self._observers = seen.copy()
 
 
+def check_settings(
+    model: mujoco.MjModel, width: int, height: int, camera: str | int, quality: str
+) -> int:
+    """The camera id for these renderer settings; ValueError (one line) if they cannot work.
+
+    Cheap (no GL context): callers check the settings before a long run, not after it.
+    """
+    _check_size(model, width, height)
+    if quality not in QUALITIES:
+        raise ValueError(f"quality: must be one of {QUALITIES}, got {quality!r}")
+    return _camera_id(model, camera)
+
+
 def _check_size(model: mujoco.MjModel, width: int, height: int) -> None:
     buf_w, buf_h = model.vis.global_.offwidth, model.vis.global_.offheight
     for name, value in (("width", width), ("height", height)):
@@ -315,70 +322,3 @@ def _legend(font: overlay.Font) -> np.ndarray:
             font=font,
         )
     return np.asarray(canvas)
-
-
-def measure_fps(
-    scenario: Scenario,
-    n_frames: int = 300,
-    width: int = 640,
-    height: int = 480,
-    quality: str = "fast",
-) -> dict[str, float | int | str]:
-    """Frames per second of step + render + encode on the mujoco backend.
-
-    Each frame: one control step of the mujoco backend (all wheels at 5 rad/s), a frame of
-    the overview camera with a 3-line overlay, and an H.264 encode into a temporary MP4. The
-    renderer's set-up is not timed; closing the video (ffmpeg finishing) is.
-
-    Returns:
-        {"fps": frames per second of the whole loop, "step_fps", "render_fps", "encode_fps"
-        (each stage alone, frames/s; the encoder runs in a separate ffmpeg process, so its
-        figure is the time spent handing it frames), "frames", "seconds" (wall time, s),
-        "width", "height", "quality", "gl" (the GL backend)}.
-    """
-    from museum_mj import make_backend
-    from museum_mj.viz.video import VideoWriter
-
-    sim = make_backend(scenario, "mujoco", seed=0)
-    model, index = compile_world(scenario)
-    speeds = np.full((scenario.n_robots, 2), 5.0)
-    weights = np.ones(scenario.n_robots)
-    observers = np.zeros(scenario.n_targets, dtype=int)
-    spent = {"step": 0.0, "render": 0.0, "encode": 0.0}
-    with (
-        MuseumRenderer(model, index, scenario, width, height, quality=quality) as renderer,
-        tempfile.TemporaryDirectory() as tmp,
-    ):
-        start = time.perf_counter()
-        with VideoWriter(Path(tmp) / "fps.mp4") as video:
-            for k in range(n_frames):
-                t0 = time.perf_counter()
-                sim.set_wheel_speeds(speeds)
-                sim.step()
-                poses, targets = sim.robot_poses(), sim.target_positions()
-                t1 = time.perf_counter()
-                image = renderer.frame(
-                    poses,
-                    targets,
-                    weights,
-                    observers,
-                    [f"t = {sim.time:6.2f} s", "mode fps", f"frame {k}"],
-                )
-                t2 = time.perf_counter()
-                video.append(image)
-                spent["step"] += t1 - t0
-                spent["render"] += t2 - t1
-                spent["encode"] += time.perf_counter() - t2
-            t3 = time.perf_counter()
-        spent["encode"] += time.perf_counter() - t3
-        seconds = time.perf_counter() - start
-    return {
-        "fps": n_frames / seconds,
-        **{f"{k}_fps": n_frames / max(v, 1e-12) for k, v in spent.items()},
-        "frames": n_frames,
-        "seconds": seconds,
-        "width": width,
-        "height": height,
-        "quality": quality,
-        "gl": gl.select_backend(),
-    }

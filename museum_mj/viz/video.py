@@ -10,12 +10,18 @@ padded by the encoder itself and play everywhere as well.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
+import subprocess
 from pathlib import Path
 from types import TracebackType
 
 import imageio.v3
+import imageio_ffmpeg
 import numpy as np
+
+from museum_mj.lab.atomic import atomic_path
 
 DEFAULT_CRF = 23  # libx264's default quality: visually clean for flat-coloured scenes
 
@@ -30,12 +36,14 @@ def macro_block_size(width: int, height: int) -> int:
 class VideoWriter:
     """Write frames to an MP4 file; the file appears under its name only when complete.
 
-    Frames go to `path + ".part"`; a normal `close()` (or leaving the with-block normally)
-    renames it to `path`. On an exception inside the with-block, or `abort()`, the part file
-    is deleted, so nothing that looks like a whole video is left behind.
+    Frames go to a temporary file beside `path` (`museum_mj.lab.atomic.atomic_path`); a normal
+    `close()` (or leaving the with-block normally) renames it to `path`. On an exception inside
+    the with-block, or `abort()`, the temporary file is deleted, so nothing that looks like a
+    whole video is left behind.
 
     Args:
-        path: the .mp4 file to write; its folder is created if missing.
+        path: the .mp4 file to write; its folder is created if missing. ValueError if it is
+            an existing directory.
         fps: frames per second of the video.
         crf: libx264 constant rate factor, 0 (lossless) to 51 (worst).
         preset: libx264 speed preset; "ultrafast" keeps encoding several times faster than
@@ -54,11 +62,14 @@ class VideoWriter:
         if not 0 <= crf <= 51:
             raise ValueError(f"crf: must lie in [0, 51], got {crf!r}")
         self.path = Path(path)
-        self.part = Path(f"{self.path}.part")
+        if self.path.is_dir():
+            raise ValueError(f"path: {self.path} is a directory, not a video file name")
         self.fps, self.crf, self.preset = fps, crf, preset
         self.frames = 0
         self._size: tuple[int, int] | None = None  # (height, width) of the first frame
         self._writer = None
+        self._target: contextlib.AbstractContextManager[Path] | None = None  # atomic_path
+        self._tmp: Path | None = None  # the temporary file it yields
         self._closed = False
 
     def append(self, frame: np.ndarray) -> None:
@@ -87,19 +98,29 @@ class VideoWriter:
             raise ValueError(f"VideoWriter: no frames were appended; {self.path} not written")
         try:
             self._writer.close()
-        except BaseException:
-            self.part.unlink(missing_ok=True)
+            # imageio does not look at ffmpeg's exit status: an encoder killed or out of disk
+            # space leaves a file without its index, or short of frames, and no error.
+            found = encoded_frames(self._tmp)
+            if found != self.frames:
+                raise OSError(
+                    f"the encoder (ffmpeg) did not finish: {found} of {self.frames} frames "
+                    "in the file (disk full?)"
+                )
+        except BaseException as err:
+            self._target.__exit__(type(err), err, err.__traceback__)
             raise
-        os.replace(self.part, self.path)
+        self._target.__exit__(None, None, None)  # fsync, rename
 
     def abort(self) -> None:
-        """Stop writing and delete the part file; `path` is left untouched."""
+        """Stop writing and delete the temporary file; `path` is left untouched."""
         self._closed = True
         try:
             if self._writer is not None:
                 self._writer.close()
         finally:
-            self.part.unlink(missing_ok=True)
+            if self._target is not None:
+                with contextlib.suppress(_Aborted):
+                    self._target.__exit__(_Aborted, _Aborted(), None)
 
     def __enter__(self) -> VideoWriter:
         return self
@@ -117,22 +138,49 @@ class VideoWriter:
 
     def _open(self, width: int, height: int) -> None:
         block = macro_block_size(width, height)
-        self.part.parent.mkdir(parents=True, exist_ok=True)
-        # What imageio.get_writer(format="FFMPEG") does, plus `extension`: the plugin refuses
-        # a file whose suffix (.part) it does not know, and ffmpeg needs the container named.
-        plugin = imageio.v3.imopen(
-            str(self.part), "wI", plugin="FFMPEG", extension=".mp4", legacy_mode=True
-        )
-        self._writer = plugin.legacy_get_writer(
-            fps=self.fps,
-            codec="libx264",
-            pixelformat="yuv420p",
-            macro_block_size=block,
-            quality=None,
-            ffmpeg_log_level="error",
-            output_params=["-preset", self.preset, "-crf", str(self.crf), "-f", "mp4"],
-        )
+        target = atomic_path(self.path)
+        tmp = target.__enter__()
+        # What imageio.get_writer(format="FFMPEG") does, plus `extension`: the plugin takes
+        # the format from the file name, which may not end in .mp4, and ffmpeg needs the
+        # container named.
+        try:
+            plugin = imageio.v3.imopen(
+                str(tmp), "wI", plugin="FFMPEG", extension=".mp4", legacy_mode=True
+            )
+            self._writer = plugin.legacy_get_writer(
+                fps=self.fps,
+                codec="libx264",
+                pixelformat="yuv420p",
+                macro_block_size=block,
+                quality=None,
+                ffmpeg_log_level="error",
+                output_params=["-preset", self.preset, "-crf", str(self.crf), "-f", "mp4"],
+            )
+        except BaseException as err:
+            target.__exit__(type(err), err, err.__traceback__)
+            raise
+        self._target, self._tmp = target, tmp
         self._size = (height, width)
+
+
+def encoded_frames(path: str | os.PathLike[str]) -> int:
+    """The number of video frames in the file at `path`, 0 if ffmpeg cannot read it.
+
+    The packets are counted, not decoded: about 30 ms for 2000 frames of 640x480.
+    """
+    run = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-i", str(path)]
+        + ["-map", "0:v:0", "-c", "copy", "-f", "null", "-"],
+        capture_output=True,
+        text=True,
+        errors="replace",
+    )
+    counts = re.findall(r"frame=\s*(\d+)", run.stderr)
+    return int(counts[-1]) if run.returncode == 0 and counts else 0
+
+
+class _Aborted(Exception):
+    """Thrown into the temporary file's context so that it is deleted, not renamed."""
 
 
 def side_by_side(
