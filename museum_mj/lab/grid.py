@@ -210,7 +210,14 @@ def configurations(
             sc = replace(apply_overrides(table, preset, group), steps=steps)
         except ConfigError as err:
             raise ConfigError(f"variant {vname!r} ({preset} {group}): {err}") from None
-        out.append(Configuration(vname, sc, table, fingerprint(sc)))
+        c = Configuration(vname, sc, table, fingerprint(sc))
+        twin = next((o for o in out if o.fingerprint == c.fingerprint), None)
+        if twin is not None:  # their rows would share keys: doubled episodes, pooled reports
+            raise ConfigError(
+                f"variants {twin.variant!r} and {vname!r} give the same configuration "
+                f"({preset} {group}); drop one"
+            )
+        out.append(c)
     return out
 
 

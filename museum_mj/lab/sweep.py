@@ -97,6 +97,7 @@ def check_folder(
             continue
         old = manifest.get(row["fingerprint"], {}).get("resolved", {})
         diff = grids.differences(old, grids.resolved(c.scenario)) or ["unrecorded parameters"]
+        diff.sort(key=lambda line: line.split(":")[0].count("."))  # what others derive from first
         more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
         raise ConfigError(
             f"--out: variant {c.variant!r} {c.scenario.name} {c.scenario.group} was run with "
@@ -204,12 +205,12 @@ def run_sweep(
     configs = grids.configurations(grid, grid.steps, config)
     store = out / "results.jsonl"
     with folder_lock(out):
-        cut = repair_torn_tail(store)
-        if cut:
-            say(f"museum_mj.sweep: cut a torn last line ({cut} bytes) into {store}.torn")
         rows, _ = read_rows(store)
         manifest = _read_manifest(out)
         check_folder(rows, manifest, grid, configs)
+        cut = repair_torn_tail(store)  # only once the folder is accepted: a refusal changes nothing
+        if cut:
+            say(f"museum_mj.sweep: cut a torn last line ({cut} bytes) into {store}.torn")
         for c in configs:
             manifest[c.fingerprint] = {
                 "variant": c.variant,
