@@ -20,7 +20,9 @@ from museum_mj.sim.world import start_poses
 
 
 class SimulationDiverged(RuntimeError):
-    """MuJoCo flagged a warning (bad accelerations, full contact buffer, ...) in an episode."""
+    """An episode's physics is no longer a result: MuJoCo flagged a warning (bad
+    accelerations, full contact buffer, ...), the state became non-finite, or MuJoCo reset
+    the simulation. The message names the episode, its seed and the control step."""
 
 
 def _as_seeds(seeds: int | Sequence[int]) -> list[int]:

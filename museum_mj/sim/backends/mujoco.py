@@ -3,9 +3,15 @@
 Robots move only because their wheel motors (velocity servos, rad/s) turn the wheels on the
 floor. Each control step writes the wheel commands and the targets' mocap positions through
 bound arrays and runs `scenario.substeps` physics steps of `physics_dt` on a C thread pool
-(GIL released). After each step MuJoCo's warning counters are compared with their previous
-values: any rise raises `SimulationDiverged` naming the warning and the episode. MuJoCo's
-own silent reset on divergence is never accepted as a result.
+(GIL released). After each control step three checks raise `SimulationDiverged` naming the
+episode, its seed and the control step:
+
+- MuJoCo's warning counters are compared with their previous values: any rise;
+- every qpos and qvel (the robots' free joints and wheels) must be finite: a NaN or an
+  infinity in the state is never a result;
+- the simulation time must be the control steps taken times `control_dt`: MuJoCo answers a
+  bad position, velocity or acceleration by silently resetting that simulation (time, state
+  and warning counters back to zero, then stepping on), which only the clock betrays.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ class MujocoBackend(BatchBackend):
         self._qvel = self._batch.bind("qvel")
         self._ctrl = self._batch.bind("ctrl")
         self._mocap = self._batch.bind("mocap_pos")
+        self._time = self._batch.bind("time")
         self._warnings = self._batch.warning
         # (R, 7) qpos addresses of each robot's free joint: x y z qw qx qy qz
         self._free = self.index.root_qpos[:, None] + np.arange(7)
@@ -70,6 +77,15 @@ class MujocoBackend(BatchBackend):
         except mujoco.batch.SimulationError as err:
             raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
         self._check_warnings()
+        self._check_state()
+
+    def _where(self, episode: int) -> str:
+        """'episode e (seed s) at control step k, t = ... s' for the step just taken."""
+        t = (self.step_count + 1) * self.scenario.control_dt
+        return (
+            f"episode {episode} (seed {self.seeds[episode]}) at control step {self.step_count}, "
+            f"t = {t:.3f} s"
+        )
 
     def _check_warnings(self) -> None:
         counts = self._warnings[..., 0]
@@ -77,9 +93,24 @@ class MujocoBackend(BatchBackend):
         if risen.any():
             episode, kind = map(int, np.argwhere(risen)[0])
             name = mujoco.mjtWarning(kind).name
+            raise SimulationDiverged(f"{name} in {self._where(episode)}")
+
+    def _check_state(self) -> None:
+        """Finite poses and velocities, and a clock that was not reset (see the module doc)."""
+        finite = np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1)
+        if not finite.all():
+            episode = int(np.argmin(finite))
             raise SimulationDiverged(
-                f"{name} in episode {episode} (seed {self.seeds[episode]}) at control step "
-                f"{self.step_count}, t = {self.time:.3f} s"
+                f"non-finite robot pose or velocity (qpos/qvel) in {self._where(episode)}"
+            )
+        sc = self.scenario
+        expected = (self.step_count + 1) * sc.substeps * sc.physics_dt
+        behind = np.abs(self._time - expected) > 0.5 * sc.physics_dt
+        if behind.any():
+            episode = int(np.argmax(behind))
+            raise SimulationDiverged(
+                f"MuJoCo reset the simulation (time {self._time[episode]:.3f} s instead of "
+                f"{expected:.3f} s) in {self._where(episode)}"
             )
 
     def robot_poses(self) -> np.ndarray:
