@@ -367,8 +367,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"museum_mj.report: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
+        where = err.filename2 or err.filename or ""  # a rename names its target second
         print(
-            f"museum_mj.report: error: cannot write in {err.filename or ''}: {err.strerror}",
+            f"museum_mj.report: error: cannot write in {where}: {err.strerror}",
             file=sys.stderr,
         )
         return 2
