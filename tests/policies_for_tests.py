@@ -39,10 +39,10 @@ class DoubleWeight(HalfWeight):
 
 
 class SlowWeight:
-    """Weight 1.0, sleeping 2 ms per control step: a sweep slow enough to interrupt on cue,
+    """Weight 1.0, sleeping 3 ms per control step: a sweep slow enough to interrupt on cue,
     without using the CPU (results are those of `apf`, deterministic per seed)."""
 
-    delay_s = 0.002
+    delay_s = 0.003
 
     def __init__(
         self, scenario: Any, n_episodes: int, rngs: Sequence[np.random.Generator] = ()

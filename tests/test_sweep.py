@@ -3,7 +3,7 @@ lock, no orphaned workers, clean interrupts, one-line errors, user policies, exa
 
 Every sweep here is tiny (kinematic backend, 100-300 steps, 1-3 episodes, at most 2
 workers) and runs as `python -m museum_mj.sweep` in a subprocess, in tmp_path. Sweeps that
-must be interrupted on cue use `policies_for_tests:SlowWeight` (APF with a 2 ms sleep per
+must be interrupted on cue use `policies_for_tests:SlowWeight` (APF with a 3 ms sleep per
 control step): slow without using the CPU, deterministic per seed.
 """
 
@@ -169,7 +169,7 @@ def wait_for_workers(proc: subprocess.Popen, n: int = 2, timeout: float = 30) ->
             except FileNotFoundError:
                 pass
         if len(workers) >= n:
-            time.sleep(0.5)  # let them import and start their first batch
+            time.sleep(0.2)  # let them import and start their first batch
             return sorted(set(kids) | set(children(proc.pid)))
         time.sleep(0.02)
     raise AssertionError(f"no {n} workers within {timeout} s")
@@ -486,6 +486,19 @@ def test_results_file_that_is_not_rows_is_refused_untouched(tmp_path, content):
     one_error_line(sweep(tmp_path, grid, "--out", "out", "--workers", "1"))
     assert store.read_bytes() == content
     assert not (tmp_path / "out" / "results.jsonl.torn").exists()
+
+
+def test_report_that_cannot_be_written_exits_2_naming_the_output(finished, tmp_path):
+    """Root writes through chmod: a folder standing where summary.json goes blocks it."""
+    import shutil
+
+    shutil.copytree(finished / "out", tmp_path / "out")
+    (tmp_path / "out" / "summary.json" / "inside").mkdir(parents=True)
+    result = sweep(tmp_path, write_grid(tmp_path, "same"), "--out", "out", "--workers", "1")
+    assert episodes_run(result) == 0
+    line = one_error_line(result)
+    assert "summary.json" in line and ".part" not in line, line
+    assert not [p for p in (tmp_path / "out").rglob("*") if ".part" in p.name]
 
 
 def test_help_exits_0_with_usage():

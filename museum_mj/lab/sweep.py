@@ -340,7 +340,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"museum_mj.sweep: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"museum_mj.sweep: error: {err.filename or ''}: {err.strerror}", file=sys.stderr)
+        where = err.filename2 or err.filename or ""  # a rename names its target second
+        print(f"museum_mj.sweep: error: {where}: {err.strerror}", file=sys.stderr)
         return 2
     except SimulationDiverged as err:
         print(f"museum_mj.sweep: simulation diverged: {err}", file=sys.stderr)
