@@ -45,6 +45,9 @@ class EpisodeResult:
     None if either never decided it) and `draw_11` (whether they are equal).
     arrays: the policy's array results (the learner's final `state_action_values`,
     (R, S, S, A)); `weight_trace`: (steps, R) weights in force, when recorded.
+    mean_free_robots: time-mean number of robots with no target in range (the paper's "free
+    (no need for tracking)"); mean_unneeded_robots: time-mean number of robots outside a
+    smallest set that observes every observed target (see `museum_mj.metrics`).
     """
 
     mode: str
@@ -59,6 +62,7 @@ class EpisodeResult:
     mean_targets_observed: float
     targets_observed_fraction: float
     mean_free_robots: float
+    mean_unneeded_robots: float
     policy_report: dict[str, Any] = field(default_factory=dict)
     video: str | None = None
     weight_trace: np.ndarray | None = field(default=None, repr=False)  # (steps, R)
@@ -156,11 +160,15 @@ def _result(
         mean_targets_observed=float(metrics.mean_targets_observed[e]),
         targets_observed_fraction=float(metrics.targets_observed_fraction[e]),
         mean_free_robots=float(metrics.mean_free_robots[e]),
+        mean_unneeded_robots=float(metrics.mean_unneeded_robots[e]),
         policy_report=values,
         weight_trace=None if trace is None else trace[:, e].copy(),
         arrays=arrays,
     )
-    assert all(math.isfinite(v) for v in (result.waste_time_s, result.mean_free_robots))
+    assert all(
+        math.isfinite(v)
+        for v in (result.waste_time_s, result.mean_free_robots, result.mean_unneeded_robots)
+    )
     return result
 
 

@@ -266,3 +266,35 @@ def test_batch_rows_equal_each_episode_alone(sc):
         )
         for part in ("attraction", "robot_repulsion", "wall_repulsion"):
             np.testing.assert_array_equal(getattr(batch, part)[e], getattr(alone, part)[0])
+
+
+def test_robot_repulsion_range_follows_the_sensing_range():
+    from museum_mj.sim.params import APFParams
+
+    assert APFParams().robot_repulsion_range is None  # None: the sensing range
+    wide = Scenario.preset("1t2r", sensing_range=0.6)
+    assert wide.apf.robot_repulsion_range == 0.6
+    # a robot 0.55 m ahead: sensed at 0.6 m, pushed with (0.6 - 0.55)/(0.6 - 0.2) = 0.125
+    r = hand_readings(robots={(0, 0, 1): (0.55, 0.0)})
+    np.testing.assert_allclose(forces(wide, r).robot_repulsion[0, 0], [-0.125, 0.0], atol=1e-12)
+    # an explicit range stays: 0.5 m gives nothing at 0.55 m even with the wider sensor
+    fixed = Scenario.preset("1t2r", sensing_range=0.6, apf=APFParams(robot_repulsion_range=0.5))
+    np.testing.assert_array_equal(forces(fixed, r).robot_repulsion[0, 0], [0.0, 0.0])
+
+
+def test_per_target_weights_scale_each_target():
+    sc3 = Scenario.preset("3t3r")
+    # ahead at 0.3 (+1, 0), left at 0.2 (0, +0.5), behind at 0.45 (-1/3, 0)
+    r = hand_readings(
+        n_robots=3,
+        n_targets=3,
+        targets={(0, 0, 0): (0.3, 0.0), (0, 0, 1): (0.0, 0.2), (0, 0, 2): (-0.45, 0.0)},
+    )
+    w = np.ones((1, 3, 3))
+    w[0, 0] = (1.5, 0.5, 0.0)
+    f = apf_forces(r, w, sc3.apf, sc3.sensing_range)
+    np.testing.assert_allclose(f.attraction[0, 0], [1.5, 0.25], atol=1e-12)
+    # a per-target array of equal weights is the per-robot weight
+    same = apf_forces(r, np.full((1, 3, 3), 0.7), sc3.apf, sc3.sensing_range)
+    per_robot = apf_forces(r, np.full((1, 3), 0.7), sc3.apf, sc3.sensing_range)
+    np.testing.assert_array_equal(same.attraction, per_robot.attraction)

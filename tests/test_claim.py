@@ -1,6 +1,10 @@
 """The paper's central claim in 1 target + 2 robots: all-adjust and learning waste less time
-than pure APF. Full-length episodes over several seeds, on both backends (the sweep in
-experiments/results/paper measures it over 100 seeds)."""
+than pure APF. Full-length episodes over several seeds, on both backends, under the default
+reading of the paper's open choices (`museum_mj.sim.params`: all-adjust per encounter, per
+target, reset on loss; drive saturation 1.5; 'nearby' = the sensing range). It measures the
+ordering only: under that reading all-adjust wastes only about 10 % less than APF on these
+seeds, where the old reading (per-step decrease) wasted over 90 % less. The sweep in
+experiments/results/paper measures it over 100 seeds."""
 
 import numpy as np
 import pytest

@@ -1,10 +1,12 @@
 """The drive law on hand-computed cases.
 
 Documented law (control/drive.py): phi = atan2(Fy, Fx); yaw rate = turn_gain * phi;
-v = v_max * min(|F|, 1) * max(cos phi, 0) with v_max = r * max_wheel_speed; zero below
-min_force; wheels (left, right) = (v -+ yaw * L/2) / r, then saturated keeping their ratio.
-Defaults: r = 0.03 m, L = 0.10 m, max wheel speed 10 rad/s (v_max 0.3 m/s),
-turn_gain 4 1/s, min_force 0.05.
+v = v_max * min(|F| / force_saturation, 1) * max(cos phi, 0) with v_max = r * max_wheel_speed;
+zero below min_force; wheels (left, right) = (v -+ yaw * L/2) / r, then saturated keeping
+their ratio. Defaults: r = 0.03 m, L = 0.10 m, max wheel speed 10 rad/s (v_max 0.3 m/s),
+turn_gain 4 1/s, min_force 0.05, force_saturation 1.5. Most cases below use the old
+saturation 1.0 (`p` fixture), where v = v_max * min(|F|, 1) * max(cos phi, 0); the default
+1.5 has its own tests at the end.
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ import math
 
 import numpy as np
 import pytest
+from handmade import hand_readings
 
 from museum_mj import Scenario
+from museum_mj.control.apf import apf_forces
 from museum_mj.control.drive import drive
 from museum_mj.sim.diffdrive import body_to_wheels
 from museum_mj.sim.scenario import DriveParams
@@ -22,13 +26,17 @@ from museum_mj.sim.scenario import DriveParams
 R_WHEEL, AXLE, W_MAX = 0.03, 0.10, 10.0
 
 
+OLD = DriveParams(force_saturation=1.0)
+
+
 @pytest.fixture
 def p() -> DriveParams:
-    p = DriveParams()
-    assert (p.turn_gain, p.min_force) == (4.0, 0.05)
+    """The old law, saturating at |F| = 1."""
+    default = DriveParams()
+    assert (default.turn_gain, default.min_force, default.force_saturation) == (4.0, 0.05, 1.5)
     robot = Scenario.preset("1t2r").robots[0]
     assert (robot.wheel_radius, robot.axle_length, robot.max_wheel_speed) == (R_WHEEL, AXLE, W_MAX)
-    return p
+    return OLD
 
 
 def wheels_for(force, p, max_wheel_speed=W_MAX):
@@ -75,7 +83,7 @@ def test_force_at_90_degrees_small_magnitude_unsaturated(p):
     np.testing.assert_allclose(wheels_for([0.0, 0.1], p), [-10.0, 10.0], atol=1e-12)
     # With a gentler gain the turn is not saturated: gain 1 -> yaw pi/2,
     # wheels -+ (pi/2)*0.05/0.03 = -+ 2.618 rad/s
-    gentle = DriveParams(turn_gain=1.0, min_force=0.05)
+    gentle = DriveParams(turn_gain=1.0, min_force=0.05, force_saturation=1.0)
     w = (math.pi / 2) * 0.05 / 0.03
     np.testing.assert_allclose(wheels_for([0.0, 0.1], gentle), [-w, w], atol=1e-12)
 
@@ -157,3 +165,62 @@ def test_drive_is_per_robot_in_a_batch(p):
     np.testing.assert_allclose(
         out, [[[10.0, 10.0], [-10.0, 10.0]], [[0.0, 0.0], [5.0, 5.0]]], atol=1e-12
     )
+
+
+# --- the default saturation 1.5 ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("magnitude", "wheel"),
+    [
+        (0.5, 0.5 / 1.5 * 10.0),  # v = 0.3 * 0.5/1.5 = 0.1 m/s -> 3.333 rad/s
+        (1.0, 1.0 / 1.5 * 10.0),  # 0.2 m/s -> 6.667 rad/s
+        (1.5, 10.0),  # saturated: 0.3 m/s
+        (3.0, 10.0),
+    ],
+)
+def test_default_saturation_is_15(magnitude, wheel):
+    p = DriveParams()
+    assert p.force_saturation == 1.5
+    np.testing.assert_allclose(wheels_for([magnitude, 0.0], p), [wheel, wheel], rtol=1e-12)
+
+
+def test_weight_15_drives_faster_than_10_only_under_the_default_saturation():
+    """On the attraction plateau (|attraction| = weight), the old law gives both learner
+    weights 1.0 and 1.5 full speed; the default gives 1.0 two thirds of it."""
+    sc = Scenario.preset("1t2r")
+    readings = hand_readings(targets={(0, 0, 0): (0.3, 0.0)})  # 0.3 m ahead: plateau
+
+    def wheel_speed(weight: float, p: DriveParams) -> float:
+        w = np.full((1, 2), weight)
+        force = apf_forces(readings, w, sc.apf, sc.sensing_range).total
+        r = np.full(2, R_WHEEL)
+        return float(drive(force, p, r, np.full(2, AXLE), np.full(2, W_MAX))[0, 0, 0])
+
+    new = {w: wheel_speed(w, sc.drive) for w in (0.5, 1.0, 1.5)}
+    old = {w: wheel_speed(w, OLD) for w in (0.5, 1.0, 1.5)}
+    assert new[0.5] < new[1.0] < new[1.5] == pytest.approx(10.0)
+    assert new[1.0] == pytest.approx(10.0 / 1.5)
+    assert old[1.0] == old[1.5] == pytest.approx(10.0)  # the old law could not tell them apart
+    assert old[0.5] == pytest.approx(5.0)
+
+
+def test_min_force_is_independent_of_the_saturation():
+    p = DriveParams(force_saturation=3.0)
+    np.testing.assert_array_equal(wheels_for([0.049, 0.0], p), [0.0, 0.0])
+    # at min_force: 0.3 * 0.05/3 = 0.005 m/s -> 0.1667 rad/s
+    np.testing.assert_allclose(wheels_for([0.05, 0.0], p), [0.05 / 3 * 10] * 2, rtol=1e-12)
+
+
+@pytest.mark.parametrize(("strength", "wheel"), [(1.0, 10.0 / 1.5), (1.5, 10.0)])
+def test_wander_strength_sets_the_search_speed(strength, wheel):
+    """A searching robot in the open drives at v_max * min(strength / force_saturation, 1)."""
+    from museum_mj.control import Controller
+    from museum_mj.sim.params import WanderParams
+    from museum_mj.sim.seeding import episode_streams
+
+    wander = WanderParams(turn_probability=0.0, strength=strength)  # keep heading 0: ahead
+    sc = Scenario.preset("1t2r", wander=wander)
+    controller = Controller("apf", sc, [episode_streams(0)])
+    wheels = controller.act(hand_readings())  # nothing sensed: both robots search
+    np.testing.assert_allclose(wheels[0], [[wheel, wheel], [wheel, wheel]], rtol=1e-12)

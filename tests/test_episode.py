@@ -1,9 +1,12 @@
 """Whole episodes: every mode on both backends, batch = singles, repeatability, full length.
 
 Invariants used below, derived from the metric definitions for 1t2r (1 target, 2 robots): the
-minimum cover is 1 when the target is observed and 0 otherwise, so free robots per step are
-2 - (targets observed), and the means satisfy mean_free_robots = 2 - mean_targets_observed; a
-waste step (2 observers) is an observed step, so waste_steps <= steps * mean_targets_observed.
+minimum cover is 1 when the target is observed and 0 otherwise, so unneeded robots per step are
+2 - (targets observed), and the means satisfy mean_unneeded_robots = 2 - mean_targets_observed;
+free robots (no target in range) per step are 2 - observers, where observers = observed + waste
+(a waste step has both robots on the target), so mean_free_robots = 2 - mean_targets_observed
+- waste_steps / steps; a waste step is an observed step, so waste_steps <= steps *
+mean_targets_observed. In any museum a free robot is unneeded: free <= unneeded.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ SUMMARY_KEYS = {
     "mean_targets_observed",
     "targets_observed_fraction",
     "mean_free_robots",
+    "mean_unneeded_robots",
     "video",
 }
 LEARNER_KEYS = {"learned_weights", "weight_difference_11", "draw_11"}
@@ -79,18 +83,24 @@ def check_result(
         "mean_targets_observed",
         "targets_observed_fraction",
         "mean_free_robots",
+        "mean_unneeded_robots",
     ):
         value = getattr(res, name)
         assert type(value) is float and math.isfinite(value), name
     assert res.waste_time_s == pytest.approx(res.waste_steps * sc.control_dt, rel=1e-12)
     assert 0.0 <= res.mean_targets_observed <= sc.n_targets
     assert res.targets_observed_fraction == pytest.approx(res.mean_targets_observed / sc.n_targets)
-    assert 0.0 <= res.mean_free_robots <= sc.n_robots
+    assert 0.0 <= res.mean_free_robots <= res.mean_unneeded_robots + 1e-12
+    assert res.mean_unneeded_robots <= sc.n_robots
     if sc.n_targets == 1:
-        assert res.mean_free_robots == pytest.approx(
+        assert res.mean_unneeded_robots == pytest.approx(
             sc.n_robots - res.mean_targets_observed, abs=1e-12
         )
         assert res.waste_steps <= round(res.mean_targets_observed * steps)
+    if sc.n_targets == 1 and sc.n_robots == 2:
+        assert res.mean_free_robots == pytest.approx(
+            2 - res.mean_targets_observed - res.waste_steps / steps, abs=1e-12
+        )
     summary = res.summary()
     assert set(summary) == SUMMARY_KEYS | (LEARNER_KEYS if mode == "learning" else set())
     json.dumps(summary)  # plain JSON types only
@@ -142,14 +152,18 @@ def test_every_mode_on_both_backends(mode, backend):
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("mode", MODES)
 def test_batch_equals_separate_episodes(mode, backend):
-    batch = run_episodes(SC, mode, backend, seeds=[0, 1, 2], steps=SHORT, record_trace=True)
+    views: list[StepView] = []
+    batch = run_episodes(
+        SC, mode, backend, seeds=[0, 1, 2], steps=SHORT, record_trace=True, on_step=views.append
+    )
     assert [r.seed for r in batch] == [0, 1, 2]
     for seed, res in zip((0, 1, 2), batch, strict=True):
         assert_same(res, single(mode, backend, seed))
-    # different seeds really are different episodes (not merely a different seed label)
-    a, b = batch[0].summary(), batch[1].summary()
-    a.pop("seed"), b.pop("seed")
-    assert a != b
+    # different seeds really are different episodes (not merely a different seed label): the
+    # robots end elsewhere (the summaries may coincide when no robot met the target)
+    final = views[-1].robot_poses
+    assert not np.array_equal(final[0], final[1])
+    assert not np.array_equal(views[-1].target_positions[0], views[-1].target_positions[1])
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

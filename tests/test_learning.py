@@ -3,8 +3,10 @@
 Selection: value + (2u - 1) * exploration (exploration 1.0), highest wins. With every value
 equal, noise that puts u = 0.99 on one action and 0 on the others (10 + 0.98 against
 10 - 1) picks that action. Rewards (LearningParams defaults): TT +0.005 with a target in range,
-NR -0.01 with another robot within 0.40 m, SC = (m - a)*0.5 - (n - b)*2.0 on a state change,
-added to the value of (previous state, action in force during the step just taken).
+NR -0.01 with another robot "nearby", by default within the 0.5 m sensing range (i.e. any
+sensed robot; the old reading, `nearby=0.40`, is passed explicitly where a test is about it),
+SC = (m - a)*0.5 - (n - b)*2.0 on a state change, added to the value of (previous state,
+action in force during the step just taken).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ def learner(n_episodes: int = 1, n_robots: int = 2, **overrides) -> ConcurrentLe
 NOTHING = hand_readings()
 # robot 0 sees the target 0.3 m ahead and robot 1 0.3 m to its left: state (1, 1), nearby
 BOTH_NEAR = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.0, 0.3)})
-# the same, but robot 1 0.45 m away: sensed (<= 0.5) but not nearby (> 0.40)
+# the same, but robot 1 0.45 m away: sensed (<= 0.5), nearby by default, not within 0.40
 BOTH_FAR = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.0, 0.45)})
 TARGET_ONLY = hand_readings(targets={(0, 0, 0): (0.3, 0.0)})  # state (0, 1)
 
@@ -46,7 +48,11 @@ def test_defaults_are_the_papers():
     assert p.actions == ACTIONS
     assert (p.initial_value, p.reward_track_target, p.reward_near_robot) == (10.0, 0.005, -0.01)
     assert (p.reward_state_change_targets, p.reward_state_change_robots) == (0.5, 2.0)
-    assert (p.reselect_steps, p.exploration, p.nearby) == (100, 1.0, 0.40)
+    assert (p.reselect_steps, p.exploration, p.credit) == (100, 1.0, "previous")
+    # 'nearby' is not the paper's number: None, i.e. the sensing range, resolved by Scenario
+    assert p.nearby is None
+    sc = Scenario.preset("1t2r")
+    assert sc.learning.nearby == sc.sensing_range == 0.5
 
 
 def test_initial_values_and_first_update_only_selects():
@@ -94,14 +100,14 @@ def test_track_target_reward():
 
 
 def test_near_robot_reward_only_within_nearby():
-    lrn = learner()
+    lrn = learner(nearby=0.40)
     lrn.update(BOTH_NEAR, noise=pick(0))
     lrn.update(BOTH_NEAR, noise=pick(0))
     # unchanged (1, 1): TT + NR = 0.005 - 0.01 = -0.005
     np.testing.assert_allclose(lrn.last_reward["near_robot"], [[-0.01, 0.0]])
     assert lrn.state_action_value[0, 0, 1, 1, 0] == pytest.approx(10.0 - 0.005, abs=1e-15)
 
-    lrn = learner()
+    lrn = learner(nearby=0.40)
     lrn.update(BOTH_FAR, noise=pick(0))
     lrn.update(BOTH_FAR, noise=pick(0))
     # sensed at 0.45 m but not within 0.40 m: TT only
@@ -109,9 +115,28 @@ def test_near_robot_reward_only_within_nearby():
     assert lrn.state_action_value[0, 0, 1, 1, 0] == pytest.approx(10.0 + 0.005, abs=1e-15)
 
 
+def test_default_nearby_is_the_sensing_range():
+    # robot 1 at 0.45 m: detected, so nearby: TT + NR = -0.005 (0.40 would not penalise it)
+    lrn = learner()
+    assert lrn.p.nearby == 0.5
+    lrn.update(BOTH_FAR, noise=pick(0))
+    lrn.update(BOTH_FAR, noise=pick(0))
+    np.testing.assert_allclose(lrn.last_reward["near_robot"], [[-0.01, 0.0]])
+    assert lrn.state_action_value[0, 0, 1, 1, 0] == pytest.approx(10.0 - 0.005, abs=1e-15)
+    # at exactly the range (sensed, boundary included) it is nearby too; beyond, unsensed
+    edge = hand_readings(targets={(0, 0, 0): (0.3, 0.0)}, robots={(0, 0, 1): (0.5, 0.0)})
+    lrn.update(edge, noise=pick(0))
+    assert lrn.last_reward["near_robot"][0, 0] == -0.01
+    # a wider sensing range widens nearby with it
+    wide = ConcurrentLearner(
+        Scenario.preset("1t2r", sensing_range=0.7), 1, [np.random.default_rng()]
+    )
+    assert wide.p.nearby == 0.7
+
+
 @pytest.mark.parametrize(("after", "nr"), [(BOTH_NEAR, -0.01), (BOTH_FAR, 0.0)])
 def test_state_change_reward_arithmetic(after, nr):
-    lrn = learner()
+    lrn = learner(nearby=0.40)
     lrn.update(NOTHING, noise=pick(2))  # state (0, 0), action 2 (weight 1.5)
     lrn.update(after, noise=pick(0))  # robot 0 -> (1, 1)
     # SC = (m - a)*0.5 - (n - b)*2.0 = (1 - 0)*0.5 - (1 - 0)*2.0 = -1.5; TT = +0.005
@@ -219,9 +244,9 @@ def test_each_change_reselects():
     # Each pick names an action still near 10 in the new state, so the noise decides:
     # call 3, state (0,0): values (10.505, 10, 10) [call 1: SC +0.5, TT +0.005 on action 0]
     #   + pick(1) offsets (-1, +0.98, -1) -> (9.505, 10.98, 9): action 1;
-    # call 4, state (0,1): values (10, 8.005, 10) [call 2, (0,1) -> (1,1):
-    #   SC (1-1)*0.5 - (1-0)*2.0 = -2.0, TT +0.005 on action 1] + pick(2) -> (9, 7.005, 10.98):
-    #   action 2.
+    # call 4, state (0,1): values (10, 7.995, 10) [call 2, (0,1) -> (1,1):
+    #   SC (1-1)*0.5 - (1-0)*2.0 = -2.0, TT +0.005, NR -0.01 on action 1] + pick(2) ->
+    #   (9, 6.995, 10.98): action 2.
     picks = [0, 1, 2, 1, 2]
     lrn = learner()
     for readings, a in zip(script, picks, strict=True):
@@ -229,8 +254,9 @@ def test_each_change_reselects():
         assert lrn.action[0, 0] == a
         assert lrn.action[0, 1] == 0  # robot 1 never changes state: first pick only
     assert lrn.state_action_value[0, 0, 0, 0, 0] == pytest.approx(10.505, abs=1e-12)
-    # (0,1) -> (1,1): SC = (1-1)*0.5 - (1-0)*2.0 = -2.0; TT 0.005; robot at 0.45: no NR
-    assert lrn.state_action_value[0, 0, 0, 1, 1] == pytest.approx(8.005, abs=1e-12)
+    # (0,1) -> (1,1): SC = (1-1)*0.5 - (1-0)*2.0 = -2.0; TT 0.005; robot at 0.45 m is
+    # nearby (within the 0.5 m sensing range): NR -0.01
+    assert lrn.state_action_value[0, 0, 0, 1, 1] == pytest.approx(7.995, abs=1e-12)
 
 
 def test_robots_are_independent():

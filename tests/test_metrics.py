@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from museum_mj import Scenario
-from museum_mj.metrics import EpisodeMetrics, minimum_cover_size
+from museum_mj.metrics import EpisodeMetrics, free_robots, minimum_cover_size
 from museum_mj.sim.sensing import Readings, sense
 
 
@@ -73,11 +73,11 @@ def readings_from_coverage(cov: np.ndarray) -> Readings:
 
 
 def test_episode_metrics_over_a_hand_built_trajectory():
-    # 3 robots, 3 targets, 4 steps:
-    #   step 0: r0 {0,1}, r1 {1}, r2 {2}  observers (1,2,1): waste; 3 observed; cover 2 -> free 1
-    #   step 1: nothing seen               observers (0,0,0): -;     0 observed; cover 0 -> free 3
-    #   step 2: r0 {0},  r1 {},  r2 {2}   observers (1,0,1): -;     2 observed; cover 2 -> free 1
-    #   step 3: all see all                observers (3,3,3): waste; 3 observed; cover 1 -> free 2
+    # 3 robots, 3 targets, 4 steps (free: robots seeing no target; unneeded: 3 - cover):
+    #   step 0: r0 {0,1}, r1 {1}, r2 {2}  observers (1,2,1): waste; 3 observed; free 0; cover 2
+    #   step 1: nothing seen               observers (0,0,0): -;     0 observed; free 3; cover 0
+    #   step 2: r0 {0},  r1 {},  r2 {2}   observers (1,0,1): -;     2 observed; free 1; cover 2
+    #   step 3: all see all                observers (3,3,3): waste; 3 observed; free 0; cover 1
     steps = [
         coverage({0, 1}, {1}, {2}),
         coverage(set(), set(), set()),
@@ -94,8 +94,9 @@ def test_episode_metrics_over_a_hand_built_trajectory():
     # targets observed (3 + 0 + 2 + 3)/4 = 2.0, i.e. 2/3 of the targets
     assert m.mean_targets_observed[0] == pytest.approx(2.0)
     assert m.targets_observed_fraction[0] == pytest.approx(2.0 / 3.0)
-    # free robots (1 + 3 + 1 + 2)/4 = 1.75
-    assert m.mean_free_robots[0] == pytest.approx(1.75)
+    # free robots (0 + 3 + 1 + 0)/4 = 1.0; unneeded (1 + 3 + 1 + 2)/4 = 1.75
+    assert m.mean_free_robots[0] == pytest.approx(1.0)
+    assert m.mean_unneeded_robots[0] == pytest.approx(1.75)
 
 
 def test_episode_metrics_batch_rows_are_separate():
@@ -109,8 +110,10 @@ def test_episode_metrics_batch_rows_are_separate():
     np.testing.assert_array_equal(m.waste_steps, [3, 0])
     np.testing.assert_allclose(m.waste_time_s, [1.5, 0.0])  # 3 * 0.5
     np.testing.assert_allclose(m.mean_targets_observed, [1.0, 1 / 3])
-    # free: episode 0 cover 1 -> 2 - 1 = 1 each step; episode 1: 1, then 2, 2 -> 5/3
-    np.testing.assert_allclose(m.mean_free_robots, [1.0, 5 / 3])
+    # unneeded: episode 0 cover 1 -> 2 - 1 = 1 each step; episode 1: 1, then 2, 2 -> 5/3
+    np.testing.assert_allclose(m.mean_unneeded_robots, [1.0, 5 / 3])
+    # free: episode 0 none (both observe); episode 1: 1, then 2, 2 -> 5/3
+    np.testing.assert_allclose(m.mean_free_robots, [0.0, 5 / 3])
 
 
 def test_episode_metrics_before_any_step():
@@ -118,6 +121,7 @@ def test_episode_metrics_before_any_step():
     assert m.steps == 0
     assert m.mean_targets_observed.tolist() == [0.0]
     assert m.mean_free_robots.tolist() == [0.0]
+    assert m.mean_unneeded_robots.tolist() == [0.0]
     assert m.waste_time_s.tolist() == [0.0]
 
 
@@ -125,16 +129,64 @@ def test_metrics_from_sense_of_placed_robots():
     sc = Scenario.preset("1t2r")
     m = EpisodeMetrics(1, 2, 1, sc.control_dt)
     target = np.array([[[0.0, 0.0]]])
-    # step 0: both robots 0.3 m from the target -> waste, 1 observed, free 1
+    # step 0: both robots 0.3 m from the target -> waste, 1 observed, free 0, unneeded 1
     m.record(sense(np.array([[[-0.3, 0.0, 0.0], [0.3, 0.0, np.pi]]]), target, sc))
-    # step 1: robot 1 moved 0.6 m away -> one observer, free 1
+    # step 1: robot 1 moved 0.6 m away -> one observer, free 1, unneeded 1
     m.record(sense(np.array([[[-0.3, 0.0, 0.0], [0.6, 0.0, np.pi]]]), target, sc))
-    # step 2: both out of range -> nothing observed, free 2
+    # step 2: both out of range -> nothing observed, free 2, unneeded 2
     m.record(sense(np.array([[[-0.6, 0.0, 0.0], [0.6, 0.0, np.pi]]]), target, sc))
     assert m.waste_steps.tolist() == [1]
     assert m.waste_time_s[0] == pytest.approx(0.032)
     assert m.mean_targets_observed[0] == pytest.approx(2 / 3)
-    assert m.mean_free_robots[0] == pytest.approx((1 + 1 + 2) / 3)
+    assert m.mean_free_robots[0] == pytest.approx((0 + 1 + 2) / 3)
+    assert m.mean_unneeded_robots[0] == pytest.approx((1 + 1 + 2) / 3)
+
+
+@pytest.mark.parametrize(
+    ("robots", "free"),
+    [
+        (({0}, {1}, {2}), 0),  # every robot tracks a target
+        (({0}, {0}, set()), 1),  # two robots on one target: neither is free, robot 2 is
+        (({0, 1, 2}, set(), set()), 2),  # one robot sees all three targets
+        ((set(), set(), set()), 3),
+        (({0}, {0}, {0}), 0),  # three on one target: none free (but two unneeded)
+    ],
+)
+def test_free_robots_are_those_without_a_target_in_range(robots, free):
+    c = coverage(*robots)
+    assert free_robots(c).tolist() == [free]
+    # a free robot is never needed: unneeded >= free
+    assert 3 - minimum_cover_size(c)[0] >= free
+
+
+def test_free_robots_from_sense_of_placed_robots():
+    """3 robots, 3 targets, hand placed in the museum (sensing range 0.5 m, boundary in)."""
+    sc = Scenario.preset("3t3r")
+    targets = np.array([[[0.0, 0.0], [1.5, 1.5], [-1.5, 1.5]]])
+    cases = [
+        # robots 0 and 1 both on target 0, robot 2 near no target: free 1, unneeded 2
+        ([[-0.3, 0.0, 0.0], [0.3, 0.0, 0.0], [1.0, -1.0, 0.0]], 1, 2),
+        # each robot on its own target: free 0, unneeded 0
+        ([[-0.3, 0.0, 0.0], [1.5, 1.2, 0.0], [-1.5, 1.2, 0.0]], 0, 0),
+        # robot 1 exactly 0.5 m from target 1 (in range): not free; robot 2 at 0.51 m: free
+        ([[-0.3, 0.0, 0.0], [1.0, 1.5, 0.0], [-1.5, 0.99, 0.0]], 1, 1),
+        # nobody near a target: all free
+        ([[1.0, -1.0, 0.0], [-1.0, -1.0, 0.0], [0.0, -1.5, 0.0]], 3, 3),
+    ]
+    for poses, free, unneeded in cases:
+        m = EpisodeMetrics(1, 3, 3, sc.control_dt)
+        m.record(sense(np.array([poses]), targets, sc))
+        assert m.mean_free_robots.tolist() == [free], poses
+        assert m.mean_unneeded_robots.tolist() == [unneeded], poses
+
+
+def test_unneeded_is_never_below_free_on_random_coverage():
+    rng = np.random.default_rng(4)
+    c = rng.random((500, 4, 3)) < 0.3
+    free = free_robots(c)
+    unneeded = 4 - minimum_cover_size(c)
+    assert np.all(unneeded >= free)
+    assert np.any(unneeded > free)  # and strictly above where robots share targets
 
 
 def test_minimum_cover_scales_to_the_most_robots_a_scenario_allows():

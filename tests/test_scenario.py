@@ -8,6 +8,15 @@ import textwrap
 import pytest
 
 from museum_mj import ConfigError, RobotSpec, Scenario
+from museum_mj.sim.params import (
+    AllAdjustParams,
+    APFParams,
+    DriveParams,
+    LearningParams,
+    TargetParams,
+    WanderParams,
+)
+from museum_mj.sim.scenario import MAX_ARENA_SIZE, MAX_CHASSIS_RADIUS, MAX_MASS, MAX_TOP_SPEED
 
 
 @pytest.mark.parametrize("name,n_targets,n_robots", [("1t2r", 1, 2), ("3t3r", 3, 3)])
@@ -137,6 +146,55 @@ def _refused(make, *names: str) -> str:
         (lambda: Scenario.custom(2, 1, robot=RobotSpec(axle_length=0.2)), "axle_length"),
         (lambda: Scenario.custom(2, 1, robot=RobotSpec(max_wheel_speed=2.0)), "targets.speed"),
         (lambda: Scenario.preset("1t2r", start_clearance=-0.1), "start_clearance"),
+        (lambda: Scenario.preset("1t2r", start_clearance=float("nan")), "start_clearance"),
+        # physically meaningless robots
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_radius=0.5)), "robot.wheel_radius"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_radius=0.065)), "wheel_radius"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_radius=1e300)), "wheel_radius"),
+        (lambda: Scenario.custom(1, 1, robot=RobotSpec(chassis_radius=1.2)), "chassis_radius"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(chassis_radius=0.0)), "chassis_radius"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(chassis_mass=0.0)), "chassis_mass"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(chassis_mass=1e3)), "chassis_mass"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_mass=-0.05)), "wheel_mass"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_mass=101.0)), "wheel_mass"),
+        # 0.03 m * 100 rad/s = 3 m/s > 2 m/s
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(max_wheel_speed=100.0)), "max_wheel_speed"),
+        # 0.03 * 60 = 1.8 m/s is allowed, but the fast robot (x 1.3) would run at 2.34 m/s
+        (
+            lambda: Scenario.custom(2, 1, "heterogeneous", RobotSpec(max_wheel_speed=60.0)),
+            "robot 0",
+        ),
+        (lambda: Scenario.preset("1t2r", arena_size=1e300), "arena_size"),
+        (lambda: Scenario.preset("1t2r", arena_size=101.0), "arena_size"),
+        (lambda: Scenario.preset("1t2r", targets=TargetParams(radius=2.0)), "targets.radius"),
+        # booleans are not numbers
+        (lambda: Scenario.custom(True, 1), "n_robots"),
+        (lambda: Scenario.custom(2, True), "n_targets"),
+        (lambda: Scenario.preset("1t2r", steps=True), "steps"),
+        (lambda: Scenario.preset("1t2r", sensing_range=True), "sensing_range"),
+        (lambda: Scenario.preset("1t2r", fast_factor=True), "fast_factor"),
+        (lambda: Scenario.preset("1t2r", start_clearance=False), "start_clearance"),
+        (lambda: Scenario.preset("1t2r", physics_dt=True, control_dt=True), "control_dt"),
+        (lambda: Scenario.custom(2, 1, robot=RobotSpec(wheel_mass=True)), "robot.wheel_mass"),
+        (lambda: Scenario.preset("1t2r", learning=LearningParams(max_count=True)), "max_count"),
+        (lambda: Scenario.preset("1t2r", learning=LearningParams(nearby=True)), "nearby"),
+        # an explicit value of a field that follows the sensing range is still checked
+        (lambda: Scenario.preset("1t2r", learning=LearningParams(nearby=-0.4)), "nearby"),
+        (
+            lambda: Scenario.preset("1t2r", all_adjust=AllAdjustParams(robot_near_target=0.0)),
+            "all_adjust.robot_near_target",
+        ),
+        (
+            lambda: Scenario.preset("1t2r", apf=APFParams(robot_repulsion_range=0.1)),
+            "apf.robot_repulsion_range",
+        ),
+        (lambda: Scenario.preset("1t2r", drive=DriveParams(force_saturation=0.0)), "saturation"),
+        (lambda: Scenario.preset("1t2r", drive=DriveParams(min_force=-1.0)), "drive.min_force"),
+        (lambda: Scenario.preset("1t2r", wander=WanderParams(strength=0.0)), "wander.strength"),
+        (
+            lambda: Scenario.preset("1t2r", all_adjust=AllAdjustParams(min_weight=1.5)),
+            "all_adjust.min_weight",
+        ),
     ],
     ids=lambda v: v if isinstance(v, str) else "",
 )
@@ -190,6 +248,23 @@ def test_robot_count_is_capped_for_the_exact_set_cover():
         ('group = "mixed"\n', "group"),
         ('preset = "9t9r"\n', "preset"),
         ("sensing_range = nan\n", "sensing_range"),
+        ("[robot]\nwheel_radius = 1e300\n", "robot.wheel_radius"),
+        ("[robot]\nwheel_radius = 0.5\n", "robot.wheel_radius"),
+        ("arena_size = 1e300\n", "arena_size"),
+        ("n_robots = true\n", "n_robots"),
+        ("n_targets = true\n", "n_targets"),
+        ("n_robots = 2.0\n", "n_robots"),
+        ("[learning]\nreselect_steps = true\n", "learning.reselect_steps"),
+        ("[learning]\nmax_count = true\n", "learning.max_count"),
+        ("[learning]\nnearby = true\n", "learning.nearby"),
+        ('[learning]\nnearby = "near"\n', "learning.nearby"),
+        ("[all_adjust]\nrobot_near_target = false\n", "all_adjust.robot_near_target"),
+        ('[all_adjust]\nrule = "sometimes"\n', "all_adjust.rule"),
+        ('[all_adjust]\nscope = "team"\n', "all_adjust.scope"),
+        ('[all_adjust]\nrecovery = "never"\n', "all_adjust.recovery"),
+        ("[all_adjust]\nrule = 1\n", "all_adjust.rule"),
+        ("[apf]\nrobot_repulsion_range = true\n", "apf.robot_repulsion_range"),
+        ("[drive]\nforce_saturation = -1.5\n", "drive.force_saturation"),
     ],
     ids=lambda v: v.split("\n")[-2] if "\n" in v else v,
 )
@@ -204,3 +279,172 @@ def test_toml_file_errors_are_one_line(tmp_path):
     bad = tmp_path / "broken.toml"
     bad.write_text("sensing_range = = 0.5\n[apf\n")
     _refused(lambda: Scenario.from_toml(bad), "broken.toml")
+
+
+def _numeric_fields(cls: type) -> list[str]:
+    """Fields of a parameter dataclass that hold a number (or None, a number by default)."""
+    return [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.default is None or type(f.default) in (int, float)
+    ]
+
+
+SECTIONS = {
+    "robot": RobotSpec,
+    "targets": TargetParams,
+    "apf": APFParams,
+    "drive": DriveParams,
+    "wander": WanderParams,
+    "all_adjust": AllAdjustParams,
+    "learning": LearningParams,
+}
+TOP_LEVEL_NUMBERS = [
+    "n_robots",
+    "n_targets",
+    "arena_size",
+    "sensing_range",
+    "control_dt",
+    "physics_dt",
+    "steps",
+    "fast_factor",
+    "start_clearance",
+]
+
+
+@pytest.mark.parametrize(
+    "where",
+    TOP_LEVEL_NUMBERS
+    + [f"{section}.{name}" for section, cls in SECTIONS.items() for name in _numeric_fields(cls)],
+)
+@pytest.mark.parametrize("value", ["true", "false"])
+def test_no_boolean_passes_as_a_number(tmp_path, where, value):
+    """`True` is not 1 and not 1.0 anywhere: every numeric field, from TOML and from Python."""
+    section, _, name = where.rpartition(".")
+    text = f"[{section}]\n{name} = {value}\n" if section else f"{name} = {value}\n"
+    path = tmp_path / "bool.toml"
+    path.write_text(text)
+    _refused(lambda: Scenario.from_toml(path), name)
+    flag = value == "true"
+    if not section:
+        if name in ("n_robots", "n_targets"):
+            counts = {"n_robots": 2, "n_targets": 1, name: flag}
+            _refused(lambda: Scenario.custom(counts["n_robots"], counts["n_targets"]), name)
+        else:
+            _refused(lambda: Scenario.preset("1t2r", **{name: flag}), name)
+    elif section == "robot":
+        _refused(lambda: Scenario.custom(2, 1, robot=RobotSpec(**{name: flag})), where)
+    else:
+        params = SECTIONS[section](**{name: flag})
+        _refused(lambda: Scenario.preset("1t2r", **{section: params}), where)
+
+
+def test_every_numeric_field_is_covered_by_the_boolean_test():
+    # the lists above must grow with the dataclasses
+    assert "force_saturation" in _numeric_fields(DriveParams)
+    assert "nearby" in _numeric_fields(LearningParams)
+    assert "robot_near_target" in _numeric_fields(AllAdjustParams)
+    scalar = {
+        f.name
+        for f in dataclasses.fields(Scenario)
+        if type(f.default) in (int, float) and f.name not in ("n_targets",)
+    }
+    assert scalar <= set(TOP_LEVEL_NUMBERS)
+
+
+def test_sane_upper_bounds_are_inclusive_and_documented():
+    assert (MAX_ARENA_SIZE, MAX_CHASSIS_RADIUS, MAX_MASS, MAX_TOP_SPEED) == (100, 1.0, 100, 2.0)
+    Scenario.preset("1t2r", arena_size=MAX_ARENA_SIZE)
+    Scenario.custom(1, 1, robot=RobotSpec(chassis_radius=MAX_CHASSIS_RADIUS))
+    Scenario.custom(2, 1, robot=RobotSpec(chassis_mass=MAX_MASS, wheel_mass=MAX_MASS))
+    # 0.03 m * 66.6 rad/s = 1.998 m/s; the heterogeneous fast robot is checked too
+    Scenario.custom(2, 1, robot=RobotSpec(max_wheel_speed=66.6))
+    Scenario.custom(2, 1, "heterogeneous", RobotSpec(max_wheel_speed=2.0 / 0.03 / 1.3 - 1e-9))
+    # a wheel just smaller than the chassis is a (strange) robot
+    Scenario.custom(2, 1, robot=RobotSpec(wheel_radius=0.064))
+
+
+def test_followers_of_the_sensing_range_are_resolved():
+    sc = Scenario.preset("1t2r")
+    assert sc.sensing_range == 0.5
+    assert sc.apf.robot_repulsion_range == 0.5
+    assert sc.all_adjust.robot_near_target == 0.5
+    assert sc.learning.nearby == 0.5
+    # the raw dataclasses keep None: "the sensing range of whichever scenario holds them"
+    assert APFParams().robot_repulsion_range is None
+    assert AllAdjustParams().robot_near_target is None
+    assert LearningParams().nearby is None
+    wide = Scenario.preset("1t2r", sensing_range=0.6)
+    assert wide.apf.robot_repulsion_range == 0.6
+    assert wide.all_adjust.robot_near_target == 0.6
+    assert wide.learning.nearby == 0.6
+    # explicit values stay, and the resolved scenario equals one built with them explicitly
+    fixed = Scenario.preset(
+        "1t2r",
+        sensing_range=0.6,
+        learning=LearningParams(nearby=0.4),
+        all_adjust=AllAdjustParams(robot_near_target=0.4),
+        apf=APFParams(robot_repulsion_range=0.5),
+    )
+    assert fixed.learning.nearby == 0.4 and fixed.all_adjust.robot_near_target == 0.4
+    assert fixed.apf.robot_repulsion_range == 0.5
+    explicit = Scenario.preset(
+        "1t2r",
+        learning=LearningParams(nearby=0.5),
+        all_adjust=AllAdjustParams(robot_near_target=0.5),
+        apf=APFParams(robot_repulsion_range=0.5),
+    )
+    assert explicit == sc
+
+
+def test_toml_sets_the_open_choices(tmp_path):
+    path = tmp_path / "old.toml"
+    path.write_text(
+        textwrap.dedent("""
+        [all_adjust]
+        rule = "per-step"
+        scope = "robot"
+        recovery = "per-step"
+        robot_near_target = 0.40
+
+        [drive]
+        force_saturation = 1.0
+
+        [learning]
+        nearby = 0.40
+
+        [apf]
+        robot_repulsion_range = 0.50
+
+        [wander]
+        strength = 1
+    """)
+    )
+    sc = Scenario.from_toml(path)
+    aa = sc.all_adjust
+    assert (aa.rule, aa.scope, aa.recovery, aa.robot_near_target) == (
+        "per-step",
+        "robot",
+        "per-step",
+        0.40,
+    )
+    assert sc.drive.force_saturation == 1.0 and sc.learning.nearby == 0.40
+    assert sc.apf.robot_repulsion_range == 0.50
+    assert sc.wander.strength == 1.0 and isinstance(sc.wander.strength, float)
+    default = Scenario.preset("1t2r")
+    assert (default.all_adjust.rule, default.all_adjust.scope) == ("per-encounter", "target")
+    assert default.all_adjust.recovery == "on-loss"
+    assert default.drive.force_saturation == 1.5
+
+
+def test_unknown_choice_lists_the_choices(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('[all_adjust]\nrule = "sometimes"\n')
+    message = _refused(lambda: Scenario.from_toml(path), "all_adjust.rule")
+    assert "'per-encounter'" in message and "'per-step'" in message
+    path.write_text('[all_adjust]\nscope = "team"\n')
+    message = _refused(lambda: Scenario.from_toml(path), "all_adjust.scope")
+    assert "'target'" in message and "'robot'" in message
+    path.write_text('[all_adjust]\nrecovery = "never"\n')
+    message = _refused(lambda: Scenario.from_toml(path), "all_adjust.recovery")
+    assert "'on-loss'" in message and "'per-step'" in message

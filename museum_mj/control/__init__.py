@@ -1,7 +1,9 @@
 """Controllers: weight policy -> APF vector -> drive law -> wheel speeds, for a batch.
 
 `Controller.act(readings)` is the whole decision of every robot in every episode of a batch,
-from its local readings only.
+from its local readings only. A weight policy's (E, R) `weights` scale every sensed target's
+attraction; a policy may also offer `target_weights`, (E, R, M) one weight per robot and
+target (the all-adjust heuristic with scope "target"), which the APF then uses instead.
 """
 
 from __future__ import annotations
@@ -41,9 +43,15 @@ class Controller:
     def act(self, readings: Readings) -> np.ndarray:
         """(E, R, 2) left/right wheel speeds, rad/s, from (E, R, ...) readings."""
         weights = self.policy.update(readings)
-        self.forces = apf_forces(readings, weights, self.sc.apf, self.sc.sensing_range)
+        # a policy with per-target weights offers them as (E, R, M) `target_weights`
+        per_target = getattr(self.policy, "target_weights", None)
+        attraction = weights if per_target is None else per_target
+        self.forces = apf_forces(readings, attraction, self.sc.apf, self.sc.sensing_range)
         searching = ~readings.target_seen.any(axis=-1)
-        force = self.forces.total + self.wander.vector(searching)
+        wander = self.wander.vector(searching)
+        if self.sc.wander.strength != 1.0:
+            wander = wander * self.sc.wander.strength
+        force = self.forces.total + wander
         wheels = drive(
             force, self.sc.drive, self.wheel_radius, self.axle_length, self.max_wheel_speed
         )

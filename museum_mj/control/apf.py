@@ -2,15 +2,19 @@
 
 Force profiles (magnitude against distance d, m; parameters in `params.APFParams`):
 
-- target attraction, times the robot's attraction weight: -1 at d = 0 rising linearly to 0 at
+- target attraction, times the robot's attraction weight (one per robot, or one per robot and
+  target): -1 at d = 0 rising linearly to 0 at
   `target_too_close`, then to +1 at `target_hold`, +1 out to `target_fade`, then falling
   linearly to 0 at the sensing range. A tracked target is held between `target_too_close` and
   the sensing range instead of being driven into, and a robot near the edge of its range lets
   go under a repulsion that a higher attraction weight would resist.
 - robot repulsion: `robot_repulsion_gain` at d <= `robot_repulsion_full`, falling linearly to 0
-  at `robot_repulsion_range`.
+  at `robot_repulsion_range` (by default the sensing range).
 - wall repulsion: the same shape with the `wall_repulsion_*` parameters, d from the wall face.
 
+The shapes are an open choice (the paper gives none: "map the targets as attractive force
+sources and map the robots and obstacles as repulsive force sources; then, let the robot move
+under the vector sum of the attractive and repulsive forces"); these follow Parker's CMOMMT.
 Vectors point along the unit direction to the object (attraction) or away from it
 (repulsion); contributions add. All arrays are (E, R, ...) as in `museum_mj.sim.sensing.Readings`.
 """
@@ -57,14 +61,24 @@ def apf_forces(
 
     Args:
         readings: local sensing, (E, R, ...).
-        attraction_weight: (E, R) weight on the target attraction.
+        attraction_weight: (E, R) weight on every target's attraction, or (E, R, M) one
+            weight per target, indexed like `readings.target_xy` (slot m is target m for
+            every robot), so a per-target weight follows the same target.
     """
     xy, seen = readings.stacked()  # (E, R, K, 2), (E, R, K)
     m, n = readings.target_seen.shape[-1], readings.robot_seen.shape[-1]
     d = np.hypot(xy[..., 0], xy[..., 1])
     magnitude = np.empty(d.shape)
     magnitude[..., :m] = target_attraction_profile(d[..., :m], p, sensing_range)
-    magnitude[..., :m] *= attraction_weight[..., None]
+    weight = np.asarray(attraction_weight)
+    if weight.shape == d.shape[:-1]:  # (E, R): one weight per robot
+        weight = weight[..., None]
+    elif weight.shape != d[..., :m].shape:
+        raise ValueError(
+            f"attraction_weight: expected shape {d.shape[:-1]} or {d[..., :m].shape}, "
+            f"got {weight.shape}"
+        )
+    magnitude[..., :m] *= weight
     magnitude[..., m : m + n] = -repulsion_profile(
         d[..., m : m + n], p.robot_repulsion_full, p.robot_repulsion_range, p.robot_repulsion_gain
     )

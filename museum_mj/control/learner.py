@@ -23,7 +23,8 @@ class ConcurrentLearner:
     and the action chosen in it, the other reading of the paper's "current state-action"):
 
         Reward_TT = +0.005 if a target is in range now,
-        Reward_NR = -0.01  if another robot is within `nearby` m now,
+        Reward_NR = -0.01  if another sensed robot is within `nearby` m now (by default
+                           the sensing range: any detected robot is "nearby"),
         Reward_SC = (m - a) * 0.5 - (n - b) * 2.0 if the state changed,
 
     m, n the current target and robot counts and a, b the previous ones. The action is

@@ -18,6 +18,9 @@ from typing import Any, Literal
 import numpy as np
 
 from museum_mj.sim.params import (
+    ALL_ADJUST_RECOVERIES,
+    ALL_ADJUST_RULES,
+    ALL_ADJUST_SCOPES,
     AllAdjustParams,
     APFParams,
     DriveParams,
@@ -34,6 +37,12 @@ GROUPS = ("homogeneous", "heterogeneous")
 
 MAX_ROBOTS = 10
 
+# Sane upper bounds: beyond them a value describes no small wheeled robot in a museum.
+MAX_ARENA_SIZE = 100.0  # m: a 100 m x 100 m hall, 25 times the paper's 4 m side
+MAX_CHASSIS_RADIUS = 1.0  # m: a 2 m wide robot already fills half the paper's museum side
+MAX_MASS = 100.0  # kg, for the chassis and for each wheel
+MAX_TOP_SPEED = 2.0  # m/s, wheel_radius * max_wheel_speed: a brisk run; 0.30 m/s by default
+
 
 class ConfigError(ValueError):
     """An invalid or unknown configuration value; the message names the field."""
@@ -41,7 +50,11 @@ class ConfigError(ValueError):
 
 __all__ = [
     "GROUPS",
+    "MAX_ARENA_SIZE",
+    "MAX_CHASSIS_RADIUS",
+    "MAX_MASS",
     "MAX_ROBOTS",
+    "MAX_TOP_SPEED",
     "PRESETS",
     "AllAdjustParams",
     "APFParams",
@@ -64,8 +77,9 @@ class Scenario:
         n_targets: number of moving targets.
         group: 'homogeneous', or 'heterogeneous' (robot 0 is `fast_factor` times faster).
         robots: one `RobotSpec` per robot.
-        arena_size: side of the square museum, m.
-        sensing_range: radius of each robot's 360 deg sensor, m. At 0.5 m a robot senses
+        arena_size: side of the square museum, m (at most `MAX_ARENA_SIZE`, 100 m).
+        sensing_range: radius of each robot's 360 deg sensor, m; an open choice (the paper:
+            "a 360 degree view within a certain range"). At 0.5 m a robot senses
             0.79 m^2: 2 robots cover 9.8 % and 3 robots 14.7 % of the 16 m^2 museum, "far less"
             as the paper requires.
         control_dt: one control ('simulation') step, s; 32 ms as Webots' usual basic step.
@@ -76,6 +90,13 @@ class Scenario:
         steps: episode length in control steps (the paper's 20000).
         fast_factor: max-wheel-speed ratio of the fast robot in a heterogeneous group.
         start_clearance: minimum free gap between robots' footprints at the start, m.
+
+    Parameters whose default is None follow the sensing range (`apf.robot_repulsion_range`,
+    `all_adjust.robot_near_target`, `learning.nearby`): `__post_init__` resolves them, so a
+    `Scenario` always holds the effective values (what the sweep fingerprints) and an explicit
+    value is validated like any other. Because the resolved value is stored, a scenario made
+    with `dataclasses.replace(sc, sensing_range=...)` keeps the old resolved values: build it
+    with `Scenario.preset` / `custom` / `apply_overrides` instead.
     """
 
     name: str = "1t2r"
@@ -97,6 +118,7 @@ class Scenario:
     learning: LearningParams = field(default_factory=LearningParams)
 
     def __post_init__(self) -> None:
+        _resolve_defaults(self)
         _validate(self)
 
     @property
@@ -135,8 +157,7 @@ class Scenario:
         **overrides: Any,
     ) -> Scenario:
         """A museum with `n_robots` robots of spec `robot` and `n_targets` targets."""
-        if not isinstance(n_robots, int) or n_robots < 1:
-            raise ConfigError(f"n_robots: must be an integer >= 1, got {n_robots!r}")
+        _integer("n_robots", n_robots, 1)
         if group not in GROUPS:
             raise ConfigError(f"group: must be one of {GROUPS}, got {group!r}")
         base = robot or RobotSpec()
@@ -243,7 +264,11 @@ def _section(cls: type, values: Any, where: str) -> Any:
 def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
     default = next(f for f in fields(cls) if f.name == key)
     sample = default.default if default.default is not dataclasses.MISSING else None
-    if isinstance(sample, bool) or sample is None:
+    if sample is None:  # an optional number whose None follows another field
+        if isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        return value
+    if isinstance(sample, bool):
         return value
     if isinstance(sample, float) and isinstance(value, int | float) and not isinstance(value, bool):
         return float(value)
@@ -258,42 +283,81 @@ def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
     raise ConfigError(f"{where}: expected {type(sample).__name__}, got {value!r}")
 
 
-def _positive(where: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+def _is_number(value: Any) -> bool:
+    """A real number, and not a bool (True is not 1.0 here)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _positive(where: str, value: Any, upper: float | None = None, unit: str = "") -> None:
+    """A finite number > 0 (and <= `upper` if given)."""
+    if not (_is_number(value) and math.isfinite(value) and value > 0):
         raise ConfigError(f"{where}: must be a positive number, got {value!r}")
+    if upper is not None and value > upper:
+        raise ConfigError(f"{where}: must be at most {upper:g}{unit}, got {value!r}")
+
+
+def _integer(where: str, value: Any, minimum: int) -> None:
+    if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < minimum:
+        raise ConfigError(f"{where}: must be an integer >= {minimum}, got {value!r}")
+
+
+def _choice(where: str, value: Any, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"{where}: must be one of {', '.join(map(repr, choices))}; got {value!r}")
 
 
 def _finite_fields(where: str, params: Any) -> None:
-    """Refuse NaN and infinities in every numeric field of a parameter dataclass."""
+    """Refuse NaN, infinities, bools and non-numbers in every numeric field of a dataclass."""
     for f in fields(params):
         if isinstance(f.default, str):  # named choices, checked on their own
             continue
         value = getattr(params, f.name)
         values = value if isinstance(value, tuple) else (value,)
         for v in values:
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            if not _is_number(v) or not math.isfinite(v):
                 raise ConfigError(f"{where}.{f.name}: must be a finite number, got {value!r}")
 
 
+def _resolve_defaults(sc: Scenario) -> None:
+    """Replace the None defaults that follow the sensing range by its value, in place."""
+    follow = {
+        "apf": ("robot_repulsion_range",),
+        "all_adjust": ("robot_near_target",),
+        "learning": ("nearby",),
+    }
+    for section, names in follow.items():
+        params = getattr(sc, section)
+        if not dataclasses.is_dataclass(params):
+            continue  # refused by _validate
+        unset = {n: sc.sensing_range for n in names if getattr(params, n) is None}
+        if unset:
+            object.__setattr__(sc, section, replace(params, **unset))
+
+
 def _validate(sc: Scenario) -> None:
-    for key in _SECTIONS:
+    for key in ("arena_size", "sensing_range", "control_dt", "physics_dt", "fast_factor"):
+        _positive(key, getattr(sc, key))
+    _positive("arena_size", sc.arena_size, MAX_ARENA_SIZE, " m")
+    if not (_is_number(sc.start_clearance) and math.isfinite(sc.start_clearance)):
+        raise ConfigError(f"start_clearance: must be a finite number, got {sc.start_clearance!r}")
+    for key, cls in _SECTIONS.items():
+        if not isinstance(getattr(sc, key), cls):
+            raise ConfigError(f"{key}: expected {cls.__name__}, got {getattr(sc, key)!r}")
         _finite_fields(key, getattr(sc, key))
+    if not isinstance(sc.robots, tuple) or not all(isinstance(r, RobotSpec) for r in sc.robots):
+        raise ConfigError(f"robots: expected a tuple of RobotSpec, got {sc.robots!r}")
     for robot in sc.robots:
         _finite_fields("robot", robot)
         if len(robot.rgba) != 4 or not all(0 <= c <= 1 for c in robot.rgba):
             raise ConfigError(f"robot.rgba: need 4 values in [0, 1], got {robot.rgba!r}")
     if sc.n_robots < 1:
         raise ConfigError("n_robots: must be at least 1")
-    if not isinstance(sc.n_targets, int) or sc.n_targets < 1:
-        raise ConfigError(f"n_targets: must be an integer >= 1, got {sc.n_targets!r}")
+    _integer("n_targets", sc.n_targets, 1)
     if sc.group not in GROUPS:
         raise ConfigError(f"group: must be one of {GROUPS}, got {sc.group!r}")
-    for name in ("arena_size", "sensing_range", "control_dt", "physics_dt", "fast_factor"):
-        _positive(name, getattr(sc, name))
     if sc.start_clearance < 0:
         raise ConfigError(f"start_clearance: must be >= 0, got {sc.start_clearance!r}")
-    if not isinstance(sc.steps, int) or sc.steps < 1:
-        raise ConfigError(f"steps: must be an integer >= 1, got {sc.steps!r}")
+    _integer("steps", sc.steps, 1)
     ratio = sc.control_dt / sc.physics_dt
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise ConfigError(
@@ -306,12 +370,27 @@ def _validate(sc: Scenario) -> None:
         for f in fields(RobotSpec):
             if f.name != "rgba":
                 _positive(f"robot.{f.name} (robot {i})", getattr(robot, f.name))
+        _positive(
+            f"robot.chassis_radius (robot {i})", robot.chassis_radius, MAX_CHASSIS_RADIUS, " m"
+        )
+        if robot.wheel_radius >= robot.chassis_radius:
+            raise ConfigError(
+                f"robot.wheel_radius (robot {i}): {robot.wheel_radius} m must be below "
+                f"chassis_radius {robot.chassis_radius} m (a wheel larger than its robot)"
+            )
         if robot.axle_length / 2 >= robot.chassis_radius:
             raise ConfigError(f"robot.axle_length (robot {i}): wheels must sit inside the chassis")
+        for name in ("chassis_mass", "wheel_mass"):
+            _positive(f"robot.{name} (robot {i})", getattr(robot, name), MAX_MASS, " kg")
+        if robot.max_speed > MAX_TOP_SPEED:
+            raise ConfigError(
+                f"robot.max_wheel_speed (robot {i}): top speed wheel_radius * max_wheel_speed = "
+                f"{robot.max_speed:.4g} m/s exceeds {MAX_TOP_SPEED:g} m/s"
+            )
     if sc.n_robots > MAX_ROBOTS:
         raise ConfigError(
-            f"n_robots: at most {MAX_ROBOTS} robots (the free-robot metric solves an exact set "
-            f"cover over robot subsets), got {sc.n_robots}"
+            f"n_robots: at most {MAX_ROBOTS} robots (the unneeded-robot metric solves an exact "
+            f"set cover over robot subsets), got {sc.n_robots}"
         )
     if sc.n_robots > sc.capacity():
         raise ConfigError(
@@ -322,6 +401,8 @@ def _validate(sc: Scenario) -> None:
         _positive(f"targets.{name}", getattr(sc.targets, name))
     if sc.targets.speed >= min(r.max_speed for r in sc.robots):
         raise ConfigError("targets.speed: must be below the robots' top speed")
+    if sc.targets.radius >= sc.half_size:
+        raise ConfigError(f"targets.radius: must be below half the arena, got {sc.targets.radius}")
     for f in fields(APFParams):
         _positive(f"apf.{f.name}", getattr(sc.apf, f.name))
     a = sc.apf
@@ -334,21 +415,28 @@ def _validate(sc: Scenario) -> None:
     if not sc.apf.wall_repulsion_full < sc.apf.wall_repulsion_range:
         raise ConfigError("apf.wall_repulsion_range: must exceed wall_repulsion_full")
     _positive("drive.turn_gain", sc.drive.turn_gain)
+    _positive("drive.force_saturation", sc.drive.force_saturation)
+    if sc.drive.min_force < 0:
+        raise ConfigError(f"drive.min_force: must be >= 0, got {sc.drive.min_force!r}")
     if not 0 <= sc.wander.turn_probability <= 1:
         raise ConfigError("wander.turn_probability: must lie in [0, 1]")
-    if not 0 < sc.all_adjust.decrease_ratio < 1:
+    _positive("wander.strength", sc.wander.strength)
+    aa = sc.all_adjust
+    if not 0 < aa.decrease_ratio < 1:
         raise ConfigError("all_adjust.decrease_ratio: must lie in (0, 1)")
-    _positive("all_adjust.robot_near_target", sc.all_adjust.robot_near_target)
-    _positive("all_adjust.min_weight", sc.all_adjust.min_weight)
+    _choice("all_adjust.rule", aa.rule, ALL_ADJUST_RULES)
+    _choice("all_adjust.scope", aa.scope, ALL_ADJUST_SCOPES)
+    _choice("all_adjust.recovery", aa.recovery, ALL_ADJUST_RECOVERIES)
+    _positive("all_adjust.robot_near_target", aa.robot_near_target)
+    _positive("all_adjust.min_weight", aa.min_weight)
+    if aa.min_weight > 1:
+        raise ConfigError(f"all_adjust.min_weight: must be at most 1, got {aa.min_weight!r}")
     lp = sc.learning
     if len(lp.actions) < 1 or any(a <= 0 for a in lp.actions):
         raise ConfigError(f"learning.actions: need positive weights, got {lp.actions!r}")
-    if not isinstance(lp.reselect_steps, int) or lp.reselect_steps < 1:
-        raise ConfigError("learning.reselect_steps: must be an integer >= 1")
+    _integer("learning.reselect_steps", lp.reselect_steps, 1)
     if not lp.exploration >= 0:
         raise ConfigError(f"learning.exploration: must be >= 0, got {lp.exploration!r}")
     _positive("learning.nearby", lp.nearby)
-    if lp.credit not in ("previous", "current"):
-        raise ConfigError(f"learning.credit: must be 'previous' or 'current', got {lp.credit!r}")
-    if not isinstance(lp.max_count, int) or lp.max_count < 1:
-        raise ConfigError("learning.max_count: must be an integer >= 1")
+    _choice("learning.credit", lp.credit, ("previous", "current"))
+    _integer("learning.max_count", lp.max_count, 1)

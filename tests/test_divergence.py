@@ -1,0 +1,121 @@
+"""Divergence is never a result: the mujoco backend raises `SimulationDiverged` naming the
+episode, its seed and the control step, and `python -m museum_mj.run` exits 1 with one line.
+
+Three ways a MuJoCo episode stops being physics, each caught after every control step:
+a warning counter rises; qpos/qvel hold a NaN or an infinity; MuJoCo silently reset the
+simulation (its time, state and warning counters go back to zero), which only the clock shows.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from museum_mj import Scenario, make_batch
+from museum_mj.sim.backends import SimulationDiverged
+from museum_mj.sim.params import RobotSpec
+
+# Allowed by the configuration (gains and torque limits have no upper bound), but a 1e4 N m
+# velocity servo on a 0.001 kg m^2 wheel is unstable at the 16 ms timestep: MuJoCo resets the
+# simulation without raising its warning counters.
+UNSTABLE_MOTORS = RobotSpec(motor_gain=1e4, motor_torque_limit=1e4)
+UNSTABLE_TOML = "[robot]\nmotor_gain = 1e4\nmotor_torque_limit = 1e4\n"
+
+
+def test_nan_velocity_raises_naming_episode_seed_and_step():
+    batch = make_batch(Scenario.preset("1t2r"), "mujoco", seeds=[3, 4])
+    batch.set_wheel_speeds(np.full((2, 2, 2), 5.0))
+    batch.step()
+    batch.step()
+    adr = batch.index.root_qvel[1]
+    batch._qvel[1, adr] = np.nan  # episode 1, robot 1's free joint
+    with pytest.raises(SimulationDiverged) as info:
+        batch.step()
+    message = str(info.value)
+    assert "episode 1 (seed 4) at control step 2" in message, message
+    assert "\n" not in message
+
+
+def test_non_finite_state_is_caught_even_if_mujoco_says_nothing(monkeypatch):
+    batch = make_batch(Scenario.preset("1t2r"), "mujoco", seeds=[7])
+    step = batch._batch.step
+
+    def step_then_corrupt(**kwargs):
+        step(**kwargs)
+        batch._qpos[0, batch.index.root_qpos[0]] = np.inf  # robot 0's x
+
+    monkeypatch.setattr(batch._batch, "step", step_then_corrupt)
+    with pytest.raises(SimulationDiverged, match=r"non-finite .* episode 0 \(seed 7\) at control"):
+        batch.step()
+    assert batch._warnings[..., 0].sum() == 0  # no warning counter would have told
+
+
+def test_silent_reset_by_mujoco_is_caught():
+    sc = Scenario.custom(2, 1, robot=UNSTABLE_MOTORS)
+    batch = make_batch(sc, "mujoco", seeds=[0])
+    batch.set_wheel_speeds(np.array([[[10.0, -10.0], [10.0, -10.0]]]))
+    with pytest.raises(SimulationDiverged) as info:
+        for _ in range(300):
+            batch.step()
+    message = str(info.value)
+    assert "episode 0 (seed 0) at control step" in message, message
+    assert "MuJoCo reset the simulation" in message, message
+    assert batch._warnings[..., 0].sum() == 0  # the warning counters were reset with it
+
+
+def test_a_healthy_run_passes_every_check():
+    batch = make_batch(Scenario.preset("3t3r", group="heterogeneous"), "mujoco", seeds=[1, 2])
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        if k % 20 == 0:
+            batch.set_wheel_speeds(rng.uniform(-13, 13, (2, 3, 2)))
+        batch.step()
+    assert np.isfinite(batch.robot_poses()).all()
+    np.testing.assert_allclose(batch._time, 200 * batch.scenario.control_dt, rtol=1e-9)
+
+
+def _run(tmp_path: Path, config: str, *args: str) -> subprocess.CompletedProcess:
+    path = tmp_path / "museum.toml"
+    path.write_text(config)
+    return subprocess.run(
+        [sys.executable, "-m", "museum_mj.run", "--config", str(path), "--out", "out", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def _own_lines(stderr: str) -> list[str]:
+    """stderr without MuJoCo's own log lines (its warning callback logs through absl)."""
+    return [line for line in stderr.splitlines() if not line.startswith("WARNING:absl:")]
+
+
+def test_run_exits_1_with_one_line_when_the_physics_diverges(tmp_path):
+    res = _run(tmp_path, UNSTABLE_TOML, "--backend", "mujoco", "--steps", "200", "--mode", "apf")
+    assert res.returncode == 1, (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr
+    lines = _own_lines(res.stderr)
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("museum_mj.run: simulation diverged:"), lines
+    assert "episode 0 (seed 0) at control step" in lines[0]
+    assert not (tmp_path / "out" / "results.jsonl").exists()  # no row for a diverged run
+
+
+@pytest.mark.parametrize(
+    ("config", "field"),
+    [
+        ("[robot]\nwheel_radius = 1e300\n", "robot.wheel_radius"),
+        ("arena_size = 1e300\n", "arena_size"),
+        ("n_robots = true\n", "n_robots"),
+    ],
+)
+def test_run_refuses_the_configurations_that_used_to_diverge(tmp_path, config, field):
+    res = _run(tmp_path, config, "--backend", "mujoco", "--steps", "200", "--mode", "apf")
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and field in lines[0], res.stderr
