@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.lab.atomic import write_atomic
-from museum_mj.run import Parser, check_output_file, cli_main, writing
+from museum_mj.lab.cli import Parser, check_output_file, cli_main, writing
 from museum_mj.sim.scenario import Scenario
 
 PAPER_EPISODES = 100

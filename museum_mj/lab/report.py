@@ -13,17 +13,17 @@ per variant.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import json
 import sys
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from museum_mj.lab import claims, figures, physics, sensitivity, stats
 from museum_mj.lab.atomic import write_atomic
+from museum_mj.lab.cli import Parser, UsageError
 from museum_mj.lab.figures import plot_trace
 from museum_mj.lab.grid import to_toml
 from museum_mj.lab.store import read_rows
@@ -345,17 +345,8 @@ def write_report(out: Path) -> Path:
     return path
 
 
-class _UsageError(ConfigError):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
-
-
 def main(argv: list[str] | None = None) -> int:
-    p = _Parser(prog="python -m museum_mj.report", description=__doc__.split("\n")[0])
+    p = Parser(prog="python -m museum_mj.report", description=__doc__.split("\n")[0])
     p.add_argument("results", type=Path, help="a sweep's output folder (holds results.jsonl)")
     try:
         args = p.parse_args(argv)
@@ -363,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"{args.results}: not a folder")
         print(write_report(args.results))
         return 0
-    except ConfigError as err:
+    except (ConfigError, UsageError) as err:
         print(f"museum_mj.report: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:

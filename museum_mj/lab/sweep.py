@@ -32,10 +32,11 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from museum_mj.lab import grid as grids
 from museum_mj.lab.atomic import write_atomic
+from museum_mj.lab.cli import Parser, UsageError
 from museum_mj.lab.grid import Configuration, Grid
 from museum_mj.lab.store import append_jsonl, folder_lock, read_rows, repair_torn_tail
 from museum_mj.sim.backends import SimulationDiverged
@@ -248,15 +249,6 @@ def _read_manifest(out: Path) -> dict[str, Any]:
     return manifest
 
 
-class _UsageError(ConfigError):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
-
-
 class _Terminated(Exception):
     pass
 
@@ -266,7 +258,7 @@ def _on_sigterm(signum: int, frame: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog="python -m museum_mj.sweep",
         description=__doc__.split("\n")[0],
         epilog=f"Bounds: --episodes <= {grids.MAX_EPISODES}, --steps <= {grids.MAX_STEPS}; "
@@ -336,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
 
             print(f"museum_mj.sweep: report {write_report(out)}")
         return 0
-    except ConfigError as err:
+    except (ConfigError, UsageError) as err:
         print(f"museum_mj.sweep: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
