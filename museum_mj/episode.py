@@ -96,7 +96,7 @@ def run_episodes(
         on_step: called after each step with a `StepView` (for videos and progress bars).
     """
     steps = scenario.steps if steps is None else steps
-    if not isinstance(steps, int) or steps < 1:
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ConfigError(f"steps: must be a positive integer, got {steps!r}")
     sim = make_batch(scenario, backend, list(seeds)) if isinstance(backend, str) else backend
     if isinstance(backend, BatchBackend):
@@ -135,6 +135,12 @@ def run_episodes(
     ]
 
 
+RESERVED = {
+    *(f.name for f in fields(EpisodeResult)),
+    *("grid", "variant", "fingerprint", "version"),  # the sweep's row keys
+}
+
+
 def _result(
     sc: Scenario,
     mode: str,
@@ -145,6 +151,9 @@ def _result(
     e: int,
     steps: int,
 ) -> EpisodeResult:
+    clash = RESERVED & set(report)
+    if clash:  # a policy's report must not overwrite what identifies the row
+        raise ConfigError(f"mode: {mode}.report() uses reserved keys {sorted(clash)}")
     arrays = {k: v for k, v in report.items() if isinstance(v, np.ndarray)}
     values = {k: v for k, v in report.items() if k not in arrays}
     result = EpisodeResult(

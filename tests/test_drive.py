@@ -212,9 +212,10 @@ def test_min_force_is_independent_of_the_saturation():
     np.testing.assert_allclose(wheels_for([0.05, 0.0], p), [0.05 / 3 * 10] * 2, rtol=1e-12)
 
 
-@pytest.mark.parametrize(("strength", "wheel"), [(1.0, 10.0 / 1.5), (1.5, 10.0)])
+@pytest.mark.parametrize(("strength", "wheel"), [(1.0, 10.0 / 1.5), (1.5, 10.0), (None, 10.0)])
 def test_wander_strength_sets_the_search_speed(strength, wheel):
-    """A searching robot in the open drives at v_max * min(strength / force_saturation, 1)."""
+    """A searching robot in the open drives at v_max * min(strength / force_saturation, 1);
+    by default (None) the strength follows the saturation: top speed."""
     from museum_mj.control import Controller
     from museum_mj.sim.params import WanderParams
     from museum_mj.sim.seeding import episode_streams

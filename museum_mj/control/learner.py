@@ -55,6 +55,7 @@ class ConcurrentLearner:
         self.last_reward: dict[str, np.ndarray] = {}
         self._noise = BlockNoise(rngs, (n_robots, len(self.actions)))
         self._e, self._r = np.meshgrid(np.arange(n_episodes), np.arange(n_robots), indexing="ij")
+        self._trace = LearningTrace(n_episodes, len(self.actions))
 
     @property
     def weights(self) -> np.ndarray:
@@ -113,6 +114,7 @@ class ConcurrentLearner:
             q[e, r, state[..., 0], state[..., 1], self.action] += reward
         self.visits[e, r, state[..., 0], state[..., 1]] += 1
         self.state = state
+        self._trace.record(state, self.action, q)
         return self.weights
 
     def preferred_weights(self) -> np.ndarray:
@@ -127,15 +129,54 @@ class ConcurrentLearner:
         """Per episode: each robot's preferred weight in every visited state
         (`learned_weights`), robot 0's minus robot 1's in state (1, 1)
         (`weight_difference_11`, None unless both decided) and whether they are equal
-        (`draw_11`), and the final `state_action_values` (R, S, S, A) array."""
+        (`draw_11`), the learning curve in state (1, 1) (`trace_11`, see `LearningTrace`) and
+        the final `state_action_values` (R, S, S, A) array."""
         preferred = self.preferred_weights()
         return [
             {
                 **learned_weights(preferred[e]),
+                "trace_11": self._trace.episode(e),
                 "state_action_values": self.state_action_value[e].copy(),
             }
             for e in range(preferred.shape[0])
         ]
+
+
+class LearningTrace:
+    """A compact learning curve for state (1, 1), the paper's state of interest.
+
+    Over windows of `WINDOW` control steps: how many robot-steps each action (weight) was in
+    force in state (1, 1), and at each window's end the mean over robots of the values of
+    (1, 1)'s actions. 20000 steps give 20 points per curve, small enough for every row.
+    """
+
+    WINDOW = 1000  # control steps (32 s)
+
+    def __init__(self, n_episodes: int, n_actions: int):
+        self.steps = 0
+        self._counts = np.zeros((n_episodes, n_actions), dtype=np.int64)
+        self._actions = np.arange(n_actions)
+        self.counts: list[np.ndarray] = []  # per window, (E, A)
+        self.values: list[np.ndarray] = []  # per window end, (E, A)
+
+    def record(self, state: np.ndarray, action: np.ndarray, values: np.ndarray) -> None:
+        """One step: (E, R, 2) states, (E, R) actions in force, (E, R, S, S, A) values."""
+        in_11 = (state[..., 0] == 1) & (state[..., 1] == 1)  # (E, R)
+        chosen = in_11[..., None] & (action[..., None] == self._actions)  # (E, R, A)
+        self._counts += chosen.sum(axis=1)
+        self.steps += 1
+        if self.steps % self.WINDOW == 0:
+            self.counts.append(self._counts.copy())
+            self.values.append(values[:, :, 1, 1].mean(axis=1))
+            self._counts[:] = 0
+
+    def episode(self, e: int) -> dict[str, Any]:
+        """JSON: window length [steps], per-window action counts and mean (1, 1) values."""
+        return {
+            "window_steps": self.WINDOW,
+            "action_counts": [c[e].tolist() for c in self.counts],
+            "values": [[round(float(v), 4) for v in w[e]] for w in self.values],
+        }
 
 
 def learned_weights(preferred: np.ndarray) -> dict[str, Any]:

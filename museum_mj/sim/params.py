@@ -126,14 +126,15 @@ class WanderParams:
     The robot keeps a desired heading relative to itself; each control step, with
     probability `turn_probability`, it draws a new one uniformly in [-pi, pi) and turns until
     it faces it (dead reckoning from its own commanded wheel speeds, no localization).
-    The wander vector has magnitude `strength` (dimensionless, as an APF force; default 1.0,
-    the unit vector). Under the drive law a searching robot in the open drives at
-    v_max * min(strength / drive.force_saturation, 1): set `strength` to
-    `drive.force_saturation` to search at top speed.
+    The wander vector has magnitude `strength` (dimensionless, as an APF force). Under the
+    drive law a searching robot in the open drives at v_max * min(strength /
+    drive.force_saturation, 1). Default None: `drive.force_saturation`, so robots search at
+    top speed under any saturation (the paper does not describe its search; museum_mj 0.1
+    searched at top speed).
     """
 
     turn_probability: float = 0.01
-    strength: float = 1.0
+    strength: float | None = None
 
 
 ALL_ADJUST_RULES = ("per-encounter", "per-step")

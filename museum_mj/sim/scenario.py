@@ -319,7 +319,8 @@ def _finite_fields(where: str, params: Any) -> None:
 
 
 def _resolve_defaults(sc: Scenario) -> None:
-    """Replace the None defaults that follow the sensing range by its value, in place."""
+    """Replace the None defaults that follow the sensing range (and the wander strength,
+    which follows the drive's force saturation) by their values, in place."""
     follow = {
         "apf": ("robot_repulsion_range",),
         "all_adjust": ("robot_near_target",),
@@ -332,6 +333,12 @@ def _resolve_defaults(sc: Scenario) -> None:
         unset = {n: sc.sensing_range for n in names if getattr(params, n) is None}
         if unset:
             object.__setattr__(sc, section, replace(params, **unset))
+    # A searching robot drives at top speed whatever the drive's saturation (as before it
+    # was a parameter): the saturation is about how weights pull, not how fast robots search.
+    if dataclasses.is_dataclass(sc.wander) and sc.wander.strength is None:
+        saturation = getattr(sc.drive, "force_saturation", None)
+        if isinstance(saturation, int | float) and not isinstance(saturation, bool):
+            object.__setattr__(sc, "wander", replace(sc.wander, strength=float(saturation)))
 
 
 def _validate(sc: Scenario) -> None:
