@@ -16,6 +16,7 @@ from museum_mj.lab.atomic import atomic_path
 from museum_mj.lab.claims import CHANCE_DRAW, PAPER
 
 GROUPS = ("homogeneous", "heterogeneous")
+LEARNING_WINDOW_NOTE = "the episode: weight in force (top), mean value at the window's end (bottom)"
 
 
 def _pyplot() -> Any:
@@ -195,3 +196,63 @@ def plot_trace(weight_trace: np.ndarray, control_dt: float, title: str, path: Pa
     axes[0, 0].set_title(f"attraction weight over time: {title}")
     fig.tight_layout()
     save(fig, path, dpi=110)
+
+
+def learning_curves_figure(
+    cells: dict[tuple[str, str], list[dict[str, Any]]],
+    backends: list[str],
+    path: Path,
+    title: str,
+    actions: tuple[float, ...] = (0.5, 1.0, 1.5),
+) -> bool:
+    """Learning curves the paper never showed, from the learner's `trace_11` in each row:
+    the share of each weight in force in state (1, 1) per window of the episode, and the
+    mean value of (1, 1)'s actions at each window's end, averaged over episodes and robots.
+
+    cells: (group, backend) -> learning rows of 1 target + 2 robots. False if no traces.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, len(GROUPS), figsize=(11, 6.2), sharex=True, squeeze=False)
+    drawn = False
+    styles = ("-", "--", ":")
+    for col, group in enumerate(GROUPS):
+        for b, backend in enumerate(backends):
+            traces = [r["trace_11"] for r in cells.get((group, backend), []) if r.get("trace_11")]
+            traces = [t for t in traces if t["action_counts"]]
+            if not traces:
+                continue
+            drawn = True
+            window = traces[0]["window_steps"]
+            n = min(len(t["action_counts"]) for t in traces)
+            counts = np.sum([np.asarray(t["action_counts"][:n], float) for t in traces], axis=0)
+            values = np.mean([np.asarray(t["values"][:n], float) for t in traces], axis=0)
+            share = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+            dt = cells[(group, backend)][0]["control_dt"]
+            time = (np.arange(n) + 1) * window * dt
+            for a, weight in enumerate(actions[: share.shape[1]]):
+                style = dict(color=f"C{a}", linestyle=styles[b % len(styles)])
+                label = f"weight {weight} ({backend}, {len(traces)} episodes)"
+                axes[0, col].plot(time, share[:, a], label=label, **style)
+                axes[1, col].plot(time, values[:, a], label=label, **style)
+        axes[0, col].set_title(f"1 target + 2 robots, {group}")
+        axes[0, col].set_ylabel("share of (1, 1) robot-steps")
+        axes[1, col].set_ylabel("mean value of (1, 1)'s actions")
+        axes[1, col].set_xlabel("episode time [s]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles,
+            labels,
+            loc="lower center",
+            ncol=3,
+            fontsize=8,
+            frameon=False,
+            bbox_to_anchor=(0.5, -0.06),
+        )
+    fig.suptitle(f"{title}\nper window of {LEARNING_WINDOW_NOTE}", fontsize=11)
+    fig.tight_layout()
+    if drawn:
+        save(fig, path)
+    else:
+        _pyplot().close(fig)
+    return drawn

@@ -233,7 +233,10 @@ def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[
         waste: dict[Any, list[dict[str, Any]]] = defaultdict(list)
         draws: dict[Any, list[dict[str, Any]]] = defaultdict(list)
         coop: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        learning: dict[Any, list[dict[str, Any]]] = defaultdict(list)
         for r in vrows:
+            if r["scenario"] == "1t2r" and r.get("trace_11"):
+                learning[(r["group"], r["backend"])].append(r)
             if r["scenario"] == "1t2r":
                 waste[(r["group"], r["mode"], r["backend"])].append(r)
                 if r.get("weight_difference_11") is not None:
@@ -251,6 +254,11 @@ def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[
             figures.draws_figure(
                 draws, backends, out / name, f"Learned weights in state (1, 1) ({variant})"
             )
+            written.append(name)
+        name = f"learning_curves{suffix}.png"
+        if learning and figures.learning_curves_figure(
+            learning, backends, out / name, f"How the learner settles in state (1, 1) ({variant})"
+        ):
             written.append(name)
         if coop:
             name = f"cooperation_3t3r{suffix}.png"
