@@ -16,12 +16,15 @@ from handmade import hand_readings
 
 from museum_mj import Scenario
 from museum_mj.control.apf import apf_forces, repulsion_profile, target_attraction_profile
+from museum_mj.sim.params import APFParams
 from museum_mj.sim.sensing import Readings, sense
 
 
 @pytest.fixture
 def sc() -> Scenario:
-    sc = Scenario.preset("1t2r")
+    """museum_mj 0.1's attraction profile (fading from 0.35 m), whose every zone the hand
+    cases below exercise; the default profile is tested on its own."""
+    sc = Scenario.preset("1t2r", apf=APFParams(target_fade=0.35))
     a = sc.apf
     assert sc.sensing_range == 0.5
     assert (a.target_too_close, a.target_hold, a.target_fade) == (0.15, 0.25, 0.35)
@@ -186,7 +189,7 @@ def test_contributions_add(sc):
 
 
 def test_two_targets_add(sc):
-    sc3 = Scenario.preset("3t3r")
+    sc3 = Scenario.preset("3t3r", apf=APFParams(target_fade=0.35))
     # ahead at 0.3 (+1, 0), left at 0.2 (0, +0.5), behind at 0.45 (-1/3, 0); total (2/3, 0.5)
     r = hand_readings(
         n_robots=3,
@@ -283,7 +286,7 @@ def test_robot_repulsion_range_follows_the_sensing_range():
 
 
 def test_per_target_weights_scale_each_target():
-    sc3 = Scenario.preset("3t3r")
+    sc3 = Scenario.preset("3t3r", apf=APFParams(target_fade=0.35))
     # ahead at 0.3 (+1, 0), left at 0.2 (0, +0.5), behind at 0.45 (-1/3, 0)
     r = hand_readings(
         n_robots=3,
@@ -298,3 +301,17 @@ def test_per_target_weights_scale_each_target():
     same = apf_forces(r, np.full((1, 3, 3), 0.7), sc3.apf, sc3.sensing_range)
     per_robot = apf_forces(r, np.full((1, 3), 0.7), sc3.apf, sc3.sensing_range)
     np.testing.assert_array_equal(same.attraction, per_robot.attraction)
+
+
+def test_default_attraction_is_flat_to_the_edge_of_the_sensor():
+    """target_fade None follows the sensing range: +1 from target_hold to the range."""
+    sc = Scenario.preset("1t2r")
+    assert sc.apf.target_fade == sc.sensing_range == 0.5
+    d = np.array([0.1, 0.2, 0.25, 0.35, 0.45, 0.5])
+    np.testing.assert_allclose(
+        target_attraction_profile(d, sc.apf, sc.sensing_range),
+        [-1 / 3, 0.5, 1.0, 1.0, 1.0, 1.0],
+        atol=1e-12,
+    )
+    wider = Scenario.preset("1t2r", sensing_range=0.6)
+    assert wider.apf.target_fade == 0.6

@@ -32,6 +32,9 @@ from museum_mj.sim.sensing import Readings
 # The profiles are piecewise linear: one np.interp each (knots in m, values dimensionless).
 def target_attraction_profile(d: np.ndarray, p: APFParams, sensing_range: float) -> np.ndarray:
     """Signed attraction magnitude (dimensionless) at distance d [m]; negative repels."""
+    if p.target_fade >= sensing_range:  # flat to the edge of the sensor
+        knots = (0.0, p.target_too_close, p.target_hold, sensing_range)
+        return np.interp(d, knots, (-1.0, 0.0, 1.0, 1.0))
     knots = (0.0, p.target_too_close, p.target_hold, p.target_fade, sensing_range)
     return np.interp(d, knots, (-1.0, 0.0, 1.0, 1.0, 0.0))
 

@@ -68,9 +68,12 @@ class APFParams:
       -1 at d = 0 rising linearly to 0 at `target_too_close`   (do not drive into it),
        0 to +1 linearly up to `target_hold`,
       +1 from `target_hold` to `target_fade`,
-      +1 falling linearly to 0 at the sensing range, as in CMOMMT: near the edge of its range
-      a robot lets go easily, so a small repulsion from another robot can push it off a
-      shared target, and how easily depends on its attraction weight.
+      +1 falling linearly to 0 at the sensing range when `target_fade` is below it.
+    `target_fade` None (the default) means the sensing range: the attraction stays at +1 to
+    the edge of the sensor, as Parker's A-CMOMMT draws it (its attraction falls off only
+    beyond the sensing range, in a predictive-tracking zone that robots with no localization
+    cannot use). museum_mj 0.1 faded from 0.35 m, an own modelling choice that lets a robot
+    at the edge of its range let go more easily.
     Robot repulsion: -`robot_repulsion_gain` up to `robot_repulsion_full`, rising linearly to
     0 at `robot_repulsion_range`. None (the default) means the scenario's sensing range (the
     farthest a robot is seen); `Scenario` stores the resolved value. The old fixed value
@@ -81,7 +84,7 @@ class APFParams:
 
     target_too_close: float = 0.15
     target_hold: float = 0.25
-    target_fade: float = 0.35
+    target_fade: float | None = None
     robot_repulsion_full: float = 0.20
     robot_repulsion_range: float | None = None
     robot_repulsion_gain: float = 1.0

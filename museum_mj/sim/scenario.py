@@ -322,7 +322,7 @@ def _resolve_defaults(sc: Scenario) -> None:
     """Replace the None defaults that follow the sensing range (and the wander strength,
     which follows the drive's force saturation) by their values, in place."""
     follow = {
-        "apf": ("robot_repulsion_range",),
+        "apf": ("robot_repulsion_range", "target_fade"),
         "all_adjust": ("robot_near_target",),
         "learning": ("nearby",),
     }
@@ -413,9 +413,9 @@ def _validate(sc: Scenario) -> None:
     for f in fields(APFParams):
         _positive(f"apf.{f.name}", getattr(sc.apf, f.name))
     a = sc.apf
-    if not a.target_too_close < a.target_hold <= a.target_fade < sc.sensing_range:
+    if not a.target_too_close < a.target_hold <= a.target_fade <= sc.sensing_range:
         raise ConfigError(
-            "apf.target_hold: need target_too_close < target_hold <= target_fade < sensing_range"
+            "apf.target_hold: need target_too_close < target_hold <= target_fade <= sensing_range"
         )
     if not sc.apf.robot_repulsion_full < sc.apf.robot_repulsion_range:
         raise ConfigError("apf.robot_repulsion_range: must exceed robot_repulsion_full")
