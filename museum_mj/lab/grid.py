@@ -29,12 +29,18 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario, apply_overrides
+from museum_mj.sim.scenario import (
+    GROUPS,
+    PRESETS,
+    ConfigError,
+    Scenario,
+    apply_overrides,
+    read_toml,
+)
 
 MAX_EPISODES = 100_000  # per configuration; episodes run in batches of at most BATCH_EPISODES
 MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memory does not grow
@@ -97,24 +103,11 @@ def _strings(where: str, value: Any, allowed: tuple[str, ...] | None = None) -> 
     return tuple(value)
 
 
-def _toml_file(path: Path, what: str) -> dict[str, Any]:
-    try:
-        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{what}: file not found: {path}") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{what}: {path} is a folder, not a TOML file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{what}: {path} is not valid TOML: {err}") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{what}: cannot read {path}: {err}") from None
-
-
 def load_grid(path: Path) -> Grid:
     """Parse and check a grid file; any problem is a one-line ConfigError."""
     from museum_mj.sim.backends import BACKENDS
 
-    table = _toml_file(path, "grid")
+    table = read_toml(path, "grid")
     variants = table.pop("variants", {"default": {}})
     unknown = set(table) - _FIELDS
     if unknown:

@@ -70,7 +70,9 @@ def wilson(successes: int, n: int) -> Interval:
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return Interval(p, max(0.0, centre - half), min(1.0, centre + half), n)
+    # clamped to [0, 1] and to the rate itself: at 0 or n successes rounding would
+    # otherwise leave the bound a few ulps off the rate (0 / n with a low bound above 0)
+    return Interval(p, max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half)), n)
 
 
 def binomial_p(successes: int, n: int, chance: float, alternative: str = "less") -> float:

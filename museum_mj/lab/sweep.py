@@ -308,7 +308,7 @@ def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]
         grids.positive_count("--workers", args.workers, 64)
     config = None
     if args.config is not None:
-        config = grids._toml_file(args.config, "--config")
+        config = grids.read_toml(args.config, "--config")
         grids.check_overrides(config, "--config")
     return replace(grid, **changes), config
 

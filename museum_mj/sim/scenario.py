@@ -178,19 +178,25 @@ class Scenario:
         cls, path: str | Path, name: str = "1t2r", group: str = "homogeneous"
     ) -> Scenario:
         """A preset with the overrides of a TOML file (see `apply_overrides` for the layout)."""
-        try:
-            table = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"config: file not found: {path}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"config: {path} is not valid TOML: {err}") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise ConfigError(f"config: cannot read {path}: {err}") from None
-        return apply_overrides(table, name, group)
+        return apply_overrides(read_toml(path, "config"), name, group)
 
     def capacity(self) -> int:
         """How many robots fit at the start: cells of the start grid (see `world.start_poses`)."""
         return start_grid_cells(self) ** 2
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The table of a TOML file; a one-line ConfigError starting with `what` otherwise."""
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{what}: file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{what}: {path} is a folder, not a TOML file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{what}: {path} is not valid TOML: {err}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{what}: cannot read {path}: {err}") from None
 
 
 def start_grid_cells(sc: Scenario) -> int:
