@@ -43,7 +43,7 @@ def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -
             d = stats.paired_difference(
                 {s: physics[s][key] for s in seeds}, {s: twin[s][key] for s in seeds}
             )
-            mark = "" if d.low <= 0 <= d.high else " *"
+            mark = " *" if d.above(0) or d.below(0) else ""  # a NaN interval excludes nothing
             parts.append(
                 f"{d.estimate:+.{digits}f} [{d.low:+.{digits}f}, {d.high:+.{digits}f}]{mark}"
             )
