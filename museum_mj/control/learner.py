@@ -7,9 +7,46 @@ from typing import Any
 
 import numpy as np
 
-from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.scenario import LearningParams, Scenario
 from museum_mj.sim.seeding import BlockNoise
 from museum_mj.sim.sensing import Readings
+
+
+def learner_state(readings: Readings, max_count: int) -> np.ndarray:
+    """(E, R, 2) int: each robot's (other robots sensed, targets sensed), each clipped at
+    `max_count`: the paper's learning state."""
+    counts = np.stack([readings.n_robots_seen, readings.n_targets_seen], axis=-1)
+    return np.minimum(counts, max_count)
+
+
+def reward_terms(
+    readings: Readings, state: np.ndarray, previous: np.ndarray, p: LearningParams
+) -> dict[str, np.ndarray]:
+    """The paper's reward terms of the step just taken, (E, R) each; they sum to the reward.
+
+    Args:
+        readings: the readings after the step.
+        state, previous: (E, R, 2) `learner_state` after and before the step.
+        p: the learner's parameters (Reward_TT, Reward_NR and its `nearby` radius [m],
+            Reward_SC's two factors).
+    Returns:
+        {"track_target": Reward_TT where a target is in range now, "near_robot": Reward_NR
+        where another sensed robot is within `p.nearby` m now, "state_change": Reward_SC
+        = (m - a) * targets factor - (n - b) * robots factor where the state changed}, 0
+        elsewhere.
+    """
+    d = np.hypot(readings.robot_xy[..., 0], readings.robot_xy[..., 1])
+    near = (readings.robot_seen & (d <= p.nearby)).any(axis=-1)
+    changed = (state != previous).any(axis=-1)
+    delta = state - previous
+    sc = (
+        delta[..., 1] * p.reward_state_change_targets - delta[..., 0] * p.reward_state_change_robots
+    )
+    return {
+        "track_target": np.where(readings.n_targets_seen > 0, p.reward_track_target, 0.0),
+        "near_robot": np.where(near, p.reward_near_robot, 0.0),
+        "state_change": np.where(changed, sc, 0.0),
+    }
 
 
 class ConcurrentLearner:
@@ -63,25 +100,11 @@ class ConcurrentLearner:
 
     def observe(self, readings: Readings) -> np.ndarray:
         """(E, R, 2) state: (robots sensed, targets sensed), clipped."""
-        counts = np.stack([readings.n_robots_seen, readings.n_targets_seen], axis=-1)
-        return np.minimum(counts, self.p.max_count)
+        return learner_state(readings, self.p.max_count)
 
     def rewards(self, readings: Readings, state: np.ndarray) -> dict[str, np.ndarray]:
         """The reward terms of the step just taken, (E, R) each; they sum to the reward."""
-        p = self.p
-        d = np.hypot(readings.robot_xy[..., 0], readings.robot_xy[..., 1])
-        near = (readings.robot_seen & (d <= p.nearby)).any(axis=-1)
-        changed = (state != self.state).any(axis=-1)
-        delta = state - self.state
-        sc = (
-            delta[..., 1] * p.reward_state_change_targets
-            - delta[..., 0] * p.reward_state_change_robots
-        )
-        return {
-            "track_target": np.where(readings.n_targets_seen > 0, p.reward_track_target, 0.0),
-            "near_robot": np.where(near, p.reward_near_robot, 0.0),
-            "state_change": np.where(changed, sc, 0.0),
-        }
+        return reward_terms(readings, state, self.state, self.p)
 
     def update(self, readings: Readings, noise: np.ndarray | None = None) -> np.ndarray:
         """One step of learning and action selection; returns the (E, R) weights to use.
