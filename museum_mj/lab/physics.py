@@ -31,7 +31,12 @@ def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -
         + " |"
     )
     lines = [head, "|" + "---|" * (4 + len(METRICS))]
-    keys = sorted({k[:3] for k in cells})
+    def order(key: tuple[str, str, str]) -> tuple[Any, ...]:
+        mode = key[2]
+        rank = claims.MODES.index(mode) if mode in claims.MODES else len(claims.MODES)
+        return (key[0], key[1], rank, mode)
+
+    keys = sorted({k[:3] for k in cells}, key=order)
     for scenario, group, mode in keys:
         physics = cells.get((scenario, group, mode, "mujoco"), {})
         twin = cells.get((scenario, group, mode, "kinematic"), {})
