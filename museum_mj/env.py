@@ -1,0 +1,303 @@
+"""The museum as a PettingZoo `ParallelEnv`: one agent per robot, on either backend.
+
+    from museum_mj.env import MuseumParallelEnv
+    env = MuseumParallelEnv(backend="kinematic", action_mode="weight", max_steps=2000)
+    observations, infos = env.reset(seed=0)
+    while env.agents:
+        actions = {a: env.action_space(a).sample() for a in env.agents}
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+
+Agents are `robot_0`, `robot_1`, ... (robot 0 is the fast one of a heterogeneous group).
+Each agent observes only its own sensor readings (`museum_mj.sim.sensing`), as a float32
+vector of `n_slots` = M + (R - 1) + 4 slots of three numbers each, `(x [m], y [m], seen)`:
+the object's position in the robot's frame (x forward, y left) and 1.0 if it is within the
+sensing range, else 0.0 (and x = y = 0). Slots, in order (`slots()` gives their ranges):
+targets 0..M-1; the other robots in index order (robot i's slots skip robot i); the nearest
+point of the north, south, east and west wall faces. `state()` is the global state for
+centralised critics: each robot's (x [m], y [m], yaw [rad]) in the world frame, then each
+target's (x [m], y [m]).
+
+Actions: with `action_mode="weight"` a `Discrete(A)` index into the paper's attraction
+weights (`scenario.learning.actions`, 0.5, 1.0, 1.5), the robot then driven by the APF, wander
+and drive law exactly as in `museum_mj.episode.run_episode` (the weight policy is the agents'
+choice, `ChosenWeights`); with `action_mode="wheels"` a `Box` of the (left, right) wheel speeds,
+rad/s, within the robot's own limit (faster ones are scaled down, ratio kept, as in the
+backends).
+
+Rewards: the paper's per-robot terms of the step (`museum_mj.control.learner.reward_terms`,
+the learner's own function) summed; `infos[agent]` holds each term (`reward_track_target`,
+`reward_near_robot`, `reward_state_change`), the robot's `weight` (weight mode), whether the
+step was `waste`, and the episode's paper metrics so far (`museum_mj.metrics.EpisodeMetrics`:
+`waste_steps`, `waste_time_s`, `mean_targets_observed`, `targets_observed_fraction`,
+`mean_free_robots`, `mean_unneeded_robots`). Episodes never terminate; they truncate after
+`max_steps` control steps of 32 ms. Seeding is only through `reset(seed=...)`, which uses the
+seed as the episode seed of `run_episode` (`env.episode_seed`); a `reset()` without a seed
+draws the next episode seed from the last seed given (or from the OS at first).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from museum_mj.control import Controller
+from museum_mj.control.learner import learner_state, reward_terms
+from museum_mj.metrics import EpisodeMetrics
+from museum_mj.sim.backends import make_batch
+from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides
+from museum_mj.sim.sensing import Readings
+
+ACTION_MODES = ("weight", "wheels")
+SLOT_FIELDS = 3  # x [m], y [m], seen
+METRICS = (
+    "waste_steps",
+    "waste_time_s",
+    "mean_targets_observed",
+    "targets_observed_fraction",
+    "mean_free_robots",
+    "mean_unneeded_robots",
+)
+
+
+class ChosenWeights:
+    """The weight policy of `action_mode="weight"`: the (E, R) weights the agents chose, which
+    the environment writes into `weights` before each control step."""
+
+    def __init__(self, scenario: Scenario, n_episodes: int, rngs: object = ()) -> None:
+        self.weights = np.ones((n_episodes, scenario.n_robots))
+
+    def update(self, readings: Readings) -> np.ndarray:
+        return self.weights
+
+
+def slots(n_targets: int, n_robots: int) -> dict[str, range]:
+    """Slot ranges of an observation: {"targets", "robots" (the others), "walls"}; slot k
+    occupies entries [3k, 3k + 3) of the vector."""
+    others = n_targets + n_robots - 1
+    return {
+        "targets": range(n_targets),
+        "robots": range(n_targets, others),
+        "walls": range(others, others + 4),
+    }
+
+
+def make_scenario(
+    scenario: str = "1t2r",
+    group: str = "homogeneous",
+    config: str | Path | Mapping[str, Any] | None = None,
+) -> Scenario:
+    """The preset with the overrides of `config`: a TOML path or a dict in its layout."""
+    if config is None:
+        return Scenario.preset(scenario, group)
+    if isinstance(config, Mapping):
+        return apply_overrides(dict(config), scenario, group)
+    return Scenario.from_toml(config, scenario, group)
+
+
+class MuseumParallelEnv(ParallelEnv):
+    """The museum problem as a PettingZoo parallel environment (see the module docstring).
+
+    Args:
+        backend: "kinematic" (the ideal twin) or "mujoco" (wheel-floor physics).
+        action_mode: "weight" (Discrete over the paper's weights) or "wheels" (Box, rad/s).
+        scenario, group, config: the museum, as `make_scenario`.
+        max_steps: episode length, control steps (20000 = the paper's 640 s).
+        render_mode: None or "rgb_array" (`render()` returns a (480, 640, 3) uint8 frame of
+            the overview camera, `render_height` x `render_width`).
+    Attributes (after `reset`): `episode_seed` (replay it with `run_episode`), `steps` taken,
+    `readings` (the batch-of-one `Readings` the observations come from), `scenario`, `n_slots`.
+    """
+
+    metadata = {"name": "museum_v0", "render_modes": ["rgb_array"], "render_fps": 31.25}
+    render_width = 640  # pixels
+    render_height = 480
+
+    def __init__(
+        self,
+        backend: str = "kinematic",
+        action_mode: str = "weight",
+        scenario: str = "1t2r",
+        group: str = "homogeneous",
+        max_steps: int = 20000,
+        config: str | Path | Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ConfigError(f"action_mode: must be one of {ACTION_MODES}, got {action_mode!r}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ConfigError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ConfigError(f"max_steps: must be a positive integer, got {max_steps!r}")
+        self.scenario = sc = make_scenario(scenario, group, config)
+        self.backend, self.action_mode = backend, action_mode
+        self.max_steps, self.render_mode = max_steps, render_mode
+        self._sim = make_batch(sc, backend, [0])
+        n, m = sc.n_robots, sc.n_targets
+        self.possible_agents = [f"robot_{i}" for i in range(n)]
+        self.agents: list[str] = []
+        self.n_slots = m + n - 1 + 4
+        self.observation_spaces = {a: self._observation_space() for a in self.possible_agents}
+        self.action_spaces = {a: self._action_space(i) for i, a in enumerate(self.possible_agents)}
+        half = sc.half_size
+        pose_high = np.tile([half, half, np.pi], n)
+        high = np.concatenate([pose_high, np.full(2 * m, half)]).astype(np.float32)
+        self.state_space = spaces.Box(-high, high, dtype=np.float32)
+        self._actions = np.asarray(sc.learning.actions, dtype=float)
+        # robot i's observation slots in its stacked readings (targets, robots, walls)
+        robots = [[m + j for j in range(n) if j != i] for i in range(n)]
+        self._slot_index = np.array(
+            [[*range(m), *robots[i], *range(m + n, m + n + 4)] for i in range(n)]
+        )
+        self._rows = np.arange(n)[:, None]
+        self._seed_source: np.random.Generator | None = None
+        self.episode_seed: int | None = None
+        self._renderer: Any = None
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    def _observation_space(self) -> spaces.Box:
+        r = self.scenario.sensing_range
+        high = np.tile(np.array([r, r, 1.0], dtype=np.float32), self.n_slots)
+        low = np.tile(np.array([-r, -r, 0.0], dtype=np.float32), self.n_slots)
+        return spaces.Box(low, high, dtype=np.float32)
+
+    def _action_space(self, robot: int) -> spaces.Space:
+        if self.action_mode == "weight":
+            return spaces.Discrete(len(self.scenario.learning.actions))
+        top = float(self.scenario.robot_values("max_wheel_speed")[robot])
+        return spaces.Box(-top, top, shape=(2,), dtype=np.float32)
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode from `seed`; `options={"robot_poses": (R, 3) array}` (x [m],
+        y [m], yaw [rad]) places the robots by hand. Other options are ignored."""
+        if seed is not None:
+            self._seed_source = np.random.default_rng(seed)
+            self.episode_seed = int(seed)
+        else:
+            if self._seed_source is None:
+                self._seed_source = np.random.default_rng()
+            self.episode_seed = int(self._seed_source.integers(2**31))
+        poses = (options or {}).get("robot_poses")
+        if poses is not None:
+            poses = np.asarray(poses, dtype=float)[None]
+        sc = self.scenario
+        self._sim.reset([self.episode_seed], poses)
+        if self.action_mode == "weight":
+            self._controller = Controller(f"{__name__}:ChosenWeights", sc, self._sim.streams)
+        self._metrics = EpisodeMetrics(1, sc.n_robots, sc.n_targets, sc.control_dt)
+        self.readings = self._sim.sense()
+        self._state = learner_state(self.readings, sc.learning.max_count)
+        self._observers = self.readings.target_seen.sum(axis=1)
+        self.steps = 0
+        self.agents = list(self.possible_agents)
+        return self._observe(), {a: {} for a in self.agents}
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """One control step with every agent's action; see the module docstring."""
+        if not self.agents:
+            raise RuntimeError("step(): the episode has ended (or not begun); call reset()")
+        missing = set(self.agents) - set(actions)
+        if missing:
+            raise KeyError(f"actions: no action for {sorted(missing)}")
+        sc = self.scenario
+        if self.action_mode == "weight":
+            chosen = np.array([actions[a] for a in self.agents])
+            n = len(self._actions)
+            if chosen.dtype.kind not in "iu" or ((chosen < 0) | (chosen >= n)).any():
+                raise ValueError(f"actions: weights are indices 0..{n - 1}, got {chosen}")
+            self._controller.policy.weights[0] = self._actions[chosen]
+            wheels = self._controller.act(self.readings)
+        else:
+            wheels = np.array([actions[a] for a in self.agents], dtype=float)[None]
+        self._sim.set_wheel_speeds(wheels)
+        self._sim.step()
+        readings = self.readings = self._sim.sense()
+        self._observers = self._metrics.record(readings)
+        state = learner_state(readings, sc.learning.max_count)
+        terms = reward_terms(readings, state, self._state, sc.learning)
+        self._state = state
+        self.steps += 1
+        # summed in the learner's order, so the reward is the learner's to the last bit
+        reward = (terms["track_target"] + terms["near_robot"] + terms["state_change"])[0]
+        agents, done = self.agents, self.steps >= self.max_steps
+        if done:
+            self.agents = []
+        return (
+            self._observe(),
+            dict(zip(agents, reward.tolist(), strict=True)),
+            dict.fromkeys(agents, False),
+            dict.fromkeys(agents, done),
+            self._infos(agents, terms),
+        )
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        xy, seen = self.readings.stacked()
+        obs = np.empty((self.scenario.n_robots, self.n_slots, SLOT_FIELDS), dtype=np.float32)
+        obs[..., :2] = xy[0][self._rows, self._slot_index]
+        obs[..., 2] = seen[0][self._rows, self._slot_index]
+        flat = obs.reshape(len(obs), -1)
+        return {a: flat[i] for i, a in enumerate(self.possible_agents)}
+
+    def _infos(self, agents: list[str], terms: dict[str, np.ndarray]) -> dict[str, dict]:
+        per_robot = {f"reward_{k}": v[0].tolist() for k, v in terms.items()}
+        if self.action_mode == "weight":
+            per_robot["weight"] = self._controller.weights[0].tolist()
+        shared = {k: getattr(self._metrics, k)[0].item() for k in METRICS}
+        shared["waste"] = bool((self._observers[0] >= 2).any())
+        return {
+            a: {**{k: v[i] for k, v in per_robot.items()}, **shared} for i, a in enumerate(agents)
+        }
+
+    def state(self) -> np.ndarray:
+        """(3 R + 2 M,) float32: each robot's x [m], y [m], yaw [rad], then each target's
+        x [m], y [m], in the world frame."""
+        self._require_reset("state()")
+        poses = self._sim.robot_poses()[0].ravel()
+        targets = self._sim.target_positions()[0].ravel()
+        return np.concatenate([poses, targets]).astype(np.float32)
+
+    def render(self) -> np.ndarray | None:
+        """With render_mode "rgb_array": the (render_height, render_width, 3) uint8 frame of
+        the current state from the overview camera (`museum_mj.viz.render.MuseumRenderer`)."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render(): render_mode is None; nothing to render")
+            return None
+        self._require_reset("render()")
+        if self._renderer is None:
+            from museum_mj.sim.world import compile_world
+            from museum_mj.viz.render import MuseumRenderer
+
+            model, index = compile_world(self.scenario)
+            self._renderer = MuseumRenderer(
+                model, index, self.scenario, self.render_width, self.render_height
+            )
+        weights = self._controller.weights[0] if self.action_mode == "weight" else None
+        line = f"t = {self._sim.time:7.1f} s   env {self.action_mode}   {self.backend}"
+        return self._renderer.frame(
+            self._sim.robot_poses()[0],
+            self._sim.target_positions()[0],
+            weights,
+            self._observers[0],
+            [line],
+        )
+
+    def _require_reset(self, what: str) -> None:
+        if self.episode_seed is None:
+            raise RuntimeError(f"{what}: call reset() first")
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
