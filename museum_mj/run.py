@@ -3,13 +3,15 @@
     python -m museum_mj.run --mode learning --video
     python -m museum_mj.run --mode apf --scenario 3t3r --group heterogeneous --backend kinematic \
         --steps 5000 --seed 3 --json
+    python -m museum_mj.run --backend kinematic --viewer --viewer-speed 4   # live, 4x real time
 
 Results are appended to OUT/results.jsonl (one JSON line per run, flushed, once the run's other
 files are written); the run's full summary goes to OUT/<run name>.json, its learning trace
 (weights over time, final state-action values) to OUT/<run name>.npz, a plot of the weights
 over time to OUT/<run name>_weights.png and, with --video, the video to OUT/<run name>.mp4;
 each file is written under a temporary name and renamed (`museum_mj.lab.atomic`), so a file
-under its final name is always whole.
+under its final name is always whole. --viewer shows the episode live in MuJoCo's viewer
+(`museum_mj.viz.live`); closing its window stops the run as Ctrl-C does.
 
 Exit status, with one line on standard error for every failure:
   0  done;
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -137,6 +140,20 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="video: the mujoco and kinematic runs of the same seed as two panels",
     )
+    p.add_argument(
+        "--viewer",
+        action="store_true",
+        help="show the episode live in MuJoCo's interactive viewer (needs a display; not "
+        "with --video: record the video in a second run of the same seed)",
+    )
+    p.add_argument(
+        "--viewer-speed",
+        type=float,
+        default=None,
+        metavar="X",
+        help="real-time factor of the viewer (default 1.0: one museum second per second); "
+        "a large value such as 1000 runs as fast as the simulation goes",
+    )
     return p
 
 
@@ -153,6 +170,16 @@ def _check(args: argparse.Namespace) -> Scenario:
         raise ConfigError(f"--video-fps: at most {MAX_VIDEO_FPS}, got {args.video_fps}")
     if args.side_by_side and args.video is None:
         raise ConfigError("--side-by-side: needs --video")
+    if args.viewer_speed is not None:
+        if not args.viewer:
+            raise ConfigError("--viewer-speed: needs --viewer")
+        if not (math.isfinite(args.viewer_speed) and args.viewer_speed > 0):
+            raise ConfigError(f"--viewer-speed: must be a positive number, got {args.viewer_speed}")
+    if args.viewer and args.video is not None:
+        raise ConfigError(
+            "--viewer: not with --video; record the video in a second run of the same seed "
+            "(runs are deterministic)"
+        )
     if args.config is not None:
         sc = Scenario.from_toml(args.config, args.scenario, args.group)
     else:
@@ -198,9 +225,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace, sc: Scenario) -> int:
-    from museum_mj.episode import run_episode
-    from museum_mj.lab.progress import progress_bar
-
     steps = args.steps or sc.steps
     name = run_name(args, sc)
     files = {
@@ -224,31 +248,20 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
         except gl.RenderUnavailable as err:
             raise ConfigError(f"--video: {err}") from None
 
-    from museum_mj.viz.episode_video import FrameRecorder
-
-    backends = ["mujoco", "kinematic"] if args.side_by_side else [args.backend]
-    results, recordings = {}, {}
-    for backend in backends:
-        recorder = FrameRecorder(args.video_every) if video_path else None
-        with progress_bar(steps, f"{args.mode} {sc.name} {backend}") as bar:
-
-            def on_step(view: Any, recorder: FrameRecorder | None = recorder) -> None:
-                bar.update(1)
-                if recorder is not None:
-                    recorder(view)
-
-            results[backend] = run_episode(
-                sc, args.mode, backend, args.seed, steps, record_trace=True, on_step=on_step
-            )
-        recordings[backend] = recorder
+    viewer = _open_viewer(args, sc) if args.viewer else None
+    try:
+        results, recordings = _episodes(args, sc, steps, video_path, viewer)
+    finally:
+        if viewer is not None:
+            viewer.close()
     result = results[args.backend]
     if video_path is not None:
-        _write_video(video_path, sc, args, {b: recordings[b].frames for b in backends})
+        _write_video(video_path, sc, args, {b: recordings[b].frames for b in results})
         result.video = str(video_path)
 
     summary = result.summary()
     if args.side_by_side:
-        summary["side_by_side"] = {b: results[b].summary() for b in backends}
+        summary["side_by_side"] = {b: r.summary() for b, r in results.items()}
     from museum_mj.lab.report import plot_trace
 
     with writing(files["trace"]):
@@ -264,6 +277,51 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
     else:
         print(format_summary(summary))
     return 0
+
+
+def _open_viewer(args: argparse.Namespace, sc: Scenario) -> Any:
+    """The live viewer's window, or ConfigError (one line) when it cannot open."""
+    from museum_mj.viz.live import LiveViewer, ViewerUnavailable, check_display
+
+    try:
+        check_display()
+        return LiveViewer(
+            sc,
+            mode=args.mode,
+            backend=args.backend,
+            speed=1.0 if args.viewer_speed is None else args.viewer_speed,
+            camera=args.camera,
+        )
+    except (ViewerUnavailable, ValueError) as err:
+        raise ConfigError(f"--viewer: {err}") from None
+
+
+def _episodes(
+    args: argparse.Namespace, sc: Scenario, steps: int, video_path: Path | None, viewer: Any
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run the episode (both backends with --side-by-side): results and frame recorders."""
+    from museum_mj.episode import run_episode
+    from museum_mj.lab.progress import progress_bar
+    from museum_mj.viz.episode_video import FrameRecorder
+
+    backends = ["mujoco", "kinematic"] if args.side_by_side else [args.backend]
+    results, recordings = {}, {}
+    for backend in backends:
+        recorder = FrameRecorder(args.video_every) if video_path else None
+        with progress_bar(steps, f"{args.mode} {sc.name} {backend}") as bar:
+
+            def on_step(view: Any, recorder: FrameRecorder | None = recorder) -> None:
+                bar.update(1)
+                if recorder is not None:
+                    recorder(view)
+                if viewer is not None:
+                    viewer(view)
+
+            results[backend] = run_episode(
+                sc, args.mode, backend, args.seed, steps, record_trace=True, on_step=on_step
+            )
+        recordings[backend] = recorder
+    return results, recordings
 
 
 def _write_video(

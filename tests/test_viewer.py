@@ -1,0 +1,245 @@
+"""The live viewer (`python -m museum_mj.run --viewer`, `museum_mj.viz.live`).
+
+Without a display, `--viewer` is refused in one line with exit code 2 before anything is
+simulated (the spy policy below leaves a file `simulated` at the first step of an episode).
+Under a virtual X server (Xvfb, Debian package xvfb, which .ci/run installs) the viewer runs
+short episodes on both backends without changing their results, keeps to the requested pace,
+shows the robots in their colours, and stops the episode when its window is closed.
+Every run is a subprocess: GLFW and the viewer's threads stay out of the test process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+SPY = '''
+from pathlib import Path
+
+import numpy as np
+
+
+class Spy:
+    """Weight 1.0, like apf; touches ./simulated at the first step of an episode."""
+
+    def __init__(self, scenario, n_episodes, rngs):
+        self.weights = np.ones((n_episodes, scenario.n_robots))
+        self.stepped = False
+
+    def update(self, readings):
+        if not self.stepped:
+            Path("simulated").touch()
+            self.stepped = True
+        return self.weights
+'''
+
+
+@pytest.fixture
+def scratch(tmp_path: Path) -> Path:
+    (tmp_path / "spy_policy.py").write_text(SPY)
+    return tmp_path
+
+
+def no_display_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+
+
+def run(
+    *args: str, cwd: Path, env: dict[str, str], timeout: float = 120
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "museum_mj.run", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def assert_refused(res: subprocess.CompletedProcess[str], folder: Path) -> str:
+    """Exit 2, one line on stderr, no traceback, nothing simulated: the line."""
+    assert res.returncode == 2, (res.returncode, res.stderr)
+    assert "Traceback" not in res.stderr, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("museum_mj.run: error: "), res.stderr
+    assert res.stdout == ""
+    assert not (folder / "simulated").exists(), "refused only after simulating"
+    return lines[0]
+
+
+def test_no_display_is_one_line_and_exit_2_before_simulating(scratch):
+    res = run(
+        "--viewer",
+        *("--mode", "spy_policy:Spy", "--backend", "kinematic", "--steps", "50"),
+        cwd=scratch,
+        env=no_display_env(),
+    )
+    line = assert_refused(res, scratch)
+    assert "--viewer: no display (DISPLAY is unset)" in line
+    assert not (scratch / "out").exists() or not any((scratch / "out").iterdir())
+
+
+BAD_OPTIONS = {
+    "speed_without_viewer": (["--viewer-speed", "2"], "--viewer-speed: needs --viewer"),
+    "speed_zero": (["--viewer", "--viewer-speed", "0"], "--viewer-speed: must be a positive"),
+    "speed_negative": (["--viewer", "--viewer-speed", "-1"], "must be a positive number"),
+    "speed_nan": (["--viewer", "--viewer-speed", "nan"], "must be a positive number"),
+    "speed_not_a_number": (["--viewer", "--viewer-speed", "x"], "invalid float value"),
+    "with_video": (["--viewer", "--video"], "--viewer: not with --video"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_OPTIONS)
+def test_bad_viewer_options_are_refused_before_simulating(scratch, case):
+    args, message = BAD_OPTIONS[case]
+    res = run(
+        *args,
+        *("--mode", "spy_policy:Spy", "--backend", "kinematic", "--steps", "50"),
+        cwd=scratch,
+        env=no_display_env(),
+    )
+    assert message in assert_refused(res, scratch)
+
+
+@pytest.fixture(scope="module")
+def xvfb() -> Iterator[dict[str, str]]:
+    """A virtual X server for this module's tests; yields the environment that uses it."""
+    exe = shutil.which("Xvfb")
+    if exe is None:
+        pytest.fail("Xvfb is not installed: apt-get install xvfb (.ci/run installs it)")
+    read, write = os.pipe()
+    server = subprocess.Popen(
+        [exe, "-displayfd", str(write), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+        pass_fds=(write,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    os.close(write)
+    try:
+        with os.fdopen(read) as pipe:
+            number = pipe.readline().strip()  # written once the server accepts clients
+        assert number.isdigit(), f"Xvfb did not start (exit status {server.poll()})"
+        env = no_display_env()
+        env["DISPLAY"] = f":{number}"
+        yield env
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_viewer_runs_an_episode_and_changes_nothing(tmp_path, xvfb, backend):
+    common = ("--mode", "learning", "--backend", backend, "--steps", "50", "--seed", "2")
+    shown = run(
+        "--viewer",
+        "--viewer-speed",
+        "1000",
+        *common,
+        "--json",
+        "--out",
+        "v",
+        cwd=tmp_path,
+        env=xvfb,
+    )
+    assert shown.returncode == 0, shown.stderr
+    assert "Traceback" not in shown.stderr
+    plain = run(*common, "--json", "--out", "p", cwd=tmp_path, env=xvfb)
+    assert plain.returncode == 0, plain.stderr
+    assert json.loads(shown.stdout.splitlines()[-1]) == json.loads(plain.stdout.splitlines()[-1])
+    assert (tmp_path / "v" / "results.jsonl").exists()
+
+
+API = """
+import json, os, sys, time
+
+import numpy as np
+from PIL import ImageGrab
+
+from museum_mj import Scenario
+from museum_mj.episode import run_episode
+from museum_mj.viz.live import LiveViewer, ViewerClosed
+
+sc = Scenario.preset("3t3r")
+out = {}
+with LiveViewer(sc, mode="apf", backend="kinematic", speed=8.0) as viewer:
+    start = time.monotonic()
+    run_episode(sc, "apf", "kinematic", seed=1, steps=100, on_step=viewer)
+    out["wall_s"] = time.monotonic() - start
+    out["museum_s"] = 100 * sc.control_dt
+    out["achieved"] = viewer.achieved_speed
+    time.sleep(0.5)  # a few frames of the last state
+    screen = np.asarray(ImageGrab.grab(xdisplay=os.environ["DISPLAY"]).convert("RGB"), dtype=float)
+    out["robot_pixels"] = [
+        int((np.abs(screen - 255 * np.array(r.rgba[:3])).max(axis=-1) < 40).sum())
+        for r in sc.robots
+    ]
+
+with LiveViewer(sc, mode="apf", backend="kinematic", speed=1000.0) as viewer:
+    def on_step(view):
+        if view.step == 20:
+            viewer.handle.close()
+        viewer(view)
+    try:
+        run_episode(sc, "apf", "kinematic", seed=1, steps=200, on_step=on_step)
+    except ViewerClosed:
+        out["closed"] = True
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def api_run(xvfb, tmp_path_factory) -> dict[str, object]:
+    res = subprocess.run(
+        [sys.executable, "-c", API],
+        cwd=tmp_path_factory.mktemp("api"),
+        env=xvfb,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout.splitlines()[-1])
+
+
+def test_viewer_keeps_to_the_requested_pace(api_run):
+    # 3.2 s of museum at 8x real time: never faster than 0.4 s of wall clock
+    assert api_run["wall_s"] >= api_run["museum_s"] / 8.0 * 0.95
+    assert api_run["achieved"] <= 8.0 * 1.05
+
+
+def test_viewer_shows_each_robot_in_its_colour(api_run):
+    assert all(n >= 20 for n in api_run["robot_pixels"]), api_run["robot_pixels"]
+
+
+def test_closing_the_window_stops_the_episode(api_run):
+    assert api_run.get("closed") is True
+
+
+def test_closing_the_window_on_the_command_line_is_exit_130(tmp_path, xvfb):
+    code = (
+        "import sys\n"
+        "from museum_mj import run\n"
+        "from museum_mj.viz import live\n"
+        "call = live.LiveViewer.__call__\n"
+        "def closing(self, view):\n"
+        "    if view.step == 10:\n"
+        "        self.handle.close()\n"
+        "    call(self, view)\n"
+        "live.LiveViewer.__call__ = closing\n"
+        "sys.exit(run.main(['--viewer', '--viewer-speed', '1000', '--backend', 'kinematic',\n"
+        "                   '--steps', '500', '--out', 'o']))\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=xvfb, capture_output=True, text=True
+    )
+    assert res.returncode == 130, res.stderr
+    assert res.stderr.splitlines()[-1] == "museum_mj.run: interrupted"
+    assert not (tmp_path / "o" / "results.jsonl").exists()
