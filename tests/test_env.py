@@ -39,6 +39,13 @@ def test_parallel_api(backend_name, action_mode):
     parallel_api_test(env, num_cycles=60)  # each episode truncates after 40 steps
 
 
+def test_parallel_api_3t3r_heterogeneous(action_mode):
+    env = MuseumParallelEnv(
+        scenario="3t3r", group="heterogeneous", action_mode=action_mode, max_steps=30
+    )
+    parallel_api_test(env, num_cycles=40)
+
+
 def test_parallel_seed(backend_name, action_mode):
     parallel_seed_test(
         lambda: MuseumParallelEnv(backend=backend_name, action_mode=action_mode, max_steps=50),
