@@ -3,12 +3,15 @@
     python -m museum_mj.sweep experiments/paper.toml --backend kinematic
     python -m museum_mj.sweep experiments/paper.toml --backend mujoco --episodes 20
     python -m museum_mj.sweep experiments/smoke.toml            # seconds, both backends
+    python -m museum_mj.sweep experiments/paper.toml --executor ray [--address auto]  # Ray tasks
 
 Every (variant, scenario, group) of the grid (`museum_mj.lab.grid`) runs under every mode and
 backend, for the grid's seeds. Episodes of one configuration run as batches of at most 100:
 on mujoco one `mujoco.batch.Batch` on every core (GIL released), on kinematic one process per
-core. Each episode's row is appended to OUT/results.jsonl as its batch ends, carrying the
-configuration's fingerprint, variant, grid name, steps, seed and package version.
+core; with --executor ray, as Ray tasks on a local instance or an existing cluster
+(`museum_mj.lab.executors`), with the same rows. Each episode's row is appended to
+OUT/results.jsonl as its batch ends, carrying the configuration's fingerprint, variant, grid
+name, steps, seed and package version.
 
 Resume and safety: a rerun skips exactly the (fingerprint, mode, backend, seed, steps) rows
 already present; a folder that holds rows of another grid or of a different configuration
@@ -34,6 +37,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from museum_mj.lab import executors
 from museum_mj.lab import grid as grids
 from museum_mj.lab.atomic import write_atomic
 from museum_mj.lab.cli import Parser, UsageError
@@ -56,13 +60,22 @@ class Task:
     grid: str
 
 
-def run_task(task: Task) -> list[dict[str, Any]]:
-    """Run one batch; returns its rows, in seed order."""
+def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
+    """Run one batch; returns its rows, in seed order.
+
+    nthread: threads of a mujoco batch (default: one per core, at most one per episode); the
+    rows do not depend on it.
+    """
     from museum_mj import __version__
     from museum_mj.episode import run_episodes
 
     c = task.configuration
-    results = run_episodes(c.scenario, task.mode, task.backend, task.seeds, c.scenario.steps)
+    backend: Any = task.backend
+    if nthread is not None and task.backend == "mujoco":
+        from museum_mj.sim.backends.mujoco import MujocoBackend
+
+        backend = MujocoBackend(c.scenario, task.seeds, nthread=nthread)
+    results = run_episodes(c.scenario, task.mode, backend, task.seeds, c.scenario.steps)
     meta = {
         "grid": task.grid,
         "variant": c.variant,
@@ -190,9 +203,12 @@ def run_sweep(
     config: dict[str, Any] | None = None,
     workers: int | None = None,
     say: Callable[[str], None] = print,
+    executor: Callable[..., None] | None = None,
 ) -> int:
     """Run every missing episode of `grid` into OUT/results.jsonl; returns the number run.
 
+    executor: runs the batches, called as executor(tasks, on_rows, workers), e.g. a
+    `museum_mj.lab.executors.RayExecutor`; default `execute` with `workers` processes.
     Raises ConfigError (before anything runs) for a folder of another grid or configuration,
     a folder in use by another sweep, or unreadable results.
     """
@@ -232,7 +248,10 @@ def run_sweep(
                 bar.update(len(batch))
                 bar.unit = "episode"
 
-            execute(tasks, write, workers or min(2, os.cpu_count() or 1))
+            if executor is None:
+                execute(tasks, write, workers or min(2, os.cpu_count() or 1))
+            else:
+                executor(tasks, write, workers)
     return total
 
 
@@ -285,7 +304,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", type=Path, default=None, help="output folder (default experiments/results/<grid>)"
     )
-    p.add_argument("--workers", type=int, default=None, help="processes for kinematic batches")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes for kinematic batches; with --executor ray, batches at once "
+        "(default: as many as the cluster's CPUs take)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=["local", "ray"],
+        default="local",
+        help="local: this machine's cores; ray: Ray tasks (pip install 'museum_mj[ray]')",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --executor ray: the Ray cluster to use, e.g. auto or ray://HEAD:10001 "
+        "(default: a local Ray instance for this sweep)",
+    )
     p.add_argument("--no-report", action="store_true", help="skip REPORT.md and figures")
     return p
 
@@ -306,6 +343,8 @@ def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]
         changes["modes"] = tuple(dict.fromkeys(args.modes))
     if args.workers is not None:
         grids.positive_count("--workers", args.workers, 64)
+    if args.address is not None and args.executor != "ray":
+        raise UsageError("--address: needs --executor ray")
     config = None
     if args.config is not None:
         config = grids.read_toml(args.config, "--config")
@@ -316,12 +355,15 @@ def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]
 def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     out = None
+    executor = None
     try:
         args = build_parser().parse_args(argv)
         grid, config = resolve_grid(args)
         out = args.out or Path("experiments") / "results" / grid.name
         Scenario.preset(grid.scenarios[0])  # the package imports before anything runs
-        n = run_sweep(grid, out, config=config, workers=args.workers)
+        if args.executor == "ray":
+            executor = executors.RayExecutor(args.address)
+        n = run_sweep(grid, out, config=config, workers=args.workers, executor=executor)
         print(f"museum_mj.sweep: {n} episodes run; results in {out / 'results.jsonl'}")
         if not args.no_report:
             from museum_mj.lab.report import write_report
@@ -338,6 +380,9 @@ def main(argv: list[str] | None = None) -> int:
     except SimulationDiverged as err:
         print(f"museum_mj.sweep: simulation diverged: {err}", file=sys.stderr)
         return 1
+    except executors.ExecutorFailed as err:
+        print(f"museum_mj.sweep: error: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(_stopped("interrupted", out), file=sys.stderr)
         return 130
@@ -345,6 +390,8 @@ def main(argv: list[str] | None = None) -> int:
         print(_stopped("terminated", out), file=sys.stderr)
         return 143
     finally:
+        if executor is not None:
+            executor.close()
         signal.signal(signal.SIGTERM, previous)
 
 

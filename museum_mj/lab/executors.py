@@ -1,0 +1,181 @@
+"""Where a sweep's batches run: `--executor local` (the default) or `--executor ray`.
+
+local: `museum_mj.lab.sweep.execute`, mujoco batches in the sweep's process (one
+`mujoco.batch.Batch` on every core) and kinematic batches in one worker process per core.
+
+ray: `RayExecutor`, every batch a Ray task, on a local Ray instance that the sweep starts
+and stops (no `--address`) or on an existing cluster (`--address`, e.g. `auto` for the
+cluster this machine belongs to, or `ray://HEAD:10001`). A kinematic batch is a task of 1
+CPU; a mujoco batch is a task of 2 CPUs (fewer on smaller nodes) that steps its
+`mujoco.batch.Batch` on that many threads, so Ray's CPU count bounds the threads in use
+(the batch's thread count does not change its rows: each episode is stepped alone). Every
+task runs `museum_mj.lab.sweep.run_task`, the function the local executor runs, on the same
+`Task`, so rows, seeding and fingerprints are the same; planning, resume, the folder lock
+and appending rows stay in the sweep's process. Rows are appended as each task ends, in the
+order tasks end.
+
+A failed task (a diverged simulation, a bad user policy) and Ctrl-C cancel every task still
+queued or running (`ray.cancel(force=True)`) before the sweep stops; the rows already
+appended are kept, and a rerun resumes. Workers must run the same museum_mj version (checked
+on every row) and import user policies (`package.module:Class`) themselves: on an existing
+cluster, install them there.
+
+Ray is an optional dependency: `pip install "museum_mj[ray]"`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import signal
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
+
+from museum_mj.lab.cli import UsageError
+
+RAY_INSTALL = "pip install 'museum_mj[ray]'"
+MUJOCO_TASK_CPUS = 2  # CPUs (and MuJoCo threads) of one mujoco batch; 2 threads: 1.94x of 1
+WAIT_S = 0.5  # s between looks at the running tasks, so that Ctrl-C is seen at once
+
+
+class ExecutorFailed(Exception):
+    """The executor itself failed (Ray could not start, a worker died); one line, exit 1."""
+
+
+def import_ray() -> ModuleType:
+    """The `ray` module, or UsageError (one line) saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise UsageError(f"--executor ray: Ray is not installed; {RAY_INSTALL}") from None
+    return ray
+
+
+def run_ray_task(task: Any, nthread: int | None) -> list[dict[str, Any]]:
+    """What one Ray task runs: `museum_mj.lab.sweep.run_task` with `nthread` MuJoCo threads."""
+    from museum_mj.lab.sweep import run_task
+
+    return run_task(task, nthread=nthread)
+
+
+class RayExecutor:
+    """Runs a sweep's batches as Ray tasks; called as `executor(tasks, on_rows, workers)`.
+
+    Args:
+        address: an existing cluster's address (anything `ray.init(address=...)` takes);
+            None starts a private local instance on this machine's cores for the sweep.
+    Raises:
+        UsageError: Ray is not installed (at construction, before anything runs).
+    """
+
+    def __init__(self, address: str | None = None):
+        self.ray = import_ray()
+        self.address = address
+        self._connected = False
+
+    def __call__(
+        self,
+        tasks: list[Any],
+        on_rows: Callable[[list[dict[str, Any]]], None],
+        workers: int | None = None,
+    ) -> None:
+        """Run `tasks`; `on_rows` receives each task's rows as it ends.
+
+        Args:
+            workers: at most this many tasks queued or running at once (None: all of them;
+                Ray runs as many as the cluster's CPUs allow).
+        Raises:
+            whatever a task raised (SimulationDiverged, ConfigError), as raised there;
+            ExecutorFailed for Ray's own failures; UsageError for a cluster it cannot reach.
+        """
+        if not tasks:
+            return
+        ray = self.ray
+        self._connect()
+        threads = self._mujoco_threads()
+        remote = ray.remote(run_ray_task)
+        queue = list(reversed(tasks))
+        running: dict[Any, Any] = {}
+        limit = workers or len(tasks)
+        try:
+            while queue or running:
+                while queue and len(running) < limit:
+                    task = queue.pop()
+                    mujoco = task.backend == "mujoco"
+                    options = remote.options(num_cpus=threads if mujoco else 1)
+                    running[options.remote(task, threads if mujoco else None)] = task
+                done, _ = ray.wait(list(running), num_returns=1, timeout=WAIT_S)
+                for ref in done:
+                    del running[ref]
+                    on_rows(self._rows(ref))
+        except BaseException:
+            for ref in running:
+                with contextlib.suppress(Exception):  # best effort: Ray may be going down
+                    ray.cancel(ref, force=True)
+            raise
+
+    def close(self) -> None:
+        """Disconnect; a local instance the executor started is stopped."""
+        if self._connected:
+            self.ray.shutdown()
+            self._connected = False
+
+    def _connect(self) -> None:
+        if self._connected:
+            return
+        ray = self.ray
+        handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        options: dict[str, Any] = {
+            "include_dashboard": False,
+            "logging_level": logging.WARNING,
+            "log_to_driver": False,
+        }
+        try:
+            if self.address is None:
+                ray.init(address="local", **options)
+            else:
+                ray.init(address=self.address, **options)
+        except Exception as err:  # whatever Ray raises, one line for the user
+            reason = " ".join(f"{type(err).__name__}: {err}".split())[:300]
+            if self.address is not None:
+                raise UsageError(
+                    f"--address: cannot connect to Ray at {self.address}: {reason}"
+                ) from None
+            raise ExecutorFailed(f"Ray: could not start a local instance: {reason}") from None
+        finally:
+            for s, handler in handlers.items():  # ray.init replaces the sweep's handlers
+                signal.signal(s, handler)
+        self._connected = True
+
+    def _mujoco_threads(self) -> int:
+        """CPUs of one mujoco task: MUJOCO_TASK_CPUS, or the largest node's CPUs if fewer."""
+        nodes = [n for n in self.ray.nodes() if n.get("Alive")]
+        largest = max((n.get("Resources", {}).get("CPU", 0) for n in nodes), default=0)
+        return max(1, min(MUJOCO_TASK_CPUS, int(largest)))
+
+    def _rows(self, ref: Any) -> list[dict[str, Any]]:
+        from museum_mj import __version__
+
+        ray = self.ray
+        try:
+            rows = ray.get(ref)
+        except ray.exceptions.RayTaskError as err:
+            cause = getattr(err, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise ExecutorFailed(f"Ray task failed: {_one_line(err)}") from None
+        except ray.exceptions.RayError as err:
+            raise ExecutorFailed(f"Ray: {_one_line(err)}") from None
+        versions = {row.get("version") for row in rows} - {__version__}
+        if versions:
+            raise ExecutorFailed(
+                f"Ray workers run museum_mj {sorted(map(str, versions))[0]}, this sweep "
+                f"{__version__}: install the same version on the cluster"
+            )
+        return rows
+
+
+def _one_line(err: BaseException) -> str:
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    return lines[-1][:300] if lines else type(err).__name__
