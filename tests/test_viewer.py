@@ -75,15 +75,25 @@ def assert_refused(res: subprocess.CompletedProcess[str], folder: Path) -> str:
     return lines[0]
 
 
-def test_no_display_is_one_line_and_exit_2_before_simulating(scratch):
+NO_DISPLAY = {
+    "unset": (None, "--viewer: no display (DISPLAY is unset)"),
+    "unreachable": (":9173", "--viewer: cannot open a window on display :9173: GLFW"),
+}
+
+
+@pytest.mark.parametrize("case", NO_DISPLAY)
+def test_no_display_is_one_line_and_exit_2_before_simulating(scratch, case):
+    display, message = NO_DISPLAY[case]
+    child_env = no_display_env()
+    if display is not None:
+        child_env["DISPLAY"] = display
     res = run(
         "--viewer",
         *("--mode", "spy_policy:Spy", "--backend", "kinematic", "--steps", "50"),
         cwd=scratch,
-        env=no_display_env(),
+        env=child_env,
     )
-    line = assert_refused(res, scratch)
-    assert "--viewer: no display (DISPLAY is unset)" in line
+    assert message in assert_refused(res, scratch)
     assert not (scratch / "out").exists() or not any((scratch / "out").iterdir())
 
 
