@@ -383,3 +383,15 @@ def test_c5_pairs_on_group_and_seed():
             r["mean_free_robots"] += 1.0  # both groups keep learning > all-adjust > APF
     v = verdict(rows, "C5")
     assert v.verdict == R, v.statistic
+
+
+def test_identical_modes_contradict_an_ordering():
+    """All-adjust equal to APF seed by seed (a [0, 0] interval) is not 'all-adjust < APF'."""
+    rows = coop_rows("mean_free_robots", {"apf": 0.10, "all-adjust": 0.15, "learning": 0.26})
+    by_seed = {(r["group"], r["seed"]): r for r in rows if r["mode"] == "apf"}
+    for r in rows:
+        if r["mode"] == "all-adjust":
+            r["mean_free_robots"] = by_seed[(r["group"], r["seed"])]["mean_free_robots"]
+    v = verdict(rows, "C5")
+    assert v.verdict == F, v.statistic
+    assert "A-P 0.00 [0.00, 0.00]" in v.statistic

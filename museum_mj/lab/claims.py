@@ -9,8 +9,10 @@
     C5  3 targets + 3 robots: free robots learning 0.26 > all-adjust 0.15 > APF 0.10
 
 Verdicts: **reproduced** when every comparison the claim makes holds with its 95 % interval
-clear of the boundary, **not reproduced** when at least one is contradicted with its interval
-clear of the boundary the other way, **inconclusive** otherwise (or when rows are missing).
+clear of the boundary, **not reproduced** when at least one is contradicted: its interval
+lies on the other side of the boundary (for an ordering: at or below a zero difference, so
+identical modes contradict "better than"), **inconclusive** otherwise (or when rows are
+missing).
 Orderings use seed-paired differences; "about equal" (C4) uses an equivalence margin of
 `EQUAL_MARGIN` targets.
 """
@@ -74,10 +76,12 @@ def _combine(parts: list[str]) -> str:
 
 
 def _order(d: stats.Interval) -> str:
-    """A difference that should be positive."""
-    if d.n < 2:
+    """A difference that should be positive: reproduced when its interval lies above 0, not
+    reproduced when it lies at or below 0 (no positive difference is plausible, as when two
+    modes give identical results seed by seed)."""
+    if d.n < 2 or d.high != d.high:  # too few seeds, or no interval (NaN)
         return UNSURE
-    return REPRODUCED if d.above(0) else FAILED if d.below(0) else UNSURE
+    return REPRODUCED if d.above(0) else FAILED if d.high <= 0 else UNSURE
 
 
 def claim_waste(ix: Rows) -> Verdict:
