@@ -171,7 +171,7 @@ def all_adjust_curve(
                 yerr=[np.nan_to_num(p[1].half_width) for p in points],
                 marker="o",
                 capsize=3,
-                color=f"C{i + 1}",
+                color=f"C{2 * i + 1}",  # C2 is the learning reference
                 label=f"all-adjust, {rule}",
             )
         learning = waste.get(("default", group, "learning"))
