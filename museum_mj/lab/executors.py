@@ -37,6 +37,7 @@ from museum_mj.lab.cli import UsageError
 RAY_INSTALL = "pip install 'museum_mj[ray]'"
 MUJOCO_TASK_CPUS = 2  # CPUs (and MuJoCo threads) of one mujoco batch; 2 threads: 1.94x of 1
 WAIT_S = 0.5  # s between looks at the running tasks, so that Ctrl-C is seen at once
+LOCAL_OBJECT_STORE = 256 * 1024**2  # bytes, of a local Ray instance's object store
 
 
 class ExecutorFailed(Exception):
@@ -133,7 +134,9 @@ class RayExecutor:
         }
         try:
             if self.address is None:
-                ray.init(address="local", **options)
+                # Rows are small: a small object store keeps a local instance from reserving
+                # a third of the machine's memory (several at once ran a 24 GB machine out).
+                ray.init(address="local", object_store_memory=LOCAL_OBJECT_STORE, **options)
             else:
                 ray.init(address=self.address, **options)
         except Exception as err:  # whatever Ray raises, one line for the user
