@@ -28,9 +28,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.env import MuseumParallelEnv, slots
 from museum_mj.episode import run_episode
-from museum_mj.lab.atomic import atomic_path, write_atomic
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--episodes", type=int, default=8)

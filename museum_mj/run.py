@@ -9,7 +9,7 @@ Results are appended to OUT/results.jsonl (one JSON line per run, flushed, once 
 files are written); the run's full summary goes to OUT/<run name>.json, its learning trace
 (weights over time, final state-action values) to OUT/<run name>.npz, a plot of the weights
 over time to OUT/<run name>_weights.png and, with --video, the video to OUT/<run name>.mp4;
-each file is written under a temporary name and renamed (`museum_mj.lab.atomic`), so a file
+each file is written under a temporary name and renamed (`museum_mj.atomic`), so a file
 under its final name is always whole. --viewer shows the episode live in MuJoCo's viewer
 (`museum_mj.viz.live`); closing its window stops the run as Ctrl-C does.
 
@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.control.weighting import MODES
-from museum_mj.lab.atomic import atomic_path, write_atomic
 from museum_mj.lab.cli import (
     Parser,
     UsageError,
@@ -241,7 +241,7 @@ def _run(args: argparse.Namespace, sc: Scenario) -> int:
     if args.video is not None:
         video_path = Path(args.video) if args.video else args.out / f"{name}.mp4"
         check_output_file(video_path, "--video")
-        from museum_mj.viz import gl
+        from museum_mj import gl
 
         try:
             gl.select_backend()
@@ -327,7 +327,7 @@ def _episodes(
 def _write_video(
     path: Path, sc: Scenario, args: argparse.Namespace, recordings: dict[str, list[Any]]
 ) -> None:
-    from museum_mj.viz import gl
+    from museum_mj import gl
     from museum_mj.viz.episode_video import write_episode_video
 
     try:

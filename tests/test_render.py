@@ -14,10 +14,9 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from museum_mj import Scenario
+from museum_mj import Scenario, gl
 from museum_mj.lab.bench import measure_fps
 from museum_mj.sim.world import TARGET_HALF_HEIGHT, compile_world
-from museum_mj.viz import gl
 from museum_mj.viz.render import (
     OBSERVED_RGBA,
     UNOBSERVED_RGBA,
@@ -329,7 +328,7 @@ def _select_in_child(
     env["MUJOCO_GL"] = mujoco_gl
     code = (
         "import sys\n"
-        "from museum_mj.viz import gl\n"
+        "from museum_mj import gl\n"
         "try:\n"
         "    print(gl.select_backend())\n"
         "except gl.RenderUnavailable as err:\n"
@@ -360,7 +359,7 @@ def test_osmesa_is_tried_when_egl_fails():
     code = (
         "import sys\n"
         "from museum_mj import Scenario\n"
-        "from museum_mj.viz import gl\n"
+        "from museum_mj import gl\n"
         "from museum_mj.viz.render import MuseumRenderer\n"
         "from museum_mj.sim.world import compile_world\n"
         "try:\n"

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from museum_mj.lab.atomic import write_atomic
+from museum_mj.atomic import write_atomic
 from museum_mj.lab.cli import Parser, check_output_file, cli_main, writing
 from museum_mj.sim.scenario import Scenario
 
@@ -127,9 +127,8 @@ def measure_fps(
         figure is the time spent handing it frames), "frames", "seconds" (wall time, s),
         "width", "height", "quality", "gl" (the GL backend)}.
     """
-    from museum_mj import make_backend
+    from museum_mj import gl, make_backend
     from museum_mj.sim.world import compile_world
-    from museum_mj.viz import gl
     from museum_mj.viz.render import MuseumRenderer
     from museum_mj.viz.video import VideoWriter
 
@@ -180,7 +179,7 @@ def measure_fps(
 
 def render_fps(sc: Scenario, frames: int) -> float | None:
     """`measure_fps` at 640x480, frames/s; None (and a line on stderr) without GL."""
-    from museum_mj.viz import gl
+    from museum_mj import gl
 
     try:
         gl.select_backend()

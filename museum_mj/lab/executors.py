@@ -9,7 +9,7 @@ cluster this machine belongs to, or `ray://HEAD:10001`). A kinematic batch is a 
 CPU; a mujoco batch is a task of 2 CPUs (fewer on smaller nodes) that steps its
 `mujoco.batch.Batch` on that many threads, so Ray's CPU count bounds the threads in use
 (the batch's thread count does not change its rows: each episode is stepped alone). Every
-task runs `museum_mj.lab.sweep.run_task`, the function the local executor runs, on the same
+task runs `museum_mj.lab.tasks.run_task`, the function the local executor runs, on the same
 `Task`, so rows, seeding and fingerprints are the same; planning, resume, the folder lock
 and appending rows stay in the sweep's process. Rows are appended as each task ends, in the
 order tasks end.
@@ -54,8 +54,8 @@ def import_ray() -> ModuleType:
 
 
 def run_ray_task(task: Any, nthread: int | None) -> list[dict[str, Any]]:
-    """What one Ray task runs: `museum_mj.lab.sweep.run_task` with `nthread` MuJoCo threads."""
-    from museum_mj.lab.sweep import run_task
+    """What one Ray task runs: `museum_mj.lab.tasks.run_task` with `nthread` MuJoCo threads."""
+    from museum_mj.lab.tasks import run_task
 
     return run_task(task, nthread=nthread)
 

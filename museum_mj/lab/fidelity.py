@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.control.weighting import MODES
 from museum_mj.episode import StepView, run_episodes
-from museum_mj.lab.atomic import atomic_path, write_atomic
 from museum_mj.lab.cli import Parser, UsageError, check_mode, check_output_dir, cli_main, writing
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.backends.kinematic import twin_step

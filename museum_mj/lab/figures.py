@@ -1,6 +1,6 @@
 """The paper's figures regenerated from sweep rows, beside the paper's numbers.
 
-Every figure is written atomically (`museum_mj.lab.atomic`). Error bars are 95 % confidence
+Every figure is written atomically (`museum_mj.atomic`). Error bars are 95 % confidence
 intervals over episodes (Student t); draw rates carry Wilson intervals.
 """
 
@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj.atomic import atomic_path
 from museum_mj.lab import stats
-from museum_mj.lab.atomic import atomic_path
 from museum_mj.lab.claims import CHANCE_DRAW, PAPER
 
 GROUPS = ("homogeneous", "heterogeneous")

@@ -31,6 +31,7 @@ def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -
         + " |"
     )
     lines = [head, "|" + "---|" * (4 + len(METRICS))]
+
     def order(key: tuple[str, str, str]) -> tuple[Any, ...]:
         mode = key[2]
         rank = claims.MODES.index(mode) if mode in claims.MODES else len(claims.MODES)

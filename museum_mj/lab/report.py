@@ -21,8 +21,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from museum_mj.atomic import write_atomic
 from museum_mj.lab import claims, figures, physics, sensitivity, stats
-from museum_mj.lab.atomic import write_atomic
 from museum_mj.lab.cli import Parser, UsageError
 from museum_mj.lab.figures import plot_trace
 from museum_mj.lab.grid import to_toml

@@ -8,7 +8,7 @@
   side file `<name>.torn`, so the next row is not glued onto it.
 - `folder_lock` holds an exclusive lock on an output folder (flock, released by the kernel
   when the process dies, even by SIGKILL): a second writer is refused, not interleaved.
-- Whole files are written atomically (`museum_mj.lab.atomic`).
+- Whole files are written atomically (`museum_mj.atomic`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from museum_mj.lab.atomic import write_atomic
+from museum_mj.atomic import write_atomic
 from museum_mj.sim.scenario import ConfigError
 
 __all__ = [

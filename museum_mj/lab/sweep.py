@@ -33,56 +33,21 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from museum_mj.atomic import write_atomic
 from museum_mj.lab import executors
 from museum_mj.lab import grid as grids
-from museum_mj.lab.atomic import write_atomic
 from museum_mj.lab.cli import Parser, UsageError
 from museum_mj.lab.grid import Configuration, Grid
 from museum_mj.lab.store import append_jsonl, folder_lock, read_rows, repair_torn_tail
+from museum_mj.lab.tasks import Task, run_task
 from museum_mj.sim.backends import SimulationDiverged
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 MANIFEST = "configs.json"  # fingerprint -> the configuration it names
-
-
-@dataclass(frozen=True)
-class Task:
-    """One batch: some seeds of one configuration under one mode on one backend."""
-
-    configuration: Configuration
-    mode: str
-    backend: str
-    seeds: tuple[int, ...]
-    grid: str
-
-
-def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
-    """Run one batch; returns its rows, in seed order.
-
-    nthread: threads of a mujoco batch (default: one per core, at most one per episode); the
-    rows do not depend on it.
-    """
-    from museum_mj import __version__
-    from museum_mj.episode import run_episodes
-
-    c = task.configuration
-    backend: Any = task.backend
-    if nthread is not None and task.backend == "mujoco":
-        from museum_mj.sim.backends.mujoco import MujocoBackend
-
-        backend = MujocoBackend(c.scenario, task.seeds, nthread=nthread)
-    results = run_episodes(c.scenario, task.mode, backend, task.seeds, c.scenario.steps)
-    meta = {
-        "grid": task.grid,
-        "variant": c.variant,
-        "fingerprint": c.fingerprint,
-        "version": __version__,
-    }
-    return [{**r.summary(), **meta} for r in results]
 
 
 def row_key(row: dict[str, Any]) -> tuple[Any, ...]:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from museum_mj.viz.gl import rendering_disabled
+from museum_mj.gl import rendering_disabled
 
 with rendering_disabled():
     import mujoco

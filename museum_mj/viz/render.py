@@ -1,7 +1,7 @@
 """Offscreen frames of the museum that tell the story, from any backend's state.
 
 `MuseumRenderer` writes robot poses and target positions into its own MjData, recolours its
-own copy of the model, renders with `mujoco.Renderer` (GL backend from `museum_mj.viz.gl`) and
+own copy of the model, renders with `mujoco.Renderer` (GL backend from `museum_mj.gl`) and
 draws a text overlay and a legend with Pillow. What a frame shows:
 
 - each robot in its colour (`RobotSpec.rgba`) with a translucent disc of its sensing range;
@@ -32,10 +32,11 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw
 
+from museum_mj import gl
 from museum_mj.sim.diffdrive import pose_to_free_joint
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import TARGET_RGBA, WorldIndex
-from museum_mj.viz import gl, overlay
+from museum_mj.viz import overlay
 from museum_mj.viz.camera import Camera, project
 
 UNOBSERVED_RGBA = TARGET_RGBA

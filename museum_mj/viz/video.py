@@ -21,7 +21,7 @@ import imageio.v3
 import imageio_ffmpeg
 import numpy as np
 
-from museum_mj.lab.atomic import atomic_path
+from museum_mj.atomic import atomic_path
 
 DEFAULT_CRF = 23  # libx264's default quality: visually clean for flat-coloured scenes
 
@@ -36,7 +36,7 @@ def macro_block_size(width: int, height: int) -> int:
 class VideoWriter:
     """Write frames to an MP4 file; the file appears under its name only when complete.
 
-    Frames go to a temporary file beside `path` (`museum_mj.lab.atomic.atomic_path`); a normal
+    Frames go to a temporary file beside `path` (`museum_mj.atomic.atomic_path`); a normal
     `close()` (or leaving the with-block normally) renames it to `path`. On an exception inside
     the with-block, or `abort()`, the temporary file is deleted, so nothing that looks like a
     whole video is left behind.

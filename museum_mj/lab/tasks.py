@@ -1,0 +1,45 @@
+"""One batch of a sweep, and the function that runs it, wherever it runs (this process, a
+worker process or a Ray task): the same `Task` always gives the same rows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from museum_mj.lab.grid import Configuration
+
+
+@dataclass(frozen=True)
+class Task:
+    """One batch: some seeds of one configuration under one mode on one backend."""
+
+    configuration: Configuration
+    mode: str
+    backend: str
+    seeds: tuple[int, ...]
+    grid: str
+
+
+def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
+    """Run one batch; returns its rows, in seed order.
+
+    nthread: threads of a mujoco batch (default: one per core, at most one per episode); the
+    rows do not depend on it.
+    """
+    from museum_mj import __version__
+    from museum_mj.episode import run_episodes
+
+    c = task.configuration
+    backend: Any = task.backend
+    if nthread is not None and task.backend == "mujoco":
+        from museum_mj.sim.backends.mujoco import MujocoBackend
+
+        backend = MujocoBackend(c.scenario, task.seeds, nthread=nthread)
+    results = run_episodes(c.scenario, task.mode, backend, task.seeds, c.scenario.steps)
+    meta = {
+        "grid": task.grid,
+        "variant": c.variant,
+        "fingerprint": c.fingerprint,
+        "version": __version__,
+    }
+    return [{**r.summary(), **meta} for r in results]
