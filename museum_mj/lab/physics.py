@@ -86,16 +86,18 @@ def survival_lines(rows: list[dict[str, Any]], variant: str = "default") -> list
 
 def section(rows: list[dict[str, Any]]) -> list[str]:
     """The report's closed-loop fidelity section; empty unless both backends ran."""
-    survival = survival_lines(rows)
+    variants = {r.get("variant", "default") for r in rows}
+    variant = "default" if "default" in variants or len(variants) != 1 else variants.pop()
+    survival = survival_lines(rows, variant)
     if not survival:
         return []
     return [
-        "## Physics against the twin (closed loop, default variant)",
+        f"## Physics against the twin (closed loop, variant {variant})",
         "",
         "Paired on seeds: mujoco minus kinematic, mean [95 % CI]; * marks an interval that "
         "excludes 0.",
         "",
-        *paired_backend_table(rows),
+        *paired_backend_table(rows, variant),
         "",
         *survival,
         "",
