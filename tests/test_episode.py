@@ -43,7 +43,7 @@ SUMMARY_KEYS = {
     "mean_unneeded_robots",
     "video",
 }
-LEARNER_KEYS = {"learned_weights", "weight_difference_11", "draw_11"}
+LEARNER_KEYS = {"learned_weights", "weight_difference_11", "draw_11", "trace_11"}
 
 
 @cache

@@ -315,7 +315,7 @@ def test_physics_table_pairs_seeds_and_marks_only_clear_differences():
     lines = physics.paired_backend_table(twin + real)
     assert len(lines) == 2 + 2 * 3  # head, rule, 2 groups x 3 modes
     first = [c.strip() for c in lines[2].strip("|").split("|")]
-    assert first[:4] == ["1t2r", "heterogeneous", "all-adjust", "10"]
+    assert first[:4] == ["1t2r", "heterogeneous", "apf", "10"]  # the paper's mode order
     assert first[4] == "+40.0 [+40.0, +40.0] *"
     assert first[5] == "+0.000 [+0.000, +0.000]"  # equal on every seed: no mark
 
