@@ -59,14 +59,10 @@ from museum_mj.sim.world import compile_world
 from museum_mj.viz.render import (
     FAST_STACKS,
     HEADLIGHT,
-    OBSERVED_RGBA,
     PLANE_GRID,
     SENSING_ALPHA,
     SUN_DIFFUSE,
-    UNOBSERVED_RGBA,
-    WASTE_RGBA,
-    weight_grey,
-    weight_radius,
+    MarkerPainter,
 )
 
 REFRESH_HZ = 60.0  # at most this many viewer syncs per wall-clock second
@@ -151,7 +147,7 @@ def check_display() -> None:
         )
 
 
-class LiveViewer:
+class LiveViewer(MarkerPainter):
     """An `on_step` callback that shows one episode of a batch in the interactive viewer.
 
     Args:
@@ -357,28 +353,6 @@ class LiveViewer:
         m.light_specular[:] = 0.0
         m.geom_size[m.geom_type == mujoco.mjtGeom.mjGEOM_PLANE, 2] = PLANE_GRID
         m.vis.quality.numstacks = min(m.vis.quality.numstacks, FAST_STACKS)
-
-    def _set_weights(self, w: np.ndarray) -> None:
-        if np.array_equal(w, self._weights):
-            return
-        geoms = self.index.weight_marker_geom
-        grey = weight_grey(w)
-        self.model.geom_rgba[geoms] = np.column_stack([grey, grey, grey, np.ones_like(grey)])
-        chassis = self.scenario.robot_values("chassis_radius")
-        self.model.geom_size[geoms, 0] = weight_radius(w, chassis)
-        self._weights = w.copy()
-
-    def _set_observers(self, seen: np.ndarray) -> None:
-        if np.array_equal(seen, self._observers):
-            return
-        idx = self.index
-        self.model.geom_rgba[idx.target_geom] = np.where(
-            (seen >= 1)[:, None], OBSERVED_RGBA, UNOBSERVED_RGBA
-        )
-        self.model.geom_rgba[idx.waste_mark_geom] = np.where(
-            (seen >= 2)[:, None], WASTE_RGBA, (*WASTE_RGBA[:3], 0.0)
-        )
-        self._observers = seen.copy()
 
 
 class _TextPanel:

@@ -64,7 +64,42 @@ def weight_radius(weight: np.ndarray, chassis_radius: np.ndarray) -> np.ndarray:
     return MARKER_RADIUS * np.asarray(chassis_radius, dtype=float) * w
 
 
-class MuseumRenderer:
+class MarkerPainter:
+    """Shows weights and observers by recolouring a model copy: the weight dots' grey level and
+    size, observed targets and waste rings. Shared by `MuseumRenderer` and the live viewer;
+    the class using it holds `model`, `index`, `scenario`, `_weights` ((R,), NaN at first) and
+    `_observers` ((M,), -1 at first)."""
+
+    model: mujoco.MjModel
+    index: WorldIndex
+    scenario: Scenario
+    _weights: np.ndarray
+    _observers: np.ndarray
+
+    def _set_weights(self, w: np.ndarray) -> None:
+        if np.array_equal(w, self._weights):
+            return
+        geoms = self.index.weight_marker_geom
+        grey = weight_grey(w)
+        self.model.geom_rgba[geoms] = np.column_stack([grey, grey, grey, np.ones_like(grey)])
+        chassis = self.scenario.robot_values("chassis_radius")
+        self.model.geom_size[geoms, 0] = weight_radius(w, chassis)
+        self._weights = w.copy()
+
+    def _set_observers(self, seen: np.ndarray) -> None:
+        if np.array_equal(seen, self._observers):
+            return
+        idx = self.index
+        self.model.geom_rgba[idx.target_geom] = np.where(
+            (seen >= 1)[:, None], OBSERVED_RGBA, UNOBSERVED_RGBA
+        )
+        self.model.geom_rgba[idx.waste_mark_geom] = np.where(
+            (seen >= 2)[:, None], WASTE_RGBA, (*WASTE_RGBA[:3], 0.0)
+        )
+        self._observers = seen.copy()
+
+
+class MuseumRenderer(MarkerPainter):
     """Frames of one museum from a fixed camera; holds its own model copy, MjData and GL context.
 
     Args:
@@ -221,28 +256,6 @@ class MuseumRenderer:
         self.model.geom_rgba[self.index.sensing_range_geom] = np.column_stack(
             [rgba[:, :3], np.full(len(rgba), SENSING_ALPHA)]
         )
-
-    def _set_weights(self, w: np.ndarray) -> None:
-        if np.array_equal(w, self._weights):
-            return
-        geoms = self.index.weight_marker_geom
-        grey = weight_grey(w)
-        self.model.geom_rgba[geoms] = np.column_stack([grey, grey, grey, np.ones_like(grey)])
-        chassis = self.scenario.robot_values("chassis_radius")
-        self.model.geom_size[geoms, 0] = weight_radius(w, chassis)
-        self._weights = w.copy()
-
-    def _set_observers(self, seen: np.ndarray) -> None:
-        if np.array_equal(seen, self._observers):
-            return
-        idx = self.index
-        self.model.geom_rgba[idx.target_geom] = np.where(
-            (seen >= 1)[:, None], OBSERVED_RGBA, UNOBSERVED_RGBA
-        )
-        self.model.geom_rgba[idx.waste_mark_geom] = np.where(
-            (seen >= 2)[:, None], WASTE_RGBA, (*WASTE_RGBA[:3], 0.0)
-        )
-        self._observers = seen.copy()
 
 
 def check_settings(
