@@ -205,17 +205,17 @@ def claims_section(
     rows: list[dict[str, Any]], variants: set[str] | None = None
 ) -> tuple[list[str], dict[str, Any]]:
     """Markdown lines with one verdict line per claim and (variant, backend) of `variants`
-    (default: all); the verdicts as JSON."""
+    (default: all); the verdicts of every (variant, backend) as JSON."""
     lines, data = [], {}
     for (variant, backend), family in sorted(_families(rows).items()):
+        found = claims.verdicts(family)
+        data[f"{variant}/{backend}"] = {v.claim: [v.verdict, v.statistic] for v in found}
         if variants is not None and variant not in variants:
             continue
         lines += [f"### {variant}, {backend}", ""]
-        found = claims.verdicts(family)
         for v in found:
             lines.append(f"- **{v.claim} {v.verdict}**: {claims.CLAIMS[v.claim]}. {v.statistic}")
         lines.append("")
-        data[f"{variant}/{backend}"] = {v.claim: [v.verdict, v.statistic] for v in found}
     return lines, data
 
 
@@ -290,7 +290,6 @@ def write_report(out: Path) -> Path:
     # and the map of every claim under every variant.
     focus = variants if len(variants) <= 3 or "default" not in variants else {"default"}
     verdict_lines, verdicts = claims_section(rows, focus)
-    _, verdicts = claims_section(rows)
     figure_names = _figures(rows, out, focus)
     map_lines = sensitivity.section(rows, manifest, out) if len(variants) > 1 else []
     write_atomic(
