@@ -1,4 +1,5 @@
-"""Readings built by hand, in the observing robot's frame, for the controller tests."""
+"""Hand-made test inputs: readings in the observing robot's frame for the controller tests,
+and a spy policy module for the command-line tests."""
 
 from __future__ import annotations
 
@@ -38,3 +39,26 @@ def stack_episodes(*parts: Readings) -> Readings:
     return Readings(
         *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Readings))
     )
+
+
+# A user policy module for command-line tests: weight 1.0 like apf, and it touches
+# ./simulated at the first step of an episode, so a test can tell whether anything ran.
+SPY = '''
+from pathlib import Path
+
+import numpy as np
+
+
+class Spy:
+    """Weight 1.0, like apf; touches ./simulated at the first step of an episode."""
+
+    def __init__(self, scenario, n_episodes, rngs):
+        self.weights = np.ones((n_episodes, scenario.n_robots))
+        self.stepped = False
+
+    def update(self, readings):
+        if not self.stepped:
+            Path("simulated").touch()
+            self.stepped = True
+        return self.weights
+'''

@@ -19,26 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-SPY = '''
-from pathlib import Path
-
-import numpy as np
-
-
-class Spy:
-    """Weight 1.0, like apf; touches ./simulated at the first step of an episode."""
-
-    def __init__(self, scenario, n_episodes, rngs):
-        self.weights = np.ones((n_episodes, scenario.n_robots))
-        self.stepped = False
-
-    def update(self, readings):
-        if not self.stepped:
-            Path("simulated").touch()
-            self.stepped = True
-        return self.weights
-'''
+from handmade import SPY
 
 
 @pytest.fixture
