@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.control import Controller
+from museum_mj.control.policy_values import PolicyError, checked_report
 from museum_mj.control.weighting import policy_reports
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.sim.backends import BatchBackend, make_batch
@@ -101,7 +102,8 @@ def run_episodes(
     sim = make_batch(scenario, backend, list(seeds)) if isinstance(backend, str) else backend
     if isinstance(backend, BatchBackend):
         sim.reset(list(seeds))
-    controller = Controller(mode, scenario, sim.streams)
+    controller = Controller(mode, scenario, sim.streams, sim.seeds)
+    check_report_keys(controller.policy, mode, sim.n_episodes)  # refused before any step
     metrics = EpisodeMetrics(
         sim.n_episodes, scenario.n_robots, scenario.n_targets, scenario.control_dt
     )
@@ -128,7 +130,7 @@ def run_episodes(
                     sim.wheel_speeds,
                 )
             )
-    reports = policy_reports(controller.policy, sim.n_episodes)
+    reports = policy_reports(controller.policy, sim.n_episodes, mode)
     return [
         _result(scenario, mode, sim, reports[e], metrics, trace, e, steps)
         for e in range(sim.n_episodes)
@@ -141,6 +143,26 @@ RESERVED = {
 }
 
 
+def check_report_keys(policy: object, mode: str, n_episodes: int) -> None:
+    """ConfigError if the policy's `report()` would overwrite a row key (RESERVED).
+
+    Called before the first step, so a clash is refused before anything is simulated; a
+    report that cannot be made before any step is checked after the episode instead.
+    """
+    try:
+        reports = policy_reports(policy, n_episodes, mode)
+    except PolicyError:
+        return
+    for report in reports:
+        _refuse_reserved(report, mode)
+
+
+def _refuse_reserved(report: dict[str, Any], mode: str) -> None:
+    clash = RESERVED & set(report)
+    if clash:  # a policy's report must not overwrite what identifies the row
+        raise ConfigError(f"mode: {mode}.report() uses reserved keys {sorted(clash)}")
+
+
 def _result(
     sc: Scenario,
     mode: str,
@@ -151,9 +173,8 @@ def _result(
     e: int,
     steps: int,
 ) -> EpisodeResult:
-    clash = RESERVED & set(report)
-    if clash:  # a policy's report must not overwrite what identifies the row
-        raise ConfigError(f"mode: {mode}.report() uses reserved keys {sorted(clash)}")
+    _refuse_reserved(report, mode)
+    checked_report(report, mode, int(sim.seeds[e]))
     arrays = {k: v for k, v in report.items() if isinstance(v, np.ndarray)}
     values = {k: v for k, v in report.items() if k not in arrays}
     result = EpisodeResult(

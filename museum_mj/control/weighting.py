@@ -26,6 +26,7 @@ import numpy as np
 
 from museum_mj.control.all_adjust import AllAdjust
 from museum_mj.control.learner import ConcurrentLearner
+from museum_mj.control.policy_values import PolicyError
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.sensing import Readings
 
@@ -77,8 +78,9 @@ def policy_class(mode: str) -> type[Any]:
     module_name, _, class_name = mode.partition(":")
     try:
         module = importlib.import_module(module_name)
-    except Exception as err:  # any failure to import the user's module is a bad --mode
-        raise ConfigError(f"mode: cannot import {module_name!r}: {err}") from None
+    except (Exception, SystemExit) as err:  # a failing (or exiting) import is a bad --mode
+        reason = f"it called sys.exit({err.code!r})" if isinstance(err, SystemExit) else err
+        raise ConfigError(f"mode: cannot import {module_name!r}: {reason}") from None
     cls = getattr(module, class_name, None)
     if not isinstance(cls, type):
         raise ConfigError(f"mode: {module_name!r} has no class {class_name!r}")
@@ -96,12 +98,19 @@ def make_policy(mode: str, scenario: Scenario, rngs: Sequence[np.random.Generato
     return policy
 
 
-def policy_reports(policy: object, n_episodes: int) -> list[dict[str, Any]]:
-    """The policy's per-episode report, or empty dicts if it has no `report` method."""
+def policy_reports(policy: object, n_episodes: int, mode: str = "") -> list[dict[str, Any]]:
+    """The policy's per-episode report, or empty dicts if it has no `report` method.
+
+    Raises:
+        PolicyError: report() raised or did not return one dict per episode.
+    """
     report = getattr(policy, "report", None)
     if report is None:
         return [{} for _ in range(n_episodes)]
-    reports = list(report())
+    try:
+        reports = list(report())
+    except (Exception, SystemExit) as err:
+        raise PolicyError(f"mode {mode}: report() raised {type(err).__name__}: {err}") from None
     if len(reports) != n_episodes or not all(isinstance(r, dict) for r in reports):
-        raise ConfigError(f"report(): must return one dict per episode ({n_episodes})")
+        raise PolicyError(f"mode {mode}: report() must return one dict per episode ({n_episodes})")
     return reports

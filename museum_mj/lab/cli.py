@@ -1,28 +1,37 @@
 """What every command line shares: one-line errors, exit codes, output-path checks.
 
-Exit status of every `python -m museum_mj.<tool>`, with one line on standard error for every
-failure:
+Exit status of every `python -m museum_mj.<tool>` (run, sweep, report, fidelity, bench),
+decided here once (`cli_main`), with exactly one line on standard error for every failure
+and no traceback:
   0  done;
-  1  the simulation diverged, or an output could not be written (disk full, I/O error): the
-     command line was right but the run failed;
+  1  the simulation diverged, a weight policy failed (PolicyError), the executor failed
+     (ExecutorFailed), the output folder vanished during a sweep, or an output could not be
+     written (disk full, I/O error; the line names the file and the reason): the command
+     line was right but the run failed;
   2  bad arguments, configuration or output paths, detected before anything is simulated
      where they can be known in advance;
-  130  interrupted (Ctrl-C).
+  130  interrupted (Ctrl-C);
+  143  terminated (SIGTERM, e.g. `kill PID`), handled like Ctrl-C: files being written are
+     removed, rows already appended are kept.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
 
+from museum_mj.control.policy_values import PolicyError
 from museum_mj.control.weighting import make_policy, policy_class
+from museum_mj.episode import check_report_keys
 from museum_mj.sim.backends import SimulationDiverged
 from museum_mj.sim.scenario import ConfigError, Scenario
 
@@ -42,30 +51,67 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def cli_main(name: str, body: Callable[[], int]) -> int:
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread while `cli_main` runs; exit code 143.
+
+    A BaseException, like KeyboardInterrupt, so that no `except Exception` swallows it and
+    every `finally` (temporary files, worker pools, Ray tasks) runs on the way out.
+    """
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def cli_main(
+    name: str, body: Callable[[], int], stopped: Callable[[], str] | None = None
+) -> int:
     """Run a command's `body`, turning each failure into one line on stderr and an exit code.
+
+    The codes are those of the module docstring. While `body` runs (in the main thread),
+    SIGTERM raises `Terminated`; the previous handler is restored afterwards.
 
     Args:
         name: the command's name in the messages, e.g. "museum_mj.run".
         body: parses the arguments, checks them and runs; returns the exit code.
+        stopped: what to add to the line on Ctrl-C or SIGTERM, e.g. where the finished
+            episodes are kept ("; finished episodes are kept in ...").
     Returns:
-        body's code, or 2 (UsageError, ConfigError), 1 (OutputError, SimulationDiverged),
-        130 (KeyboardInterrupt). `--help` still exits 0 through SystemExit.
+        body's code, or 2 (UsageError, ConfigError), 1 (OutputError, OSError,
+        SimulationDiverged, PolicyError, ExecutorFailed), 130 (KeyboardInterrupt), 143
+        (Terminated). `--help` still exits 0 through SystemExit.
     """
+    from museum_mj.lab.executors import ExecutorFailed  # here: executors imports this module
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         return body()
     except (UsageError, ConfigError) as err:
         _say(f"{name}: error: {err}")
         return 2
-    except OutputError as err:
+    except (OutputError, ExecutorFailed) as err:
         _say(f"{name}: error: {err}")
+        return 1
+    except OSError as err:  # a write no `writing` block named: name the file the error gives
+        where = err.filename2 or err.filename
+        _say(f"{name}: error: {f'cannot write {where}: ' if where else ''}{_reason(err)}")
         return 1
     except SimulationDiverged as err:
         _say(f"{name}: simulation diverged: {err}")
         return 1
+    except PolicyError as err:  # a weight policy broke the episode: the run failed
+        _say(f"{name}: error: {err}")
+        return 1
     except KeyboardInterrupt:
-        _say(f"{name}: interrupted")
+        _say(f"{name}: interrupted{stopped() if stopped else ''}")
         return 130
+    except Terminated:
+        _say(f"{name}: terminated{stopped() if stopped else ''}")
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _say(message: str) -> None:
@@ -97,11 +143,17 @@ def check_output_file(path: Path, flag: str) -> None:
 
 @contextlib.contextmanager
 def writing(path: Path) -> Iterator[None]:
-    """Turn an OSError raised inside the block into an OutputError naming `path`."""
+    """Turn an OSError raised inside the block into an OutputError (one line, exit 1).
+
+    The line names the file the error names (`museum_mj.atomic` names the target, not its
+    temporary file), else `path` (a file, or the folder a block writes several files in),
+    and the reason, e.g. "cannot write out/REPORT.md: No space left on device".
+    """
     try:
         yield
     except OSError as err:
-        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
+        where = err.filename2 or err.filename or path
+        raise OutputError(f"cannot write {where}: {_reason(err)}") from None
 
 
 def _reason(err: OSError) -> str:
@@ -112,11 +164,13 @@ def _reason(err: OSError) -> str:
 
 
 def check_mode(mode: str, sc: Scenario) -> None:
-    """ConfigError (one line) unless `mode` names a weight policy that can be built for `sc`."""
+    """ConfigError (one line) unless `mode` names a weight policy that can be built for `sc`
+    and whose `report()` leaves the row's own keys alone."""
     policy_class(mode)
     try:
-        make_policy(mode, sc, [np.random.default_rng(0)])
+        policy = make_policy(mode, sc, [np.random.default_rng(0)])
     except ConfigError:
         raise
-    except Exception as err:  # a user's class that cannot be built: a bad --mode
+    except (Exception, SystemExit) as err:  # a user's class that cannot be built: a bad --mode
         raise ConfigError(f"mode: {mode} cannot be built: {type(err).__name__}: {err}") from None
+    check_report_keys(policy, mode, 1)
