@@ -1,4 +1,5 @@
-"""A built wheel, installed outside the checkout, finds its MJCF assets and runs."""
+"""A built wheel, installed outside the checkout, finds its MJCF assets and runs; it ships
+the py.typed marker and the Apache-2.0 LICENSE."""
 
 from __future__ import annotations
 
@@ -118,6 +119,10 @@ def test_installed_wheel_finds_its_assets(tmp_path):
     )
     assert (site / "museum_mj" / "_assets" / "mjcf" / "arena.xml").is_file()
     assert (site / "museum_mj" / "_assets" / "mjcf" / "robot.xml").is_file()
+    # PEP 561: type checkers use the package's annotations only with this marker
+    assert (site / "museum_mj" / "py.typed").is_file()
+    licenses = [p for p in site.glob("museum_mj-*.dist-info/**/LICENSE*") if p.is_file()]
+    assert any("Apache License" in p.read_text() for p in licenses), licenses
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
