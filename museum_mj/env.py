@@ -1,11 +1,15 @@
 """The museum as a PettingZoo `ParallelEnv`: one agent per robot, on either backend.
 
     from museum_mj.env import MuseumParallelEnv
-    env = MuseumParallelEnv(backend="kinematic", action_mode="weight", max_steps=2000)
+    env = MuseumParallelEnv(backend="kinematic", action_mode="weight", max_cycles=2000)
     observations, infos = env.reset(seed=0)
     while env.agents:
         actions = {a: env.action_space(a).sample() for a in env.agents}
         observations, rewards, terminations, truncations, infos = env.step(actions)
+
+As PettingZoo's own environments do, the module offers `parallel_env(**kwargs)` (this class),
+`raw_env(**kwargs)` (its AEC form, `parallel_to_aec`) and `env(**kwargs)` (the AEC form with
+the order-enforcing wrapper).
 
 Agents are `robot_0`, `robot_1`, ... (robot 0 is the fast one of a heterogeneous group).
 Each agent observes only its own sensor readings (`museum_mj.sim.sensing`), as a float32
@@ -22,17 +26,25 @@ weights (`scenario.learning.actions`, 0.5, 1.0, 1.5), the robot then driven by t
 and drive law exactly as in `museum_mj.episode.run_episode` (the weight policy is the agents'
 choice, `ChosenWeights`); with `action_mode="wheels"` a `Box` of the (left, right) wheel speeds,
 rad/s, within the robot's own limit (faster ones are scaled down, ratio kept, as in the
-backends).
+backends); with `normalize_actions=True` as well, a `Box(-1, 1)` of the same speeds as
+fractions of the robot's limit (the convention of Gymnasium's MuJoCo tasks: a policy whose
+actions start with a standard deviation of 1 moves the robots at once).
 
 Rewards: the paper's per-robot terms of the step (`museum_mj.control.learner.reward_terms`,
 the learner's own function) summed; `infos[agent]` holds each term (`reward_track_target`,
 `reward_near_robot`, `reward_state_change`), the robot's `weight` (weight mode), whether the
 step was `waste`, and the episode's paper metrics so far (`museum_mj.metrics.EpisodeMetrics`:
 `waste_steps`, `waste_time_s`, `mean_targets_observed`, `targets_observed_fraction`,
-`mean_free_robots`, `mean_unneeded_robots`). Episodes never terminate; they truncate after
-`max_steps` control steps of 32 ms. Seeding is only through `reset(seed=...)`, which uses the
-seed as the episode seed of `run_episode` (`env.episode_seed`); a `reset()` without a seed
-draws the next episode seed from the last seed given (or from the OS at first).
+`mean_free_robots`, `mean_unneeded_robots`); `reset()` returns the same keys, all zero.
+Episodes never terminate; they truncate after `max_cycles` (alias `max_steps`) control steps
+of 32 ms. Seeding is only through `reset(seed=...)`, which uses the seed as the episode seed
+of `run_episode` (`env.episode_seed`); a `reset()` without a seed draws the next episode seed
+from the last seed given (or from the OS at first).
+
+The env can be pickled and deep-copied (vector envs, subprocesses, Ray actors), on the mujoco
+backend too: the copy rebuilds its simulator from the constructor's arguments and takes over
+the whole state (MuJoCo's state rows, random streams, step count, learner state), so that it
+steps on exactly as the original. A renderer or viewer is not copied; the copy opens its own.
 """
 
 from __future__ import annotations
@@ -41,19 +53,30 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import gymnasium
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from museum_mj.control import Controller
 from museum_mj.control.learner import learner_state, reward_terms
+from museum_mj.env_checks import (
+    backend_snapshot,
+    checked_seed,
+    episode_limit,
+    restore_backend,
+    weight_indices,
+    wheel_speeds,
+)
+from museum_mj.env_render import Rendering, check_human
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides
 from museum_mj.sim.sensing import Readings
 
 ACTION_MODES = ("weight", "wheels")
+RENDER_MODES = ("human", "rgb_array")
 SLOT_FIELDS = 3  # x [m], y [m], seen
 METRICS = (
     "waste_steps",
@@ -63,6 +86,7 @@ METRICS = (
     "mean_free_robots",
     "mean_unneeded_robots",
 )
+REWARD_TERMS = ("track_target", "near_robot", "state_change")
 
 
 class ChosenWeights:
@@ -100,23 +124,34 @@ def make_scenario(
     return Scenario.from_toml(config, scenario, group)
 
 
-class MuseumParallelEnv(ParallelEnv):
+class MuseumParallelEnv(Rendering, ParallelEnv):
     """The museum problem as a PettingZoo parallel environment (see the module docstring).
 
     Args:
         backend: "kinematic" (the ideal twin) or "mujoco" (wheel-floor physics).
         action_mode: "weight" (Discrete over the paper's weights) or "wheels" (Box, rad/s).
         scenario, group, config: the museum, as `make_scenario`.
-        max_steps: episode length, control steps (20000 = the paper's 640 s).
-        render_mode: None or "rgb_array" (`render()` returns a (480, 640, 3) uint8 frame of
-            the overview camera, `render_height` x `render_width`).
+        max_steps, max_cycles: episode length, control steps (one of them; default 20000, the
+            paper's 640 s); `max_cycles` is PettingZoo's name.
+        render_mode: None, "rgb_array" (`render()` returns a (480, 640, 3) uint8 frame of the
+            overview camera, `render_height` x `render_width`) or "human" (MuJoCo's live
+            viewer, `museum_mj.viz.live.LiveViewer`, shown at every reset and step at
+            `render_speed` times real time; `render()` returns None).
+        normalize_actions: wheels mode only: actions in [-1, 1], fractions of each robot's
+            top wheel speed.
+    Raises:
+        ConfigError: an unknown mode or backend, a bad episode length or option.
+        ViewerUnavailable: render_mode "human" where no viewer window can open (one line).
     Attributes (after `reset`): `episode_seed` (replay it with `run_episode`), `steps` taken,
     `readings` (the batch-of-one `Readings` the observations come from), `scenario`, `n_slots`.
     """
 
-    metadata = {"name": "museum_v0", "render_modes": ["rgb_array"], "render_fps": 31.25}
-    render_width = 640  # pixels
-    render_height = 480
+    metadata = {
+        "name": "museum_v0",
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 31.25,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -124,20 +159,31 @@ class MuseumParallelEnv(ParallelEnv):
         action_mode: str = "weight",
         scenario: str = "1t2r",
         group: str = "homogeneous",
-        max_steps: int = 20000,
+        max_steps: int | None = None,
         config: str | Path | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        max_cycles: int | None = None,
+        normalize_actions: bool = False,
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ConfigError(f"action_mode: must be one of {ACTION_MODES}, got {action_mode!r}")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ConfigError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-            raise ConfigError(f"max_steps: must be a positive integer, got {max_steps!r}")
+        if render_mode not in (None, *RENDER_MODES):
+            raise ConfigError(
+                f"render_mode: must be None or one of {RENDER_MODES}, got {render_mode!r}"
+            )
+        if not isinstance(normalize_actions, bool):
+            raise ConfigError(
+                f"normalize_actions: must be True or False, got {normalize_actions!r}"
+            )
+        if normalize_actions and action_mode != "wheels":
+            raise ConfigError("normalize_actions: only with action_mode='wheels'")
+        self.max_steps = self.max_cycles = episode_limit(max_steps, max_cycles)
         self.scenario = sc = make_scenario(scenario, group, config)
-        self.backend, self.action_mode = backend, action_mode
-        self.max_steps, self.render_mode = max_steps, render_mode
+        self.backend, self.action_mode, self.render_mode = backend, action_mode, render_mode
+        self.normalize_actions = normalize_actions
         self._sim = make_batch(sc, backend, [0])
+        if render_mode == "human":
+            check_human()
         n, m = sc.n_robots, sc.n_targets
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[str] = []
@@ -149,6 +195,7 @@ class MuseumParallelEnv(ParallelEnv):
         high = np.concatenate([pose_high, np.full(2 * m, half)]).astype(np.float32)
         self.state_space = spaces.Box(-high, high, dtype=np.float32)
         self._actions = np.asarray(sc.learning.actions, dtype=float)
+        self._top_speed = sc.robot_values("max_wheel_speed")[:, None]  # (R, 1) rad/s
         # robot i's observation slots in its stacked readings (targets, robots, walls)
         robots = [[m + j for j in range(n) if j != i] for i in range(n)]
         self._slot_index = np.array(
@@ -158,6 +205,7 @@ class MuseumParallelEnv(ParallelEnv):
         self._seed_source: np.random.Generator | None = None
         self.episode_seed: int | None = None
         self._renderer: Any = None
+        self._viewer: Any = None
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
@@ -174,26 +222,34 @@ class MuseumParallelEnv(ParallelEnv):
     def _action_space(self, robot: int) -> spaces.Space:
         if self.action_mode == "weight":
             return spaces.Discrete(len(self.scenario.learning.actions))
-        top = float(self.scenario.robot_values("max_wheel_speed")[robot])
+        top = (
+            1.0
+            if self.normalize_actions
+            else float(self.scenario.robot_values("max_wheel_speed")[robot])
+        )
         return spaces.Box(-top, top, shape=(2,), dtype=np.float32)
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        """Start an episode from `seed`; `options={"robot_poses": (R, 3) array}` (x [m],
-        y [m], yaw [rad]) places the robots by hand. Other options are ignored."""
-        if seed is not None:
-            self._seed_source = np.random.default_rng(seed)
-            self.episode_seed = int(seed)
-        else:
-            if self._seed_source is None:
-                self._seed_source = np.random.default_rng()
-            self.episode_seed = int(self._seed_source.integers(2**31))
+        """Start an episode from `seed` (a non-negative integer); `options={"robot_poses":
+        (R, 3) array}` (x [m], y [m], yaw [rad]) places the robots by hand (the backend
+        checks them). Other options are ignored."""
+        seed = checked_seed(seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options: must be a dict or None, got {type(options).__name__}")
         poses = (options or {}).get("robot_poses")
         if poses is not None:
-            poses = np.asarray(poses, dtype=float)[None]
+            poses = np.asarray(poses)[None]  # a batch of one; the backend validates the poses
         sc = self.scenario
-        self._sim.reset([self.episode_seed], poses)
+        source = self._seed_source
+        if seed is not None:
+            source = np.random.default_rng(seed)
+        elif source is None:
+            source = np.random.default_rng()
+        episode_seed = seed if seed is not None else int(source.integers(2**31))
+        self._sim.reset([episode_seed], poses)
+        self._seed_source, self.episode_seed = source, episode_seed
         if self.action_mode == "weight":
             self._controller = Controller(f"{__name__}:ChosenWeights", sc, self._sim.streams)
         self._metrics = EpisodeMetrics(1, sc.n_robots, sc.n_targets, sc.control_dt)
@@ -202,25 +258,35 @@ class MuseumParallelEnv(ParallelEnv):
         self._observers = self.readings.target_seen.sum(axis=1)
         self.steps = 0
         self.agents = list(self.possible_agents)
-        return self._observe(), {a: {} for a in self.agents}
+        zeros = {k: np.zeros((1, sc.n_robots)) for k in REWARD_TERMS}
+        infos = self._infos(self.agents, zeros, waste=False)
+        self._show()
+        return self._observe(), infos
 
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """One control step with every agent's action; see the module docstring."""
         if not self.agents:
             raise RuntimeError("step(): the episode has ended (or not begun); call reset()")
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions: must be a dict by agent, got {type(actions).__name__}")
         missing = set(self.agents) - set(actions)
         if missing:
             raise KeyError(f"actions: no action for {sorted(missing)}")
+        unknown = set(actions) - set(self.agents)
+        if unknown:
+            raise KeyError(
+                f"actions: unknown agents {sorted(map(str, unknown))}; agents are {self.agents}"
+            )
         sc = self.scenario
         if self.action_mode == "weight":
-            chosen = np.array([actions[a] for a in self.agents])
-            n = len(self._actions)
-            if chosen.dtype.kind not in "iu" or ((chosen < 0) | (chosen >= n)).any():
-                raise ValueError(f"actions: weights are indices 0..{n - 1}, got {chosen}")
+            chosen = weight_indices(actions, self.agents, len(self._actions))
             self._controller.policy.weights[0] = self._actions[chosen]
             wheels = self._controller.act(self.readings)
         else:
-            wheels = np.array([actions[a] for a in self.agents], dtype=float)[None]
+            wheels = wheel_speeds(actions, self.agents, self.normalize_actions)
+            if self.normalize_actions:
+                wheels = np.clip(wheels, -1.0, 1.0) * self._top_speed
+            wheels = wheels[None]
         self._sim.set_wheel_speeds(wheels)
         self._sim.step()
         readings = self.readings = self._sim.sense()
@@ -234,12 +300,14 @@ class MuseumParallelEnv(ParallelEnv):
         agents, done = self.agents, self.steps >= self.max_steps
         if done:
             self.agents = []
+        infos = self._infos(agents, terms, waste=bool((self._observers[0] >= 2).any()))
+        self._show()
         return (
             self._observe(),
             dict(zip(agents, reward.tolist(), strict=True)),
             dict.fromkeys(agents, False),
             dict.fromkeys(agents, done),
-            self._infos(agents, terms),
+            infos,
         )
 
     def _observe(self) -> dict[str, np.ndarray]:
@@ -250,12 +318,12 @@ class MuseumParallelEnv(ParallelEnv):
         flat = obs.reshape(len(obs), -1)
         return {a: flat[i] for i, a in enumerate(self.possible_agents)}
 
-    def _infos(self, agents: list[str], terms: dict[str, np.ndarray]) -> dict[str, dict]:
-        per_robot = {f"reward_{k}": v[0].tolist() for k, v in terms.items()}
+    def _infos(self, agents: list[str], terms: dict[str, np.ndarray], waste: bool) -> dict:
+        per_robot = {f"reward_{k}": terms[k][0].tolist() for k in REWARD_TERMS}
         if self.action_mode == "weight":
             per_robot["weight"] = self._controller.weights[0].tolist()
         shared = {k: getattr(self._metrics, k)[0].item() for k in METRICS}
-        shared["waste"] = bool((self._observers[0] >= 2).any())
+        shared["waste"] = waste
         return {
             a: {**{k: v[i] for k, v in per_robot.items()}, **shared} for i, a in enumerate(agents)
         }
@@ -268,36 +336,32 @@ class MuseumParallelEnv(ParallelEnv):
         targets = self._sim.target_positions()[0].ravel()
         return np.concatenate([poses, targets]).astype(np.float32)
 
-    def render(self) -> np.ndarray | None:
-        """With render_mode "rgb_array": the (render_height, render_width, 3) uint8 frame of
-        the current state from the overview camera (`museum_mj.viz.render.MuseumRenderer`)."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render(): render_mode is None; nothing to render")
-            return None
-        self._require_reset("render()")
-        if self._renderer is None:
-            from museum_mj.sim.world import compile_world
-            from museum_mj.viz.render import MuseumRenderer
-
-            model, index = compile_world(self.scenario)
-            self._renderer = MuseumRenderer(
-                model, index, self.scenario, self.render_width, self.render_height
-            )
-        weights = self._controller.weights[0] if self.action_mode == "weight" else None
-        line = f"t = {self._sim.time:7.1f} s   env {self.action_mode}   {self.backend}"
-        return self._renderer.frame(
-            self._sim.robot_poses()[0],
-            self._sim.target_positions()[0],
-            weights,
-            self._observers[0],
-            [line],
-        )
-
     def _require_reset(self, what: str) -> None:
         if self.episode_seed is None:
             raise RuntimeError(f"{what}: call reset() first")
 
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_sim"] = backend_snapshot(self._sim)
+        state["_renderer"] = state["_viewer"] = None  # GL contexts and windows stay here
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state["_sim"] = restore_backend(state["scenario"], state["backend"], state["_sim"])
+        self.__dict__.update(state)
+
+
+def parallel_env(**kwargs: Any) -> MuseumParallelEnv:
+    """The parallel environment (PettingZoo's module-level name); kwargs as MuseumParallelEnv."""
+    return MuseumParallelEnv(**kwargs)
+
+
+def raw_env(**kwargs: Any) -> AECEnv:
+    """The AEC form of the environment (`parallel_to_aec`, without wrappers)."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The AEC environment as PettingZoo's `env()` gives it: `raw_env` in the order-enforcing
+    wrapper (the env checks its actions itself)."""
+    return OrderEnforcingWrapper(raw_env(**kwargs))

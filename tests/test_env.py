@@ -147,8 +147,11 @@ def test_rewards_are_the_learners_terms():
     env = MuseumParallelEnv()
     env.reset(seed=5)
     target = env.state()[6:8].astype(float)
-    # robot 0 beside the target, robot 1 0.7 m away heading for it
-    poses = np.array([[*(target + (-0.3, 0.0)), 0.0], [*(target + (0.0, -0.7)), np.pi / 2]])
+    # robot 0 beside the target, robot 1 0.7 m away on the museum's side, heading for it
+    north = 1.0 if target[1] >= 0 else -1.0
+    poses = np.array(
+        [[*(target + (-0.3, 0.0)), 0.0], [*(target - (0.0, 0.7 * north)), north * np.pi / 2]]
+    )
     env.reset(seed=5, options={"robot_poses": poses})
     learner = ConcurrentLearner(env.scenario, 1, [np.random.default_rng(0)])
     learner.update(env.readings)  # the first update only selects
