@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj.sim.limits import check_memory
 from museum_mj.sim.scenario import LearningParams, Scenario
 from museum_mj.sim.seeding import BlockNoise
 from museum_mj.sim.sensing import Readings
@@ -80,6 +81,7 @@ class ConcurrentLearner:
         n_robots = scenario.n_robots
         if len(rngs) != n_episodes:
             raise ValueError(f"rngs: need one generator per episode, got {len(rngs)}")
+        check_memory(scenario, n_episodes, self.memory_bytes(scenario, n_episodes))
         self.actions = np.asarray(p.actions, dtype=float)
         size = p.max_count + 1
         shape = (n_episodes, n_robots, size, size, len(self.actions))
@@ -93,6 +95,14 @@ class ConcurrentLearner:
         self._noise = BlockNoise(rngs, (n_robots, len(self.actions)))
         self._e, self._r = np.meshgrid(np.arange(n_episodes), np.arange(n_robots), indexing="ij")
         self._trace = LearningTrace(n_episodes, len(self.actions))
+
+    @staticmethod
+    def memory_bytes(scenario: Scenario, n_episodes: int) -> dict[str, int]:
+        """Bytes of the value table, its visit counts and the report's copy, by parameter:
+        (E, R, S, S, A) float64 values and (E, R, S, S) int64 visits, S = max_count + 1."""
+        size = scenario.learning.max_count + 1
+        cells = n_episodes * scenario.n_robots * size * size
+        return {"learning.max_count": cells * (16 * len(scenario.learning.actions) + 8)}
 
     @property
     def weights(self) -> np.ndarray:

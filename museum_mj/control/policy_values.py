@@ -69,7 +69,7 @@ def checked_weights(
     finite = np.isfinite(array)
     if not finite.all():
         first = tuple(int(i) for i in np.argwhere(~finite)[0])
-        raise fail(f"holds {array[first]!r} for robot {first[1]}", first[0])
+        raise fail(f"holds {array[first].item()!r} for robot {first[1]}", first[0])
     return array if array.dtype == np.float64 else array.astype(np.float64)
 
 

@@ -89,6 +89,13 @@ def policy_class(mode: str) -> type[Any]:
     return cls
 
 
+def policy_memory(mode: str, scenario: Scenario, n_episodes: int) -> dict[str, int]:
+    """The bytes a policy's own arrays take for a batch, by parameter (its optional
+    `memory_bytes(scenario, n_episodes)`; {} if it declares none)."""
+    declared = getattr(policy_class(mode), "memory_bytes", None)
+    return {} if declared is None else dict(declared(scenario, n_episodes))
+
+
 def make_policy(mode: str, scenario: Scenario, rngs: Sequence[np.random.Generator]) -> WeightPolicy:
     """The weight policy of `mode` for len(rngs) episodes of `scenario`."""
     policy = policy_class(mode)(scenario, len(rngs), list(rngs))

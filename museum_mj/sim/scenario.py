@@ -17,6 +17,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from museum_mj.sim.errors import ConfigError
+from museum_mj.sim.limits import check_memory, check_physical_ranges
 from museum_mj.sim.params import (
     ALL_ADJUST_RECOVERIES,
     ALL_ADJUST_RULES,
@@ -42,10 +44,6 @@ MAX_ARENA_SIZE = 100.0  # m: a 100 m x 100 m hall, 25 times the paper's 4 m side
 MAX_CHASSIS_RADIUS = 1.0  # m: a 2 m wide robot already fills half the paper's museum side
 MAX_MASS = 100.0  # kg, for the chassis and for each wheel
 MAX_TOP_SPEED = 2.0  # m/s, wheel_radius * max_wheel_speed: a brisk run; 0.30 m/s by default
-
-
-class ConfigError(ValueError):
-    """An invalid or unknown configuration value; the message names the field."""
 
 
 __all__ = [
@@ -366,6 +364,7 @@ def _validate(sc: Scenario) -> None:
     if sc.n_robots < 1:
         raise ConfigError("n_robots: must be at least 1")
     _integer("n_targets", sc.n_targets, 1)
+    check_physical_ranges(sc)  # each on its own (museum_mj.sim.limits) before relations
     if sc.group not in GROUPS:
         raise ConfigError(f"group: must be one of {GROUPS}, got {sc.group!r}")
     if sc.start_clearance < 0:
@@ -453,3 +452,4 @@ def _validate(sc: Scenario) -> None:
     _positive("learning.nearby", lp.nearby)
     _choice("learning.credit", lp.credit, ("previous", "current"))
     _integer("learning.max_count", lp.max_count, 1)
+    check_memory(sc, 1)  # one episode must fit; batches are checked where they are built

@@ -20,7 +20,7 @@ with rendering_disabled():
     from dm_control import mjcf
 import numpy as np
 
-from museum_mj.sim.scenario import RobotSpec, Scenario, start_grid_cells
+from museum_mj.sim.scenario import ConfigError, RobotSpec, Scenario, start_grid_cells
 
 TARGET_RGBA = (0.95, 0.85, 0.15, 1.0)
 TARGET_HALF_HEIGHT = 0.08  # m
@@ -203,3 +203,46 @@ def start_poses(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
     centre = np.stack([cells % n_cells, cells // n_cells], axis=-1) * cell - sc.half_size + cell / 2
     yaw = rng.random(sc.n_robots) * 2 * np.pi - np.pi
     return np.concatenate([centre + jitter, yaw[:, None]], axis=-1)
+
+
+def check_start_poses(sc: Scenario, poses: np.ndarray) -> None:
+    """ConfigError unless explicit start poses (E, R, 3) are finite, inside the museum and
+    free of overlaps.
+
+    Inside: every footprint (chassis disc) lies within the walls, |x|, |y| <= half_size -
+    chassis_radius. Free: no two footprints of an episode overlap (touching is allowed).
+    MuJoCo would otherwise push overlapping robots apart, or reset a NaN state to the origin,
+    and the kinematic twin would carry NaN poses through a whole episode with zero waste.
+    """
+    try:
+        poses = np.asarray(poses, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            "robot_poses: must be an array of numbers (x [m], y [m], yaw [rad])"
+        ) from None
+    if poses.ndim != 3 or poses.shape[1:] != (sc.n_robots, 3):
+        raise ConfigError(f"robot_poses: expected shape (E, {sc.n_robots}, 3), got {poses.shape}")
+    if not np.isfinite(poses).all():
+        e, r, _ = np.argwhere(~np.isfinite(poses))[0]
+        raise ConfigError(
+            f"robot_poses: episode {e} robot {r} has a non-finite pose {poses[e, r].tolist()}"
+        )
+    radius = sc.robot_values("chassis_radius")
+    limit = sc.half_size - radius  # (R,)
+    outside = (np.abs(poses[..., :2]) > limit[None, :, None] + 1e-12).any(axis=-1)
+    if outside.any():
+        e, r = np.argwhere(outside)[0]
+        raise ConfigError(
+            f"robot_poses: episode {e} robot {r} at ({poses[e, r, 0]:g}, {poses[e, r, 1]:g}) m "
+            f"is not inside the museum (|x|, |y| <= {limit[r]:g} m for its footprint)"
+        )
+    gap = np.linalg.norm(poses[:, :, None, :2] - poses[:, None, :, :2], axis=-1)
+    reach = radius[:, None] + radius[None, :]
+    overlap = np.triu(gap < reach - 1e-12, k=1)
+    if overlap.any():
+        e, i, j = np.argwhere(overlap)[0]
+        raise ConfigError(
+            f"robot_poses: episode {e} robots {i} and {j} overlap ({gap[e, i, j]:.4g} m apart, "
+            f"footprints need {reach[i, j]:.4g} m)"
+        )
+

@@ -12,11 +12,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from museum_mj.sim.diffdrive import saturate
-from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.limits import check_memory
+from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import EpisodeStreams, episode_streams
 from museum_mj.sim.sensing import Readings, sense
 from museum_mj.sim.targets import make_target_motion
-from museum_mj.sim.world import start_poses
+from museum_mj.sim.world import check_start_poses, start_poses
 
 
 class SimulationDiverged(RuntimeError):
@@ -40,6 +41,7 @@ class BatchBackend:
         self.n_episodes = len(self.seeds)
         if self.n_episodes < 1:
             raise ValueError("seeds: need at least one episode seed")
+        check_memory(scenario, self.n_episodes)
         sc = scenario
         self.wheel_radius = sc.robot_values("wheel_radius")
         self.axle_length = sc.robot_values("axle_length")
@@ -75,9 +77,10 @@ class BatchBackend:
         sc = self.scenario
         drawn = np.stack([start_poses(sc, st.start) for st in self.streams])
         if robot_poses is not None:
+            check_start_poses(sc, robot_poses)
             robot_poses = np.asarray(robot_poses, dtype=float)
             if robot_poses.shape != drawn.shape:
-                raise ValueError(
+                raise ConfigError(
                     f"robot_poses: expected shape {drawn.shape}, got {robot_poses.shape}"
                 )
             drawn = robot_poses
@@ -141,7 +144,7 @@ class Sim:
 
     def reset(self, seed: int | None = None, robot_poses: np.ndarray | None = None) -> None:
         """New random start from `seed`, or the explicit (R, 3) `robot_poses`."""
-        poses = None if robot_poses is None else np.asarray(robot_poses, dtype=float)[None]
+        poses = None if robot_poses is None else [robot_poses]
         self.batch.reset(None if seed is None else [seed], poses)
 
     def set_wheel_speeds(self, wheel_speeds: np.ndarray) -> None:
