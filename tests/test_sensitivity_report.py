@@ -327,3 +327,52 @@ def test_physics_table_with_one_common_seed_claims_no_difference():
     lines = physics.paired_backend_table(twin + real)
     assert all("*" not in line for line in lines[2:]), lines
     assert "| 1 |" in lines[2]
+
+
+LONG_CHANGES = {
+    "default": "",
+    "saturation_100": "drive.force_saturation: 1.5 -> 1.0; wander.strength: 1.5 -> 1.0",
+    "range_075": "all_adjust.robot_near_target: 0.5 -> 0.75; apf.robot_repulsion_range: 0.5 -> "
+    "0.75; apf.target_fade: 0.5 -> 0.75; learning.nearby: 0.5 -> 0.75; sensing_range: 0.5 -> 0.75",
+}
+
+
+def test_map_labels_break_at_word_boundaries_only():
+    labels = sensitivity.map_labels(list(LONG_CHANGES), LONG_CHANGES)
+    assert labels[0] == "default"
+    for label, (variant, change) in zip(labels[1:], list(LONG_CHANGES.items())[1:], strict=True):
+        lines = label.splitlines()
+        assert 1 <= len(lines) <= sensitivity.LABEL_LINES
+        assert all(len(line) <= sensitivity.LABEL_WRAP for line in lines)
+        text = " ".join(lines)
+        full = f"{variant}: {change}"
+        if text.endswith(" ..."):  # cut after the last whole word that fits
+            kept = text[: -len(" ...")]
+            assert full.startswith(kept) and full[len(kept)] == " ", (kept, full)
+        else:
+            assert text == full
+
+
+def test_map_figure_is_sized_to_its_rows_without_blank_margins(tmp_path):
+    import matplotlib.image
+
+    rows = synthetic("default", "kinematic") + synthetic("flipped", "kinematic", reverse=True)
+    matrix = sensitivity.claims_matrix(rows, "kinematic")
+    changes = {"flipped": LONG_CHANGES["range_075"]}
+    heights = {}
+    for n in (2, 12):
+        big = {f"v{k:02d}" if k else "default": matrix["flipped"] for k in range(n)}
+        path = tmp_path / f"map{n}.png"
+        sensitivity.map_figure(big, {v: changes["flipped"] for v in big}, path, "map")
+        image = matplotlib.image.imread(path)[..., :3]
+        ink = (image < 0.95).any(axis=2)  # pixels that are not white paper
+        filled_rows = np.flatnonzero(ink.any(axis=1))
+        filled_cols = np.flatnonzero(ink.any(axis=0))
+        dpi = 120  # figures.save's; bbox_inches="tight" leaves 0.1 in of paper round it
+        # the drawing reaches every edge of the saved image: no blank band anywhere
+        assert filled_rows[0] <= 0.2 * dpi and len(ink) - filled_rows[-1] <= 0.2 * dpi
+        assert filled_cols[0] <= 0.2 * dpi and ink.shape[1] - filled_cols[-1] <= 0.2 * dpi
+        # nor inside it: no empty band taller than half an inch between title, map, footnote
+        assert np.diff(filled_rows).max() <= 0.5 * dpi, np.diff(filled_rows).max()
+        heights[n] = len(ink)
+    assert heights[12] > 3 * heights[2]  # the height follows the number of rows

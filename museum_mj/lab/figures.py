@@ -92,8 +92,10 @@ def waste_figure(
 def draws_figure(
     cells: dict[tuple[str, str], list[dict[str, Any]]], backends: list[str], path: Path, title: str
 ) -> None:
-    """Figures 4 and 5: robot 0's minus robot 1's learned weight in state (1, 1), per group,
-    with the draw rate and its Wilson interval; the paper's draw rates marked.
+    """Figures 4 and 5: robot 0's minus robot 1's learned weight in state (1, 1), per group.
+
+    Each bar is the share of episodes with that difference, its error bar the share's Wilson
+    95 % interval (the bar at 0 is the draw rate); the paper's draw rates and chance marked.
 
     cells: (group, backend) -> rows of the learning mode, 1 target + 2 robots.
     """
@@ -106,15 +108,21 @@ def draws_figure(
             diffs = _values(cells.get((group, backend), []), "weight_difference_11")
             if not diffs:
                 continue
-            share = [np.mean(np.isclose(diffs, v)) for v in values]
-            rate = stats.wilson(int(np.isclose(diffs, 0).sum()), len(diffs))
+            rates = [stats.wilson(int(np.isclose(diffs, v).sum()), len(diffs)) for v in values]
+            draw = rates[2]
             ax.bar(
                 np.arange(5) + (i - (len(backends) - 1) / 2) * width,
-                share,
+                [r.estimate for r in rates],
                 width,
+                yerr=[
+                    [r.estimate - r.low for r in rates],
+                    [r.high - r.estimate for r in rates],
+                ],
+                capsize=3,
+                ecolor="0.2",
                 color=f"C{i}",
-                label=f"{backend}: draws {100 * rate.estimate:.0f} % "
-                f"[{100 * rate.low:.0f}, {100 * rate.high:.0f}], n = {len(diffs)}",
+                label=f"{backend}: draws {100 * draw.estimate:.0f} % "
+                f"[{100 * draw.low:.0f}, {100 * draw.high:.0f}], n = {len(diffs)}",
             )
         paper = PAPER["draws"][group]
         ax.plot(
@@ -129,8 +137,9 @@ def draws_figure(
         ax.set_xlabel("learned weight in (1, 1): robot 0 - robot 1")
         ax.set_title(group)
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=8, frameon=False)
-    axes[0, 0].set_ylabel("probability")
-    fig.suptitle(title)
+    axes[0, 0].set_ylabel("share of episodes")
+    fig.suptitle(f"{title}\nerror bars: Wilson 95 % intervals; the bars at +0.0 are the draw rates")
+    fig.subplots_adjust(top=0.8)  # room for the two-line title; the legends hang below
     save(fig, path)
 
 
@@ -207,14 +216,17 @@ def learning_curves_figure(
 ) -> bool:
     """Learning curves the paper never showed, from the learner's `trace_11` in each row:
     the share of each weight in force in state (1, 1) per window of the episode, and the
-    mean value of (1, 1)'s actions at each window's end, averaged over episodes and robots.
+    mean value of (1, 1)'s actions at each window's end, as means over episodes with their
+    95 % intervals (Student t, shaded). Weights differ in colour and marker, backends in line
+    style, so curves that coincide (equal values) stay visible.
 
     cells: (group, backend) -> learning rows of 1 target + 2 robots. False if no traces.
     """
     plt = _pyplot()
-    fig, axes = plt.subplots(2, len(GROUPS), figsize=(11, 6.2), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(2, len(GROUPS), figsize=(11, 6.6), sharex=True, squeeze=False)
     drawn = False
     styles = ("-", "--", ":")
+    markers = ("o", "s", "^", "D", "v")
     for col, group in enumerate(GROUPS):
         for b, backend in enumerate(backends):
             traces = [r["trace_11"] for r in cells.get((group, backend), []) if r.get("trace_11")]
@@ -224,16 +236,29 @@ def learning_curves_figure(
             drawn = True
             window = traces[0]["window_steps"]
             n = min(len(t["action_counts"]) for t in traces)
-            counts = np.sum([np.asarray(t["action_counts"][:n], float) for t in traces], axis=0)
-            values = np.mean([np.asarray(t["values"][:n], float) for t in traces], axis=0)
-            share = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+            counts = np.array([np.asarray(t["action_counts"][:n], float) for t in traces])
+            totals = counts.sum(axis=2, keepdims=True)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                share = np.where(totals > 0, counts / totals, np.nan)  # (episodes, n, A)
+            values = np.array([np.asarray(t["values"][:n], float) for t in traces])
             dt = cells[(group, backend)][0]["control_dt"]
             time = (np.arange(n) + 1) * window * dt
-            for a, weight in enumerate(actions[: share.shape[1]]):
-                style = dict(color=f"C{a}", linestyle=styles[b % len(styles)])
+            for a, weight in enumerate(actions[: share.shape[2]]):
+                style = dict(
+                    color=f"C{a}",
+                    linestyle=styles[b % len(styles)],
+                    marker=markers[a % len(markers)],
+                    markersize=4,
+                    markevery=(a, len(actions)),  # staggered: coinciding curves stay apart
+                    linewidth=1.2,
+                )
                 label = f"weight {weight} ({backend}, {len(traces)} episodes)"
-                axes[0, col].plot(time, share[:, a], label=label, **style)
-                axes[1, col].plot(time, values[:, a], label=label, **style)
+                for row, per_episode in ((0, share[:, :, a]), (1, values[:, :, a])):
+                    mean, low, high = _band(per_episode)
+                    axes[row, col].plot(time, mean, label=label, **style)
+                    axes[row, col].fill_between(
+                        time, low, high, color=f"C{a}", alpha=0.15, linewidth=0
+                    )
         axes[0, col].set_title(f"1 target + 2 robots, {group}")
         axes[0, col].set_ylabel("share of (1, 1) robot-steps")
         axes[1, col].set_ylabel("mean value of (1, 1)'s actions")
@@ -243,16 +268,29 @@ def learning_curves_figure(
         fig.legend(
             handles,
             labels,
-            loc="lower center",
-            ncol=3,
+            loc="upper center",
+            ncol=len(backends) or 1,
             fontsize=8,
             frameon=False,
-            bbox_to_anchor=(0.5, -0.06),
+            bbox_to_anchor=(0.5, 0.0),
         )
-    fig.suptitle(f"{title}\nper window of {LEARNING_WINDOW_NOTE}", fontsize=11)
+    fig.suptitle(
+        f"{title}\nper window of {LEARNING_WINDOW_NOTE}; shaded: 95 % interval over episodes",
+        fontsize=11,
+    )
     fig.tight_layout()
     if drawn:
         save(fig, path)
     else:
         _pyplot().close(fig)
     return drawn
+
+
+def _band(per_episode: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over episodes and its 95 % t interval for each column of (episodes, windows);
+    NaN entries (a window in which the state never occurred) are left out."""
+    cols = [stats.mean_interval(c[np.isfinite(c)]) for c in per_episode.T]
+    mean = np.array([c.estimate for c in cols])
+    low = np.array([c.low if np.isfinite(c.low) else c.estimate for c in cols])
+    high = np.array([c.high if np.isfinite(c.high) else c.estimate for c in cols])
+    return mean, low, high

@@ -12,6 +12,7 @@ the default reading. For each backend this module judges the five claims under e
 
 from __future__ import annotations
 
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -89,23 +90,68 @@ def where_lines(matrix: dict[str, list[claims.Verdict]]) -> list[str]:
     return lines
 
 
+LABEL_WRAP = 72  # characters per line of a row label (wrapped at word boundaries)
+LABEL_LINES = 2  # lines of a row label at most; REPORT.md's table gives every change in full
+LABEL_FONT = 7  # pt, row labels and cell texts
+LINE_IN = 0.135  # in, height of one line of 7 pt text
+CHAR_IN = 0.056  # in, mean width of one character of 7 pt text
+FOOTNOTE = (
+    "Cells: C1 waste L/A/P s (hom het); C2 draw rate hom/het; C3 share of |d| 1.0 (hom) / 0.5 "
+    "(het); C4 largest paired difference; C5 free robots L/A/P. Green reproduced, red not "
+    "reproduced, grey inconclusive (95 % intervals)."
+)
+
+
+def map_labels(variants: list[str], changes: dict[str, str]) -> list[str]:
+    """Each variant's row label, "variant: what it changes", wrapped at word boundaries
+    (`LABEL_LINES` lines at most, "..." where more was cut)."""
+    return [
+        textwrap.fill(
+            f"{v}: {changes[v]}" if changes.get(v) else v,
+            LABEL_WRAP,
+            break_long_words=False,
+            max_lines=LABEL_LINES,
+            placeholder=" ...",
+        )
+        for v in variants
+    ]
+
+
 def map_figure(
     matrix: dict[str, list[claims.Verdict]], changes: dict[str, str], path: Path, title: str
 ) -> None:
+    """Variants x claims, each cell coloured by its verdict. The figure is sized from the
+    number of rows, the lines of the tallest label and the longest label line (inches)."""
     plt = figures._pyplot()
     variants = _order(matrix)
     n_claims = len(claims.CLAIMS)
-    fig, ax = plt.subplots(figsize=(3.2 + 2.0 * n_claims, 0.8 + 0.32 * len(variants)))
+    labels = map_labels(variants, changes)
+    lines_per_row = max(label.count("\n") + 1 for label in labels)
+    longest = max(len(line) for label in labels for line in label.splitlines())
+    row_in = max(0.28, LINE_IN * lines_per_row + 0.08)
+    cell_in = 1.6
+    label_in = CHAR_IN * longest + 0.2
+    legend_in = 1.3
+    width = label_in + cell_in * n_claims + legend_in
+    height = row_in * len(variants) + 1.6  # title, claim names, footnote
+    fig = plt.figure(figsize=(width, height))
+    ax = fig.add_axes(
+        (
+            label_in / width,
+            0.75 / height,
+            cell_in * n_claims / width,
+            row_in * len(variants) / height,
+        )
+    )
     for y, variant in enumerate(variants):
         for x, verdict in enumerate(matrix[variant]):
             ax.add_patch(plt.Rectangle((x, y), 1, 1, color=COLOURS[verdict.verdict], ec="white"))
-            ax.text(x + 0.5, y + 0.5, verdict.short, ha="center", va="center", fontsize=7)
+            ax.text(x + 0.5, y + 0.5, verdict.short, ha="center", va="center", fontsize=LABEL_FONT)
     ax.set_xlim(0, n_claims)
     ax.set_ylim(len(variants), 0)
     ax.set_xticks(np.arange(n_claims) + 0.5, list(claims.CLAIMS))
     ax.xaxis.tick_top()
-    labels = [f"{v}: {changes.get(v, '')[:46]}" if changes.get(v) else v for v in variants]
-    ax.set_yticks(np.arange(len(variants)) + 0.5, labels, fontsize=7)
+    ax.set_yticks(np.arange(len(variants)) + 0.5, labels, fontsize=LABEL_FONT)
     handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in COLOURS.values()]
     ax.legend(
         handles,
@@ -115,17 +161,15 @@ def map_figure(
         frameon=False,
         fontsize=8,
     )
-    ax.set_title(title, pad=24)
+    ax.set_title(title, pad=22)
+    wrap = max(40, int((width - 0.4) / CHAR_IN))
     fig.text(
-        0.01,
-        -0.01,
-        "Cells: C1 waste L/A/P s (hom het); C2 draw rate hom/het; C3 share "
-        "of |d| 1.0 (hom) / 0.5 (het); C4 largest paired difference; C5 free robots L/A/P. "
-        "Green reproduced, red not reproduced, grey inconclusive (95 % intervals).",
-        fontsize=7,
+        0.2 / width,
+        0.6 / height,
+        textwrap.fill(FOOTNOTE, wrap),
+        fontsize=LABEL_FONT,
         ha="left",
         va="top",
-        wrap=True,
     )
     figures.save(fig, path)
 
