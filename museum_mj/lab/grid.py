@@ -15,7 +15,9 @@ A grid is a TOML file (`experiments/paper.toml`, `experiments/smoke.toml`):
     learning = { nearby = 0.40 }            # the keys of a --config file
 
 Without `[variants]` the grid has one variant, "default", with no overrides. Every variant
-runs on every (scenario, group, mode, backend).
+runs on every (scenario, group, mode, backend). The grid's name and its variants' names
+become folder and file names, so they must be safe tokens (`museum_mj.lab.schema.TOKEN`:
+letters, digits, '_', '-', '.'); anything else (`/../../x`) is refused when the grid loads.
 
 A configuration is (variant, scenario, group) with its steps; its **fingerprint** is a stable
 hash of the fully resolved `Scenario` (every parameter after preset, variant and --config
@@ -28,11 +30,13 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import tomli_w
+
+from museum_mj.lab.schema import TOKEN, TOKEN_RULE, show
 from museum_mj.sim.scenario import (
     GROUPS,
     PRESETS,
@@ -113,13 +117,17 @@ def load_grid(path: Path) -> Grid:
     if unknown:
         raise ConfigError(f"grid: unknown key {sorted(unknown)[0]!r}; known: {sorted(_FIELDS)}")
     name = table.get("name", Path(path).stem)
-    if not isinstance(name, str) or not name or "/" in name:
-        raise ConfigError(f"grid.name: must be a non-empty name without '/', got {name!r}")
+    if not isinstance(name, str) or not TOKEN.fullmatch(name):
+        raise ConfigError(f"grid.name: must be a name of {TOKEN_RULE} characters, got {show(name)}")
     if "scenarios" not in table:
         raise ConfigError("grid.scenarios: missing (a list of presets such as ['1t2r'])")
     if not isinstance(variants, dict) or not variants:
         raise ConfigError("grid.variants: must be a table of named override tables")
     for vname, over in variants.items():
+        if not TOKEN.fullmatch(vname):
+            raise ConfigError(
+                f"grid.variants: {show(vname)} is not a name of {TOKEN_RULE} characters"
+            )
         if not isinstance(over, dict):
             raise ConfigError(f"grid.variants.{vname}: must be a table of overrides")
         check_overrides(over, f"grid.variants.{vname}")
@@ -228,25 +236,13 @@ def differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> l
 
 
 def to_toml(table: dict[str, Any]) -> str:
-    """Overrides as a TOML file `--config` reads back (scalars, lists, nested tables)."""
+    """Overrides as a TOML file `--config` reads back (scalars, lists, nested tables).
 
-    def value(v: Any) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, int | str):
-            return json.dumps(v)
-        if isinstance(v, float):
-            if not math.isfinite(v):
-                raise ConfigError(f"config: cannot write {v!r} to TOML")
-            return repr(v)
-        if isinstance(v, list | tuple):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        raise ConfigError(f"config: cannot write {v!r} to TOML")
-
-    scalars = [f"{k} = {value(v)}" for k, v in table.items() if not isinstance(v, dict)]
-    tables = [
-        f"\n[{k}]\n" + "\n".join(f"{kk} = {value(vv)}" for kk, vv in v.items())
-        for k, v in table.items()
-        if isinstance(v, dict)
-    ]
-    return "\n".join(scalars + tables).strip() + "\n"
+    Written by tomli-w, which quotes every key and string: overrides read from someone
+    else's configs.json cannot add keys or tables of their own. ConfigError for a value TOML
+    has no way to write (null, for one).
+    """
+    try:
+        return tomli_w.dumps(table)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"config: cannot write the overrides as TOML: {err}") from None
