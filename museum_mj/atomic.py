@@ -7,7 +7,9 @@
 The temporary file sits beside the target (same file system, so the rename is atomic) under
 a name ending in `.part` and keeping the target's suffix (writers such as matplotlib and
 imageio choose the format from it). If the writer fails or is interrupted, the temporary file
-is removed and the target is untouched.
+is removed and the target is untouched. An OSError on the way (a full disk, often raised by a
+flush with no file name at all) names the target as its `filename`, so that the one-line
+error says which output could not be written.
 """
 
 from __future__ import annotations
@@ -29,6 +31,10 @@ def atomic_path(path: Path) -> Iterator[Path]:
         with open(tmp, "rb+") as f:  # on disk before the rename makes it visible
             os.fsync(f.fileno())
         tmp.replace(path)
+    except OSError as err:
+        if err.errno is not None:  # else the message has no file name to replace
+            err.filename, err.filename2 = str(path), None  # the target, not `tmp` or nothing
+        raise
     finally:
         tmp.unlink(missing_ok=True)
 

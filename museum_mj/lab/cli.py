@@ -8,8 +8,8 @@ and no traceback:
      (ExecutorFailed), the output folder vanished during a sweep, or an output could not be
      written (disk full, I/O error; the line names the file and the reason): the command
      line was right but the run failed;
-  2  bad arguments, configuration or output paths, detected before anything is simulated
-     where they can be known in advance;
+  2  bad arguments, configuration or output paths (a folder where an output file goes),
+     detected before anything is simulated where they can be known in advance;
   130  interrupted (Ctrl-C);
   143  terminated (SIGTERM, e.g. `kill PID`), handled like Ctrl-C: files being written are
      removed, rows already appended are kept.
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import signal
 import sys
 import tempfile
@@ -147,19 +148,24 @@ def writing(path: Path) -> Iterator[None]:
 
     The line names the file the error names (`museum_mj.atomic` names the target, not its
     temporary file), else `path` (a file, or the folder a block writes several files in),
-    and the reason, e.g. "cannot write out/REPORT.md: No space left on device".
+    and the reason, e.g. "cannot write out/REPORT.md: No space left on device". A folder
+    where a file goes, or a file where a folder goes, is a bad output path instead: a
+    UsageError (exit 2), as when it is found before anything runs.
     """
     try:
         yield
     except OSError as err:
         where = err.filename2 or err.filename or path
+        if err.errno in (errno.EISDIR, errno.ENOTDIR, errno.EEXIST):  # a bad path, not the disk
+            raise UsageError(f"cannot write {where}: {_reason(err)}") from None
         raise OutputError(f"cannot write {where}: {_reason(err)}") from None
 
 
 def _reason(err: OSError) -> str:
     if err.strerror:
         return err.strerror
-    lines = [line for line in str(err).splitlines() if line.strip()]
+    text = str(err.args[0]) if len(err.args) == 1 else str(err)  # OSError("a message")
+    lines = [line for line in text.splitlines() if line.strip()]
     return lines[0] if lines else type(err).__name__
 
 

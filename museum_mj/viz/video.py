@@ -6,6 +6,12 @@ sides are rejected. imageio would rescale any side that is not a multiple of its
 16, 8, 4, 2 that divides both sides, so frames are never rescaled. Sides that are multiples
 of 16 (640x480, 1280x720, 1280x480 side by side) fill whole macroblocks; other even sides are
 padded by the encoder itself and play everywhere as well.
+
+Errors: ffmpeg runs with its console log off (imageio lets it inherit standard error, where a
+full disk printed eight lines of its own) and its errors go to a log file in the temporary
+folder (ffmpeg's FFREPORT); a failed encoding raises one OSError whose message is ffmpeg's
+first error line, e.g. "the encoder (ffmpeg) failed: Error submitting a packet to the muxer:
+No space left on device".
 """
 
 from __future__ import annotations
@@ -14,6 +20,8 @@ import contextlib
 import os
 import re
 import subprocess
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
 
@@ -70,6 +78,7 @@ class VideoWriter:
         self._writer = None
         self._target: contextlib.AbstractContextManager[Path] | None = None  # atomic_path
         self._tmp: Path | None = None  # the temporary file it yields
+        self._log: Path | None = None  # ffmpeg's error log (FFREPORT)
         self._closed = False
 
     def append(self, frame: np.ndarray) -> None:
@@ -79,14 +88,20 @@ class VideoWriter:
         frame = np.asarray(frame)
         if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
             raise ValueError(f"frame: expected (H, W, 3) uint8, got {frame.shape} {frame.dtype}")
-        if self._size is None:
+        first = self._size is None
+        if first:
             self._open(frame.shape[1], frame.shape[0])
         elif frame.shape[:2] != self._size:
             raise ValueError(
                 f"frame: size {frame.shape[:2]} differs from the first frame's "
                 f"{self._size} (height, width)"
             )
-        self._writer.append_data(frame)
+        try:
+            # ffmpeg starts with the first frame: that is when it reads FFREPORT
+            with _report_to(self._log) if first else contextlib.nullcontext():
+                self._writer.append_data(frame)
+        except OSError:  # ffmpeg is gone (imageio's message: a broken pipe and ffmpeg's command)
+            raise OSError(self._failure(f"stopped after {self.frames} frames")) from None
         self.frames += 1
 
     def close(self) -> None:
@@ -103,12 +118,13 @@ class VideoWriter:
             found = encoded_frames(self._tmp)
             if found != self.frames:
                 raise OSError(
-                    f"the encoder (ffmpeg) did not finish: {found} of {self.frames} frames "
-                    "in the file (disk full?)"
+                    self._failure(f"{found} of {self.frames} frames in the file (disk full?)")
                 )
         except BaseException as err:
             self._target.__exit__(type(err), err, err.__traceback__)
             raise
+        finally:
+            self._drop_log()
         self._target.__exit__(None, None, None)  # fsync, rename
 
     def abort(self) -> None:
@@ -118,6 +134,7 @@ class VideoWriter:
             if self._writer is not None:
                 self._writer.close()
         finally:
+            self._drop_log()
             if self._target is not None:
                 with contextlib.suppress(_Aborted):
                     self._target.__exit__(_Aborted, _Aborted(), None)
@@ -138,6 +155,12 @@ class VideoWriter:
 
     def _open(self, width: int, height: int) -> None:
         block = macro_block_size(width, height)
+        try:
+            handle, log = tempfile.mkstemp(prefix="museum_mj_ffmpeg_", suffix=".log")
+            os.close(handle)
+            self._log = Path(log)
+        except OSError:  # no room for the log either: the error line will be vaguer
+            self._log = None
         target = atomic_path(self.path)
         tmp = target.__enter__()
         # What imageio.get_writer(format="FFMPEG") does, plus `extension`: the plugin takes
@@ -153,14 +176,48 @@ class VideoWriter:
                 pixelformat="yuv420p",
                 macro_block_size=block,
                 quality=None,
-                ffmpeg_log_level="error",
+                ffmpeg_log_level="quiet",
                 output_params=["-preset", self.preset, "-crf", str(self.crf), "-f", "mp4"],
             )
         except BaseException as err:
+            self._drop_log()
             target.__exit__(type(err), err, err.__traceback__)
             raise
         self._target, self._tmp = target, tmp
         self._size = (height, width)
+
+    def _failure(self, fallback: str) -> str:
+        """One line on a failed encoding: ffmpeg's first error, else `fallback`."""
+        lines = []
+        with contextlib.suppress(OSError, TypeError):  # TypeError: no log (None)
+            lines = self._log.read_text(errors="replace").splitlines()
+        # the log begins with the command line; ffmpeg's messages start with "[where @ 0x..]"
+        errors = [re.sub(r"^\[[^]]*\]\s*", "", line) for line in lines if line.startswith("[")]
+        return f"the encoder (ffmpeg) failed: {errors[0].strip() if errors else fallback}"
+
+    def _drop_log(self) -> None:
+        if self._log is not None:
+            self._log.unlink(missing_ok=True)
+            self._log = None
+
+
+@contextlib.contextmanager
+def _report_to(log: Path | None) -> Iterator[None]:
+    """Have ffmpeg processes started in the block write their errors to `log` (FFREPORT)."""
+    if log is None:
+        yield
+        return
+    imageio_ffmpeg.get_ffmpeg_exe()  # found (and cached) before: its check runs ffmpeg too
+    escaped = re.sub(r"([\\:'])", r"\\\1", str(log)).replace("%", "%%")
+    previous = os.environ.get("FFREPORT")
+    os.environ["FFREPORT"] = f"file={escaped}:level=16"  # 16: errors
+    try:
+        yield
+    finally:
+        if previous is None:
+            del os.environ["FFREPORT"]
+        else:
+            os.environ["FFREPORT"] = previous
 
 
 def encoded_frames(path: str | os.PathLike[str]) -> int:
