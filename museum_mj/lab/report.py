@@ -1,9 +1,15 @@
 """python -m museum_mj.report DIR: tables, verdicts, figures and REPORT.md from a sweep.
 
 Rows are grouped by configuration fingerprint, mode and backend: different configurations are
-never pooled. For each (variant, backend) the paper's five claims get a verdict with its
-statistic (`museum_mj.lab.claims`); every mean carries a 95 % interval. For each configuration
-the report prints the `python -m museum_mj.run` command that reproduces one of its episodes,
+never pooled. The folder is read under the sweep's own rules (`museum_mj.lab.store`): its
+rows are checked against the row schema, and a folder that holds rows of two grids, of two
+museum_mj versions (unless --allow-versions), of configurations configs.json does not name,
+or one episode twice, is refused in one line (exit 2). Modes named in rows are names, never
+imported; every file name made from data is a safe token and lies inside DIR.
+
+For each (variant, backend) the paper's five claims get a verdict with its statistic
+(`museum_mj.lab.claims`); every mean carries a 95 % interval. For each configuration the
+report prints the `python -m museum_mj.run` command that reproduces one of its episodes,
 with the configuration's overrides written to DIR/configs/<fingerprint>.toml.
 
 Written: summary.json, summary.csv, REPORT.md, configs/*.toml, waste_time*.png (Figure 3),
@@ -16,29 +22,30 @@ from __future__ import annotations
 import csv
 import io
 import json
-import sys
+import shlex
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 from museum_mj.atomic import write_atomic
 from museum_mj.lab import claims, figures, physics, sensitivity, stats
-from museum_mj.lab.cli import Parser, UsageError
+from museum_mj.lab.cli import Parser, cli_main, writing
 from museum_mj.lab.figures import plot_trace
 from museum_mj.lab.grid import to_toml
-from museum_mj.lab.store import read_rows
+from museum_mj.lab.schema import safe_name
+from museum_mj.lab.store import config_id, folder_rules, inside, read_manifest, read_rows
 from museum_mj.sim.scenario import ConfigError
 
 __all__ = ["plot_trace", "rerun_command", "summarise", "write_report"]
 
-Key = tuple[str, str, str]  # (fingerprint, mode, backend)
+Key = tuple[str, str, str]  # (configuration, mode, backend); see store.config_id
 PAPER_MODES = claims.MODES
 
 
 def group_rows(rows: list[dict[str, Any]]) -> dict[Key, list[dict[str, Any]]]:
     groups: dict[Key, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
-        groups[(r.get("fingerprint", "-"), r["mode"], r["backend"])].append(r)
+        groups[(config_id(r), r["mode"], r["backend"])].append(r)
     return groups
 
 
@@ -75,7 +82,7 @@ def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
             "group": first["group"],
             "mode": key[1],
             "backend": key[2],
-            "fingerprint": key[0],
+            "fingerprint": first.get("fingerprint", "-"),
             "episodes": len(rows),
             "steps": first["steps"],
         }
@@ -166,19 +173,14 @@ def csv_table(table: list[dict[str, Any]]) -> str:
 
 
 def rerun_command(row: dict[str, Any], config_file: Path | None) -> str:
-    """The `python -m museum_mj.run` command that reproduces this row's episode."""
-    parts = [
-        "python -m museum_mj.run",
-        f"--mode {row['mode']}",
-        f"--scenario {row['scenario']}",
-        f"--group {row['group']}",
-        f"--backend {row['backend']}",
-        f"--steps {row['steps']}",
-        f"--seed {row['seed']}",
-    ]
+    """The `python -m museum_mj.run` command that reproduces this row's episode, every value
+    shell-quoted (they come from the results file)."""
+    args = ["python", "-m", "museum_mj.run"]
+    for flag in ("mode", "scenario", "group", "backend", "steps", "seed"):
+        args += [f"--{flag}", str(row[flag])]
     if config_file is not None:
-        parts.append(f"--config {config_file}")
-    return " ".join(parts + ["--json"])
+        args += ["--config", str(config_file)]
+    return shlex.join(args + ["--json"])
 
 
 def write_configs(out: Path, manifest: dict[str, Any], fingerprints: set[str]) -> dict[str, Path]:
@@ -187,8 +189,12 @@ def write_configs(out: Path, manifest: dict[str, Any], fingerprints: set[str]) -
     for fp in sorted(fingerprints):
         overrides = manifest.get(fp, {}).get("overrides")
         if overrides:
-            path = out / "configs" / f"{fp}.toml"
-            write_atomic(path, to_toml(overrides))
+            path = inside(out, out / "configs" / f"{safe_name(fp)}.toml")
+            try:
+                text = to_toml(overrides)
+            except ConfigError as err:
+                raise ConfigError(f"{out / 'configs.json'}: {fp}.overrides: {err}") from None
+            write_atomic(path, text)
             paths[fp] = path
     return paths
 
@@ -222,12 +228,16 @@ def claims_section(
 def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[str]:
     """The paper's figures for each variant in `variants`."""
     written = []
+
+    def at(name: str) -> Path:
+        return inside(out, out / name)
+
     by_variant: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         if r.get("variant", "default") in variants:
             by_variant[r.get("variant", "default")].append(r)
     for variant, vrows in sorted(by_variant.items()):
-        suffix = "" if len(by_variant) == 1 else f"_{variant}"
+        suffix = "" if len(by_variant) == 1 else f"_{safe_name(variant)}"
         modes = _mode_order({r["mode"] for r in vrows})
         backends = sorted({r["backend"] for r in vrows})
         waste: dict[Any, list[dict[str, Any]]] = defaultdict(list)
@@ -235,7 +245,7 @@ def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[
         coop: dict[Any, list[dict[str, Any]]] = defaultdict(list)
         learning: dict[Any, list[dict[str, Any]]] = defaultdict(list)
         for r in vrows:
-            if r["scenario"] == "1t2r" and r.get("trace_11"):
+            if r["scenario"] == "1t2r" and r["mode"] == "learning" and r.get("trace_11"):
                 learning[(r["group"], r["backend"])].append(r)
             if r["scenario"] == "1t2r":
                 waste[(r["group"], r["mode"], r["backend"])].append(r)
@@ -246,42 +256,45 @@ def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[
         if waste:
             name = f"waste_time{suffix}.png"
             figures.waste_figure(
-                waste, modes, backends, out / name, f"Waste time, 1 target + 2 robots ({variant})"
+                waste, modes, backends, at(name), f"Waste time, 1 target + 2 robots ({variant})"
             )
             written.append(name)
         if draws:
             name = f"weight_difference{suffix}.png"
             figures.draws_figure(
-                draws, backends, out / name, f"Learned weights in state (1, 1) ({variant})"
+                draws, backends, at(name), f"Learned weights in state (1, 1) ({variant})"
             )
             written.append(name)
         name = f"learning_curves{suffix}.png"
         if learning and figures.learning_curves_figure(
-            learning, backends, out / name, f"How the learner settles in state (1, 1) ({variant})"
+            learning, backends, at(name), f"How the learner settles in state (1, 1) ({variant})"
         ):
             written.append(name)
         if coop:
             name = f"cooperation_3t3r{suffix}.png"
             figures.cooperation_figure(
-                coop, modes, backends, out / name, f"3 targets + 3 robots, both groups ({variant})"
+                coop, modes, backends, at(name), f"3 targets + 3 robots, both groups ({variant})"
             )
             written.append(name)
     return written
 
 
-def write_report(out: Path) -> Path:
+def write_report(out: Path, allow_versions: bool = False) -> Path:
     """Write OUT/summary.json, summary.csv, the figures and OUT/REPORT.md; returns its path.
 
-    Raises ConfigError when OUT has no results or holds anything but result rows.
+    allow_versions: pool rows of several museum_mj versions (refused by default).
+    Raises ConfigError, before anything is written, when OUT has no results, holds anything
+    but result rows, or breaks a rule of results folders (`museum_mj.lab.store.folder_rules`:
+    two grids, two versions, rows configs.json does not name, an episode twice); and when a
+    file would be written outside OUT.
     """
-    rows, torn = read_rows(out / "results.jsonl")
+    store = out / "results.jsonl"
+    rows, torn = read_rows(store)
     if not rows:
-        raise ConfigError(f"no results in {out / 'results.jsonl'}")
-    manifest_path = out / "configs.json"
-    try:
-        manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ConfigError(f"{manifest_path}: unreadable: {err}") from None
+        raise ConfigError(f"no results in {store}")
+    manifest = read_manifest(out / "configs.json")
+    folder_rules(rows, manifest, str(store), allow_versions=allow_versions)
+    versions = sorted({str(r.get("version", "before 0.2")) for r in rows})
     groups = group_rows(rows)
     table = summarise(groups)
     configs = write_configs(out, manifest, {k[0] for k in groups})
@@ -293,16 +306,17 @@ def write_report(out: Path) -> Path:
     figure_names = _figures(rows, out, focus)
     map_lines = sensitivity.section(rows, manifest, out) if len(variants) > 1 else []
     write_atomic(
-        out / "summary.json", json.dumps({"configurations": table, "claims": verdicts}, indent=1)
+        inside(out, out / "summary.json"),
+        json.dumps({"configurations": table, "claims": verdicts}, indent=1),
     )
-    write_atomic(out / "summary.csv", csv_table(table))
+    write_atomic(inside(out, out / "summary.csv"), csv_table(table))
     reruns = []
     for key in sorted(groups, key=lambda k: _sort_key(groups[k][0])):
         row = min(groups[key], key=lambda r: r["seed"])
         cfg = configs.get(key[0])
         reruns.append(
             f"- `{row.get('variant', 'default')}` {row['scenario']} {row['group']} "
-            f"{key[1]} {key[2]} (`{key[0]}`): "
+            f"{key[1]} {key[2]} (`{row.get('fingerprint', '-')}`): "
             f"`{rerun_command(row, cfg.relative_to(out) if cfg else None)}`"
         )
     text = "\n".join(
@@ -322,6 +336,11 @@ def write_report(out: Path) -> Path:
                     "it is left out.",
                 ]
                 if torn
+                else []
+            ),
+            *(
+                ["", f"**Note:** rows of museum_mj {', '.join(versions)} (--allow-versions)."]
+                if len(versions) > 1
                 else []
             ),
             "",
@@ -347,30 +366,27 @@ def write_report(out: Path) -> Path:
             "",
         ]
     )
-    path = out / "REPORT.md"
+    path = inside(out, out / "REPORT.md")
     write_atomic(path, text)
     return path
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = Parser(prog="python -m museum_mj.report", description=__doc__.split("\n")[0])
-    p.add_argument("results", type=Path, help="a sweep's output folder (holds results.jsonl)")
-    try:
+    """The command line; exit codes as `museum_mj.lab.cli` (1 when a file cannot be written)."""
+
+    def body() -> int:
+        p = Parser(prog="python -m museum_mj.report", description=__doc__.split("\n")[0])
+        p.add_argument("results", type=Path, help="a sweep's output folder (holds results.jsonl)")
+        p.add_argument(
+            "--allow-versions",
+            action="store_true",
+            help="pool rows of several museum_mj versions (refused by default)",
+        )
         args = p.parse_args(argv)
         if not args.results.is_dir():
             raise ConfigError(f"{args.results}: not a folder")
-        print(write_report(args.results))
+        with writing(args.results):
+            print(write_report(args.results, args.allow_versions))
         return 0
-    except (ConfigError, UsageError) as err:
-        print(f"museum_mj.report: error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        where = err.filename2 or err.filename or ""  # a rename names its target second
-        print(
-            f"museum_mj.report: error: cannot write in {where}: {err.strerror}",
-            file=sys.stderr,
-        )
-        return 2
-    except KeyboardInterrupt:
-        print("museum_mj.report: interrupted", file=sys.stderr)
-        return 130
+
+    return cli_main("museum_mj.report", body)
