@@ -1,11 +1,17 @@
-"""museum_mj.env: the PettingZoo API and seed tests, observations, rewards, metrics, frames."""
+"""museum_mj.env: the PettingZoo API, seed and max_cycles tests, observations, rewards,
+metrics, frames, copies, and the one-line refusals of bad actions, seeds and poses."""
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo import AECEnv
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test
 
+from museum_mj import env as museum_env
 from museum_mj.control.learner import ConcurrentLearner
 from museum_mj.env import MuseumParallelEnv, slots
 from museum_mj.episode import run_episode
@@ -214,3 +220,128 @@ def test_rgb_array_frames(backend_name):
 def test_no_render_mode_renders_nothing():
     with pytest.warns(UserWarning, match="render_mode is None"):
         assert MuseumParallelEnv().render() is None
+
+
+def steps_of(env: MuseumParallelEnv, actions: list[dict]) -> list:
+    """Observations, rewards and global states of the given steps."""
+    return [(*env.step(dict(a))[:2], env.state()) for a in actions]
+
+
+@pytest.mark.parametrize("action_mode", MODES)
+def test_mujoco_env_pickles_and_deep_copies_mid_episode(action_mode):
+    """A copy taken mid-episode steps on exactly as the original (rebuilt simulator, MuJoCo's
+    state rows, random streams, wander and learner state), and apart from it."""
+    env = MuseumParallelEnv(backend="mujoco", action_mode=action_mode, max_cycles=200)
+    rollout(env, 7, 40)
+    copies = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+    rng = np.random.default_rng(1)
+    if action_mode == "weight":
+        actions = [{a: int(rng.integers(3)) for a in env.agents} for _ in range(60)]
+    else:
+        actions = [{a: rng.uniform(-10, 10, 2) for a in env.agents} for _ in range(60)]
+    # the copies step first: the original's streams must not be theirs
+    after = [steps_of(c, actions) for c in copies]
+    original = steps_of(env, actions)
+    for run in after:
+        for ours, theirs in zip(original, run, strict=True):
+            for x, y in zip(ours, theirs, strict=True):
+                np.testing.assert_equal(x, y)
+    assert [c.steps for c in copies] == [env.steps] * 2 == [100, 100]
+
+
+@pytest.mark.filterwarnings("ignore:Observation numpy array is all zeros")
+def test_max_cycles_and_module_level_envs():
+    max_cycles_test(museum_env)
+    aec = museum_env.env(max_cycles=12, action_mode="wheels")
+    api_test(aec, num_cycles=20)
+    assert isinstance(museum_env.raw_env(), AECEnv)
+    assert museum_env.parallel_env(max_cycles=7).max_steps == 7
+    assert MuseumParallelEnv(max_steps=5, max_cycles=5).max_cycles == 5
+    assert MuseumParallelEnv().max_cycles == 20000
+    with pytest.raises(ConfigError, match="max_cycles: PettingZoo's name for max_steps"):
+        MuseumParallelEnv(max_steps=5, max_cycles=6)
+    with pytest.raises(ConfigError, match="max_cycles: must be a positive integer, got True"):
+        MuseumParallelEnv(max_cycles=True)
+
+
+def test_normalized_wheel_actions():
+    env = MuseumParallelEnv(
+        scenario="1t2r", group="heterogeneous", action_mode="wheels", normalize_actions=True
+    )
+    space = env.action_space("robot_0")
+    assert env.action_space("robot_1") == space  # the fast and the slow robot: one policy
+    assert space.low.tolist() == [-1.0, -1.0] and space.high.tolist() == [1.0, 1.0]
+    poses = np.array([[-1.0, -1.0, 0.0], [1.0, 1.0, np.pi]])
+    env.reset(seed=0, options={"robot_poses": poses})
+    for _ in range(10):  # full speed ahead, and beyond the box: clipped to it
+        env.step({"robot_0": np.ones(2), "robot_1": np.full(2, 3.0)})
+    state = env.state()
+    # the fast robot's top wheel speed is 13 rad/s, the other's 10; wheel radius 0.03 m
+    np.testing.assert_allclose(state[0], -1.0 + 10 * 0.032 * 13 * 0.03, atol=1e-6)
+    np.testing.assert_allclose(state[3], 1.0 - 10 * 0.032 * 10 * 0.03, atol=1e-6)
+    with pytest.raises(ConfigError, match="normalize_actions: only with action_mode='wheels'"):
+        MuseumParallelEnv(normalize_actions=True)
+
+
+@pytest.mark.parametrize("action_mode", MODES)
+def test_reset_infos_have_the_step_keys(action_mode):
+    env = MuseumParallelEnv(action_mode=action_mode)
+    _, at_reset = env.reset(seed=WASTE_SEED)
+    sample = {a: env.action_space(a).sample() for a in env.agents}
+    _, _, _, _, at_step = env.step(sample)
+    assert set(at_reset) == set(at_step) == set(env.possible_agents)
+    for agent, info in at_reset.items():
+        assert info.keys() == at_step[agent].keys()
+        assert info.pop("weight", 1.0) == 1.0  # the weight in force before any choice
+        assert not any(info.values()), info  # terms, metrics and waste: zero
+
+
+BAD_ACTIONS = {
+    "shape (1,) weight": ("weight", np.array([1]), "index 0..2, got an array of shape (1,)"),
+    "True as a weight": ("weight", True, "a weight is one integer index 0..2, got True"),
+    "float weight": ("weight", 1.0, "a weight is one integer index 0..2, got 1.0"),
+    "weight out of range": ("weight", -1, "weights are indices 0..2, got -1"),
+    "True as wheels": ("wheels", True, "wheels take two numbers (left, right), rad/s, got True"),
+    "three wheels": ("wheels", np.zeros(3), "wheels take two numbers"),
+    "text wheels": ("wheels", ["1", "2"], "wheels take two numbers"),
+    "NaN wheels": ("wheels", np.array([np.nan, 1.0]), "wheel speeds must be finite"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", BAD_ACTIONS)
+def test_bad_action_is_one_line_naming_the_agent(case):
+    mode, bad, message = BAD_ACTIONS[case]
+    env = MuseumParallelEnv(action_mode=mode)
+    env.reset(seed=0)
+    good = env.action_space("robot_0").sample()
+    with pytest.raises(ValueError) as err:
+        env.step({"robot_0": good, "robot_1": bad})
+    assert str(err.value).startswith("actions['robot_1']: ") and message in str(err.value)
+    assert "\n" not in str(err.value)
+    assert env.steps == 0  # nothing stepped
+
+
+def test_unknown_agents_and_bad_seeds_are_refused():
+    env = MuseumParallelEnv()
+    env.reset(seed=0)
+    with pytest.raises(KeyError, match=r"unknown agents \['robot_2'\]; agents are"):
+        env.step({"robot_0": 1, "robot_1": 1, "robot_2": 1})
+    with pytest.raises(TypeError, match="actions: must be a dict by agent, got list"):
+        env.step([1, 1])
+    for seed in (True, -1, 1.5, "3", np.bool_(False)):
+        with pytest.raises(ValueError, match="seed: must be a non-negative integer or None, got"):
+            env.reset(seed=seed)
+    assert env.episode_seed == 0 and env.steps == 0  # the refused resets changed nothing
+    env.reset(seed=np.int64(2**40))
+    assert env.episode_seed == 2**40
+    with pytest.raises(ValueError, match="options: must be a dict or None, got str"):
+        env.reset(seed=0, options="robot_poses")
+
+
+def test_nan_start_poses_are_refused_by_the_backend():
+    """The env passes robot_poses to the backend, whose check refuses them (one line)."""
+    env = MuseumParallelEnv()
+    poses = np.array([[np.nan, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    with pytest.raises(ConfigError, match="robot_poses: episode 0 robot 0 has a non-finite pose"):
+        env.reset(seed=0, options={"robot_poses": poses})
+    assert env.agents == [] and env.episode_seed is None
