@@ -210,7 +210,7 @@ def test_toml_injection_in_configs_is_written_as_data(box, capsys):
 def test_a_duplicated_row_is_refused_not_counted_twice(box, capsys):
     found = rows(box)
     write_rows(box, [*found, found[2]])
-    refused(box, capsys, "lines 3 and 9 are one episode", f"seed {found[2]['seed']}")
+    refused(box, capsys, "one episode twice (lines 3 and 9", f"seed {found[2]['seed']}")
 
 
 def test_rows_of_another_version_are_refused_unless_allowed(box, capsys):
@@ -253,7 +253,7 @@ def test_rows_configs_json_does_not_name_are_refused_by_both(box, capsys, tool):
     found[1]["fingerprint"] = "0123456789abcdef"
     write_rows(box, found)
     if tool == "report":
-        refused(box, capsys, "line 2", "0123456789abcdef is not in configs.json")
+        refused(box, capsys, "another grid (line 2: 0123456789abcdef is not in configs.json")
         return
     grid = box.parents[1] / "tiny.toml"
     grid.write_text(GRID)
@@ -261,6 +261,9 @@ def test_rows_configs_json_does_not_name_are_refused_by_both(box, capsys, tool):
     code = sweep.main([str(grid), "--out", str(box), "--workers", "1", "--no-report"])
     lines = capsys.readouterr().err.splitlines()
     assert code == 2 and len(lines) == 1, lines
+    assert lines[0].startswith(
+        "museum_mj.sweep: error: --out: the folder holds a row of another grid"
+    )
     assert "0123456789abcdef is not in configs.json" in lines[0], lines[0]
     assert snapshot(box.parents[1]) == before
 
@@ -269,7 +272,23 @@ def test_a_row_relabelled_as_another_variant_is_refused(box, capsys):
     found = rows(box)
     found[0]["variant"] = "b"  # variant a's configuration under b's name
     write_rows(box, found)
-    refused(box, capsys, "line 1", "in configs.json, not variant 'b'")
+    refused(box, capsys, "mislabelled row (line 1", "in configs.json, not variant 'b'")
+
+
+def test_without_configs_json_one_name_is_still_one_configuration(box, capsys):
+    """Deleting configs.json does not let rows of another configuration in."""
+    (box / "configs.json").unlink()
+    found = rows(box)
+    found[1]["fingerprint"] = "0123456789abcdef"
+    write_rows(box, found)
+    refused(box, capsys, "two configurations of one name (line 2", "0123456789abcdef")
+
+
+def test_rows_of_one_configuration_with_another_control_step_are_refused(box, capsys):
+    found = rows(box)
+    found[7]["control_dt"] = 0.016
+    write_rows(box, found)
+    refused(box, capsys, "another control_dt or trace_11 (line 8)")
 
 
 # Rows and configs.json of the wrong types: exit 2 naming the file, the line and the key.
@@ -281,6 +300,9 @@ def test_a_row_relabelled_as_another_variant_is_refused(box, capsys):
         ("waste_time_s", "abc"),
         ("waste_time_s", float("nan")),
         ("waste_time_s", None),
+        ("waste_time_s", 1e308),
+        ("waste_time_s", 10**400),
+        ("waste_time_s", -1.0),
         ("seed", "zero"),
         ("seed", True),
         ("seed", -1),
@@ -303,6 +325,16 @@ def test_rows_of_wrong_types_exit_2_naming_line_and_key(box, capsys, key, value)
     found[6][key] = value  # a learning row
     write_rows(box, found)
     refused(box, capsys, "results.jsonl line 7", f"{key}: must be")
+
+
+@pytest.mark.parametrize(
+    "line",
+    [b'{"seed": ' + b"[" * 100_000 + b"\n", b'{"seed": ' + b"9" * 5000 + b"}\n", b"NaN\n"],
+    ids=["deep", "long-integer", "nan"],
+)
+def test_json_that_python_cannot_parse_exits_2(box, capsys, line):
+    (box / "results.jsonl").write_bytes((box / "results.jsonl").read_bytes() + line)
+    refused(box, capsys, "results.jsonl line 9", "not a")
 
 
 def test_a_row_with_half_of_the_sweeps_keys_is_refused(box, capsys):

@@ -16,7 +16,6 @@ or digit, at most 64 characters, so never '..', '/' or a TOML or shell control c
 from __future__ import annotations
 
 import hashlib
-import math
 import re
 from collections.abc import Callable
 from typing import Any
@@ -43,8 +42,13 @@ def show(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+BIG = 1e100  # larger magnitudes overflow the squares of a variance
+
+
 def _number(v: Any) -> bool:
-    return type(v) in (int, float) and math.isfinite(v)  # type(): booleans are not numbers
+    # type(), not isinstance: booleans are not numbers; abs() first: NaN fails it, and
+    # math.isfinite would raise on a 400-digit integer
+    return type(v) in (int, float) and abs(v) < BIG
 
 
 def _at_least_0(v: Any) -> bool:
@@ -91,7 +95,7 @@ def _matches(pattern: re.Pattern[str]) -> Callable[[Any], bool]:
 
 
 _token = _matches(TOKEN)
-NUMBER = "a finite number"
+NUMBER = "a finite number (|x| < 1e100)"
 NAME = f"a name ({TOKEN_RULE} characters)"
 # key -> (check, what the key must hold). The first seven are in every row.
 ROW_SCHEMA: dict[str, tuple[Callable[[Any], bool], str]] = {

@@ -282,28 +282,32 @@ def folder_rules(
         if manifest and "fingerprint" in row:
             entry = manifest.get(cid)
             if entry is None:
-                refuse(f"line {n}: configuration {cid} is not in configs.json (another grid's row)")
+                refuse(f"holds a row of another grid (line {n}: {cid} is not in configs.json)")
             made = (entry["variant"], entry["scenario"], entry["group"], entry["steps"])
             if made != label:
                 refuse(
-                    f"line {n}: configuration {cid} is {_named(made)} in configs.json, not "
-                    f"{_named(label)}"
+                    f"holds a mislabelled row (line {n}: configuration {cid} is {_named(made)} "
+                    f"in configs.json, not {_named(label)})"
                 )
         first = labels.setdefault(cid, (label, n))
         if first[0] != label:
             refuse(
-                f"lines {first[1]} and {n}: configuration {cid} is both {_named(first[0])} and "
-                f"{_named(label)}"
+                f"holds two labels of one configuration (lines {first[1]} and {n}: {cid} is "
+                f"{_named(first[0])} and {_named(label)})"
             )
         if named.setdefault(label, cid) != cid:
-            refuse(f"line {n}: {_named(label)} is both configuration {named[label]} and {cid}")
+            refuse(
+                f"holds two configurations of one name (line {n}: {_named(label)} is "
+                f"{named[label]} and {cid})"
+            )
         cell = (cid, row["mode"], row["backend"])
         if shapes.setdefault(cell, _shape(row)) != _shape(row):
-            refuse(f"line {n}: rows of {' '.join(cell)} disagree on control_dt or trace_11 layout")
+            refuse(f"holds rows of {' '.join(cell)} with another control_dt or trace_11 (line {n})")
         key = row_key(row)
         if key in seen:
             refuse(
-                f"lines {seen[key]} and {n} are one episode ({cid}, {row['mode']}, "
-                f"{row['backend']}, seed {row['seed']}, {row['steps']} steps); keep one"
+                f"holds one episode twice (lines {seen[key]} and {n}: {cid} {row['mode']} "
+                f"{row['backend']} seed {row['seed']}, {row['steps']} steps), which a sweep never "
+                "writes; keep one"
             )
         seen[key] = n
