@@ -77,9 +77,9 @@ def weight_indices(actions: Mapping[str, Any], agents: Sequence[str], n: int) ->
         a = actions[agent]
         value = a.item() if isinstance(a, np.ndarray) and a.shape == () else a
         if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
-            what = f"an array of shape {a.shape}" if isinstance(a, np.ndarray) else repr(a)
             raise ValueError(
-                f"actions[{agent!r}]: a weight is one integer index 0..{n - 1}, got {what}"
+                f"actions[{agent!r}]: a weight is one integer index 0..{n - 1}, got "
+                f"{_describe(a)}"
             )
         if not 0 <= value < n:
             raise ValueError(f"actions[{agent!r}]: weights are indices 0..{n - 1}, got {value}")
@@ -93,16 +93,27 @@ def wheel_speeds(actions: Mapping[str, Any], agents: Sequence[str], normalized: 
     unit = "fractions of the top speed in [-1, 1]" if normalized else "rad/s"
     out = np.empty((len(agents), 2))
     for i, agent in enumerate(agents):
-        a = np.asarray(actions[agent])
+        try:
+            a = np.asarray(actions[agent])
+        except (ValueError, TypeError):  # ragged sequences
+            a = np.asarray(None)
         if a.dtype.kind not in "iuf" or a.shape != (2,):
             raise ValueError(
                 f"actions[{agent!r}]: wheels take two numbers (left, right), {unit}, got "
-                f"{actions[agent]!r}"
+                f"{_describe(actions[agent])}"
             )
         if not np.isfinite(a).all():
-            raise ValueError(f"actions[{agent!r}]: wheel speeds must be finite, got {a}")
+            raise ValueError(f"actions[{agent!r}]: wheel speeds must be finite, got {a.tolist()}")
         out[i] = a
     return out
+
+
+def _describe(value: object) -> str:
+    """A short one-line description of a refused action."""
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} and dtype {value.dtype}"
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def backend_snapshot(sim: BatchBackend) -> dict[str, Any]:

@@ -297,13 +297,15 @@ def test_reset_infos_have_the_step_keys(action_mode):
 
 
 BAD_ACTIONS = {
-    "shape (1,) weight": ("weight", np.array([1]), "index 0..2, got an array of shape (1,)"),
+    "shape (1,) weight": ("weight", np.array([1]), "got an array of shape (1,) and dtype int64"),
     "True as a weight": ("weight", True, "a weight is one integer index 0..2, got True"),
     "float weight": ("weight", 1.0, "a weight is one integer index 0..2, got 1.0"),
     "weight out of range": ("weight", -1, "weights are indices 0..2, got -1"),
     "True as wheels": ("wheels", True, "wheels take two numbers (left, right), rad/s, got True"),
     "three wheels": ("wheels", np.zeros(3), "wheels take two numbers"),
     "text wheels": ("wheels", ["1", "2"], "wheels take two numbers"),
+    "ragged wheels": ("wheels", [1.0, [2.0, 3.0]], "got [1.0, [2.0, 3.0]]"),
+    "big array": ("wheels", np.zeros((20, 20)), "got an array of shape (20, 20) and dtype float64"),
     "NaN wheels": ("wheels", np.array([np.nan, 1.0]), "wheel speeds must be finite"),
 }  # fmt: skip
 
