@@ -13,13 +13,13 @@ each file is written under a temporary name and renamed (`museum_mj.atomic`), so
 under its final name is always whole. --viewer shows the episode live in MuJoCo's viewer
 (`museum_mj.viz.live`); closing its window stops the run as Ctrl-C does.
 
-Exit status, with one line on standard error for every failure:
+Exit status (`museum_mj.lab.cli`), with one line on standard error for every failure:
   0  done;
-  1  the simulation diverged, or an output could not be written (disk full, I/O error): the
-     command line was right but the run failed;
+  1  the simulation diverged, the policy failed, or an output could not be written (disk
+     full, I/O error; the line names the file): the command line was right but the run failed;
   2  bad arguments, configuration, video options or output paths, all detected before
      anything is simulated;
-  130  interrupted (Ctrl-C).
+  130  interrupted (Ctrl-C); 143  terminated (SIGTERM).
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ import numpy as np
 from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.control.weighting import MODES
 from museum_mj.lab.cli import (
+    EXIT_STATUS,
     Parser,
     UsageError,
     check_mode,
@@ -62,8 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="python -m museum_mj.run",
         description=__doc__.split("\n")[0],
-        epilog="Exit status: 0 done, 1 simulation diverged or an output could not be written, "
-        "2 bad arguments or output paths (before anything runs), 130 interrupted.",
+        epilog=EXIT_STATUS,
     )
     p.add_argument(
         "--mode",

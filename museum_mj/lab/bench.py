@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.atomic import write_atomic
-from museum_mj.lab.cli import Parser, check_output_file, cli_main, writing
+from museum_mj.lab.cli import EXIT_STATUS, Parser, check_output_file, cli_main, writing
 from museum_mj.sim.scenario import Scenario
 
 PAPER_EPISODES = 100
@@ -265,8 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m museum_mj.bench",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Exit status: 0 done, 1 the report could not be written, 2 bad arguments or "
-        "--out (before anything is measured), 130 interrupted.",
+        epilog=EXIT_STATUS,
     )
     p.add_argument("--json", action="store_true", help="print the results as one JSON line")
     p.add_argument("--quick", action="store_true", help="tiny sizes (for CI: runs, not speed)")

@@ -36,6 +36,13 @@ from museum_mj.episode import check_report_keys
 from museum_mj.sim.backends import SimulationDiverged
 from museum_mj.sim.scenario import ConfigError, Scenario
 
+# The codes above, for every command's --help.
+EXIT_STATUS = (
+    "Exit status: 0 done; 1 simulation diverged, a policy failed or an output could not be "
+    "written; 2 bad arguments, configuration or output paths (before anything runs); "
+    "130 interrupted (Ctrl-C); 143 terminated (SIGTERM)."
+)
+
 
 class UsageError(Exception):
     """A bad command line or output path; reported in one line with exit code 2."""

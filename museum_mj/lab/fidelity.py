@@ -28,7 +28,15 @@ import numpy as np
 from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.control.weighting import MODES
 from museum_mj.episode import StepView, run_episodes
-from museum_mj.lab.cli import Parser, UsageError, check_mode, check_output_dir, cli_main, writing
+from museum_mj.lab.cli import (
+    EXIT_STATUS,
+    Parser,
+    UsageError,
+    check_mode,
+    check_output_dir,
+    cli_main,
+    writing,
+)
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.backends.kinematic import twin_step
 from museum_mj.sim.diffdrive import wheels_to_body
@@ -157,8 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="python -m museum_mj.fidelity",
         description=__doc__.split("\n")[0],
-        epilog="Exit status: 0 done, 1 simulation diverged or an output could not be written, "
-        "2 bad arguments or output folder (before anything runs), 130 interrupted.",
+        epilog=EXIT_STATUS,
     )
     p.add_argument("--scenario", choices=sorted(PRESETS), default="1t2r")
     p.add_argument(

@@ -29,7 +29,7 @@ from typing import Any
 
 from museum_mj.atomic import write_atomic
 from museum_mj.lab import claims, figures, physics, sensitivity, stats
-from museum_mj.lab.cli import Parser, cli_main, writing
+from museum_mj.lab.cli import EXIT_STATUS, Parser, cli_main, writing
 from museum_mj.lab.figures import plot_trace
 from museum_mj.lab.grid import to_toml
 from museum_mj.lab.schema import safe_name
@@ -375,7 +375,11 @@ def main(argv: list[str] | None = None) -> int:
     """The command line; exit codes as `museum_mj.lab.cli` (1 when a file cannot be written)."""
 
     def body() -> int:
-        p = Parser(prog="python -m museum_mj.report", description=__doc__.split("\n")[0])
+        p = Parser(
+            prog="python -m museum_mj.report",
+            description=__doc__.split("\n")[0],
+            epilog=EXIT_STATUS,
+        )
         p.add_argument("results", type=Path, help="a sweep's output folder (holds results.jsonl)")
         p.add_argument(
             "--allow-versions",

@@ -17,13 +17,16 @@ Resume and safety: a rerun skips exactly the (fingerprint, mode, backend, seed, 
 already present; a folder that holds rows of another grid or of a different configuration
 under the same name is refused (exit 2, one line naming what differs); a torn last line is
 cut off into results.jsonl.torn first; a lock makes a second concurrent sweep into the same
-folder exit 2; Ctrl-C stops with one line and exit code 130, and workers never outlive the
-sweep (they watch their parent and exit when it dies, even by SIGKILL).
+folder exit 2, and a refused sweep removes the lock and manifest it created; a folder
+deleted or replaced during the sweep stops it (exit 1) and is not recreated; Ctrl-C and
+SIGTERM stop with one line and exit code 130 or 143 (`museum_mj.lab.cli`), and workers never
+outlive the sweep (they watch their parent and exit when it dies, even by SIGKILL).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing
 import os
@@ -37,40 +40,43 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from museum_mj import __version__
 from museum_mj.atomic import write_atomic
 from museum_mj.lab import executors
 from museum_mj.lab import grid as grids
-from museum_mj.lab.cli import Parser, UsageError
+from museum_mj.lab.cli import EXIT_STATUS, OutputError, Parser, UsageError, cli_main, writing
 from museum_mj.lab.grid import Configuration, Grid
-from museum_mj.lab.store import append_jsonl, folder_lock, read_rows, repair_torn_tail
+from museum_mj.lab.store import (
+    folder_lock,
+    folder_rules,
+    inside,
+    read_manifest,
+    read_rows,
+    repair_torn_tail,
+    row_key,
+)
 from museum_mj.lab.tasks import Task, run_task
-from museum_mj.sim.backends import SimulationDiverged
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 MANIFEST = "configs.json"  # fingerprint -> the configuration it names
 
 
-def row_key(row: dict[str, Any]) -> tuple[Any, ...]:
-    """What identifies an episode: (fingerprint, mode, backend, seed, steps)."""
-    return (row.get("fingerprint"), row["mode"], row["backend"], row["seed"], row["steps"])
-
-
 def check_folder(
     rows: list[dict[str, Any]], manifest: dict[str, Any], grid: Grid, configs: list[Configuration]
 ) -> None:
-    """Refuse a folder whose rows belong to another grid or to a different configuration."""
+    """Refuse a folder the rules of results folders refuse (`museum_mj.lab.store.folder_rules`,
+    the report's rules: this grid, this version, one row per episode, rows configs.json names)
+    or whose rows were made under a different configuration of the same name."""
+    folder_rules(
+        rows,
+        manifest,
+        "--out: the folder",
+        grid=grid.name,
+        version=__version__,
+        advice="; choose another --out",
+    )
     planned = {c.label: c for c in configs}
     for row in rows:
-        if "fingerprint" not in row or "grid" not in row:
-            raise ConfigError(
-                "--out: the folder holds rows without a configuration fingerprint (an older "
-                "museum_mj); choose another --out"
-            )
-        if row["grid"] != grid.name:
-            raise ConfigError(
-                f"--out: the folder holds rows of grid {row['grid']!r}, not {grid.name!r}; "
-                "choose another --out"
-            )
         c = planned.get((row["variant"], row["scenario"], row["group"]))
         if c is None or row["fingerprint"] == c.fingerprint:
             continue
@@ -159,6 +165,17 @@ def execute(
     pool.shutdown(wait=True)
 
 
+def check_batch_memory(configs: list[Any], modes: tuple[str, ...], n_episodes: int) -> None:
+    """ConfigError, before anything runs, if a batch of any configuration and mode would
+    exceed the memory limit (`museum_mj.sim.limits`)."""
+    from museum_mj.control.weighting import policy_memory
+    from museum_mj.sim.limits import check_memory
+
+    for c in configs:
+        for mode in modes:
+            check_memory(c.scenario, n_episodes, policy_memory(mode, c.scenario, n_episodes))
+
+
 def run_sweep(
     grid: Grid,
     out: Path,
@@ -175,7 +192,9 @@ def run_sweep(
     executor: runs the batches, called as executor(tasks, on_rows, workers), e.g. a
     `museum_mj.lab.executors.RayExecutor`; default `execute` with `workers` processes.
     Raises ConfigError (before anything runs) for a folder of another grid or configuration,
-    a folder in use by another sweep, or unreadable results.
+    a folder in use by another sweep, or unreadable results; such a refusal removes the lock
+    file, manifest and folder this call created. OutputError when a file cannot be written
+    or `out` is deleted or replaced while the sweep runs (it is not recreated).
     """
     from museum_mj.control.weighting import policy_class
     from museum_mj.lab.progress import progress_bar
@@ -185,60 +204,114 @@ def run_sweep(
     for mode in modes:
         policy_class(mode)
     configs = grids.configurations(grid, grid.steps, config)
-    store = out / "results.jsonl"
+    check_batch_memory(configs, modes, min(grid.episodes, grids.BATCH_EPISODES))
+    store = inside(out, out / "results.jsonl")
+    before = {p for p in (out, out / ".lock", out / MANIFEST) if os.path.lexists(p)}
     with folder_lock(out):
-        rows, _ = read_rows(store)
-        manifest = _read_manifest(out)
-        check_folder(rows, manifest, grid, configs)
-        cut = repair_torn_tail(store)  # only once the folder is accepted: a refusal changes nothing
-        if cut:
-            say(f"museum_mj.sweep: cut a torn last line ({cut} bytes) into {store}.torn")
-        for c in configs:
-            manifest[c.fingerprint] = {
-                "variant": c.variant,
-                "scenario": c.scenario.name,
-                "group": c.scenario.group,
-                "steps": c.scenario.steps,
-                "overrides": c.overrides,
-                "resolved": grids.resolved(c.scenario),
-            }
-        write_atomic(out / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
-        tasks = plan(grid, configs, modes, backends, {row_key(r) for r in rows})
-        total = sum(len(t.seeds) for t in tasks)
-        with progress_bar(total, f"{grid.name} episodes") as bar:
+        folder = _Folder(out)
+        try:
+            rows, _ = read_rows(store)
+            manifest = _read_manifest(out)
+            check_folder(rows, manifest, grid, configs)
+            cut = repair_torn_tail(store)  # only once the folder is accepted
+            if cut:
+                say(f"museum_mj.sweep: cut a torn last line ({cut} bytes) into {store}.torn")
+            for c in configs:
+                manifest[c.fingerprint] = {
+                    "variant": c.variant,
+                    "scenario": c.scenario.name,
+                    "group": c.scenario.group,
+                    "steps": c.scenario.steps,
+                    "overrides": c.overrides,
+                    "resolved": grids.resolved(c.scenario),
+                }
+            with writing(out / MANIFEST):
+                text = json.dumps(manifest, indent=1, sort_keys=True)
+                write_atomic(inside(out, out / MANIFEST), text)
+            tasks = plan(grid, configs, modes, backends, {row_key(r) for r in rows})
+            total = sum(len(t.seeds) for t in tasks)
+            with progress_bar(total, f"{grid.name} episodes") as bar:
 
-            def write(batch: list[dict[str, Any]]) -> None:
-                for row in batch:
-                    append_jsonl(store, row)
-                bar.update(len(batch))
-                bar.unit = "episode"
+                def write(batch: list[dict[str, Any]]) -> None:
+                    folder.append(batch)
+                    bar.update(len(batch))
+                    bar.unit = "episode"
 
-            if executor is None:
-                execute(tasks, write, workers or min(2, os.cpu_count() or 1))
-            else:
-                executor(tasks, write, workers)
+                if executor is None:
+                    execute(tasks, write, workers or min(2, os.cpu_count() or 1))
+                else:
+                    executor(tasks, write, workers)
+            folder.check()
+        except (ConfigError, UsageError):
+            if not folder.appended:  # a refusal leaves the folder as it found it
+                _forget(out, before)
+            raise
+        finally:
+            folder.close()
     return total
 
 
+class _Folder:
+    """The sweep's output folder, held open, so that rows go into this very folder or nowhere.
+
+    `museum_mj.lab.store.append_jsonl` creates a missing folder; a sweep must not: a folder
+    deleted (or moved, or replaced) while it runs would come back with rows and no manifest
+    or lock. Rows are created relative to the open folder (a deleted folder takes no new
+    file), after checking that `out` still is that folder and still holds the lock file.
+    """
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        info = os.fstat(self.fd)
+        self.identity = (info.st_dev, info.st_ino)
+        self.appended = 0  # rows this sweep appended
+
+    def check(self) -> None:
+        """OutputError (exit 1) unless `out` is still the folder the sweep locked."""
+        try:
+            info = os.stat(self.out)
+            same = (info.st_dev, info.st_ino) == self.identity
+        except OSError:
+            same = False
+        if not same:
+            raise OutputError(
+                f"--out: {self.out} was deleted or replaced during the sweep; stopped "
+                "without recreating it"
+            )
+        if not os.path.lexists(self.out / ".lock"):
+            raise OutputError(f"--out: {self.out / '.lock'} was deleted during the sweep; stopped")
+
+    def append(self, rows: list[dict[str, Any]]) -> None:
+        """Append rows to results.jsonl, each flushed to disk (as `store.append_jsonl`)."""
+        self.check()
+        path = self.out / "results.jsonl"
+        with writing(path):
+            flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC
+            with open(os.open("results.jsonl", flags, 0o666, dir_fd=self.fd), "a") as f:
+                for row in rows:
+                    f.write(json.dumps(row) + "\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+                    self.appended += 1
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+def _forget(out: Path, before: set[Path]) -> None:
+    """Remove what this sweep created in `out` (lock, manifest, the folder itself): not
+    `before`, the paths that were there already."""
+    for path in (out / ".lock", out / MANIFEST):
+        if path not in before:
+            path.unlink(missing_ok=True)
+    if out not in before:
+        with contextlib.suppress(OSError):  # not empty: someone else's files are in it
+            out.rmdir()
+
+
 def _read_manifest(out: Path) -> dict[str, Any]:
-    path = out / MANIFEST
-    if not path.exists():
-        return {}
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ConfigError(f"--out: {path} is unreadable: {err}") from None
-    if not isinstance(manifest, dict):
-        raise ConfigError(f"--out: {path} is not a table of configurations")
-    return manifest
-
-
-class _Terminated(Exception):
-    pass
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated()
+    return read_manifest(out / MANIFEST)  # checked as the report checks it
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -246,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m museum_mj.sweep",
         description=__doc__.split("\n")[0],
         epilog=f"Bounds: --episodes <= {grids.MAX_EPISODES}, --steps <= {grids.MAX_STEPS}; "
-        f"memory is bounded by batches of {grids.BATCH_EPISODES} episodes.",
+        f"memory is bounded by batches of {grids.BATCH_EPISODES} episodes. {EXIT_STATUS}",
     )
     p.add_argument("grid", type=Path, help="grid file, e.g. experiments/paper.toml")
     p.add_argument(
@@ -318,51 +391,35 @@ def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]
 
 
 def main(argv: list[str] | None = None) -> int:
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    out = None
-    executor = None
-    try:
+    """The command line; exit codes as `museum_mj.lab.cli` (143 on SIGTERM as well)."""
+    where: list[Path] = []  # the output folder, once known
+
+    def body() -> int:
         args = build_parser().parse_args(argv)
         grid, config = resolve_grid(args)
         out = args.out or Path("experiments") / "results" / grid.name
+        where.append(out)
         Scenario.preset(grid.scenarios[0])  # the package imports before anything runs
-        if args.executor == "ray":
-            executor = executors.RayExecutor(args.address)
-        n = run_sweep(grid, out, config=config, workers=args.workers, executor=executor)
+        executor = executors.RayExecutor(args.address) if args.executor == "ray" else None
+        try:
+            with writing(out):  # what names no file of its own (the lock) names the folder
+                n = run_sweep(grid, out, config=config, workers=args.workers, executor=executor)
+        finally:
+            if executor is not None:
+                executor.close()
         print(f"museum_mj.sweep: {n} episodes run; results in {out / 'results.jsonl'}")
         if not args.no_report:
             from museum_mj.lab.report import write_report
 
-            print(f"museum_mj.sweep: report {write_report(out)}")
+            with writing(out):
+                print(f"museum_mj.sweep: report {write_report(out)}")
         return 0
-    except (ConfigError, UsageError) as err:
-        print(f"museum_mj.sweep: error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        where = err.filename2 or err.filename or ""  # a rename names its target second
-        print(f"museum_mj.sweep: error: {where}: {err.strerror}", file=sys.stderr)
-        return 2
-    except SimulationDiverged as err:
-        print(f"museum_mj.sweep: simulation diverged: {err}", file=sys.stderr)
-        return 1
-    except executors.ExecutorFailed as err:
-        print(f"museum_mj.sweep: error: {err}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(_stopped("interrupted", out), file=sys.stderr)
-        return 130
-    except _Terminated:
-        print(_stopped("terminated", out), file=sys.stderr)
-        return 143
-    finally:
-        if executor is not None:
-            executor.close()
-        signal.signal(signal.SIGTERM, previous)
 
+    def stopped() -> str:
+        kept = f" in {where[0] / 'results.jsonl'}" if where else ""
+        return f"; finished episodes are kept{kept}, rerun to resume"
 
-def _stopped(how: str, out: Path | None) -> str:
-    where = f" in {out / 'results.jsonl'}" if out else ""
-    return f"museum_mj.sweep: {how}; finished episodes are kept{where}, rerun to resume"
+    return cli_main("museum_mj.sweep", body, stopped)
 
 
 if __name__ == "__main__":
