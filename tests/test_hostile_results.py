@@ -204,6 +204,15 @@ def test_toml_injection_in_configs_is_written_as_data(box, capsys):
     assert tomllib.loads((box / "configs" / f"{fp_b}.toml").read_text()) == hostile
 
 
+def test_overrides_toml_cannot_hold_are_refused_before_any_write(box, capsys):
+    table = manifest(box)
+    first, last = sorted(table)  # configs are written in this order: the last one cannot be
+    table[first]["overrides"] = {"sensing_range": 0.5}
+    table[last]["overrides"] = {"sensing_range": None}
+    (box / "configs.json").write_text(json.dumps(table))
+    refused(box, capsys, "configs.json", ".overrides", "TOML")
+
+
 # The sweep's rules: one row per episode, one version, one grid, rows configs.json names.
 
 

@@ -185,18 +185,18 @@ def rerun_command(row: dict[str, Any], config_file: Path | None) -> str:
 
 def write_configs(out: Path, manifest: dict[str, Any], fingerprints: set[str]) -> dict[str, Path]:
     """configs/<fingerprint>.toml for every configuration with overrides; returns the paths."""
-    paths = {}
-    for fp in sorted(fingerprints):
+    texts: dict[str, tuple[Path, str]] = {}
+    for fp in sorted(fingerprints):  # every file checked before the first is written
         overrides = manifest.get(fp, {}).get("overrides")
         if overrides:
             path = inside(out, out / "configs" / f"{safe_name(fp)}.toml")
             try:
-                text = to_toml(overrides)
+                texts[fp] = (path, to_toml(overrides))
             except ConfigError as err:
                 raise ConfigError(f"{out / 'configs.json'}: {fp}.overrides: {err}") from None
-            write_atomic(path, text)
-            paths[fp] = path
-    return paths
+    for path, text in texts.values():
+        write_atomic(path, text)
+    return {fp: path for fp, (path, _) in texts.items()}
 
 
 def _families(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:

@@ -73,7 +73,7 @@ def _split(path: Path) -> tuple[list[bytes], bytes]:
     return lines, tail
 
 
-class Rows(list):  # type: ignore[type-arg]
+class Rows(list[dict[str, Any]]):
     """The rows of a results file, with `lines`: the line number of each row in the file."""
 
     lines: list[int]
