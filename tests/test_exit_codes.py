@@ -13,6 +13,7 @@ deleted or replaced under it stops with exit 1 without recreating it.
 from __future__ import annotations
 
 import errno
+import fcntl
 import fnmatch
 import os
 import shutil
@@ -171,14 +172,27 @@ def test_an_executor_failure_is_1(tmp_path, capsys, monkeypatch):
     assert line.endswith("Ray: a worker died"), line
 
 
-def test_a_refused_sweep_leaves_no_lock_or_manifest(tmp_path, capsys):
+@pytest.mark.parametrize("case", ["other-grid", "bad-manifest", "bad-row", "locked"])
+def test_a_refused_sweep_leaves_the_folder_as_it_was(tmp_path, capsys, case):
     assert sweep(tmp_path, "--no-report") == 0
-    other = tmp_path / "other"
-    other.mkdir()
-    shutil.copy(tmp_path / "out" / "results.jsonl", other)  # rows of grid g, no lock
-    rc = sweeps.main([str(grid(tmp_path, "h")), "--out", str(other), "--workers", "1"])
-    assert "rows of grid 'g'" in one_line(capsys, rc, 2, "museum_mj.sweep: error: --out")
-    assert sorted(os.listdir(other)) == ["results.jsonl"]
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    if case == "other-grid":  # rows of grid g, without their lock and manifest
+        shutil.copy(tmp_path / "out" / "results.jsonl", folder)
+    elif case == "bad-manifest":
+        (folder / "configs.json").write_text("[1, 2]\n")
+    elif case == "bad-row":
+        (folder / "results.jsonl").write_text('{"mode": 1}\n')
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with open(folder / ".lock", "a+") as held:
+        if case == "locked":
+            fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        else:
+            os.unlink(folder / ".lock")
+        rc = sweeps.main([str(grid(tmp_path, "h")), "--out", str(folder), "--workers", "1"])
+    one_line(capsys, rc, 2, "museum_mj.sweep: error:")
+    after = {p.name: p.read_bytes() for p in folder.iterdir()}
+    assert after == before | ({".lock": b""} if case == "locked" else {})
 
 
 def test_a_sweep_refused_after_taking_the_lock_removes_the_folder_it_made(tmp_path, capsys):
