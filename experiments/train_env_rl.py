@@ -11,9 +11,9 @@ waste time of each evaluation episode beside the paper's learner and APF on the 
 (`museum_mj.episode.run_episode`).
 
     pip install '.[rl]'
-    python experiments/train_env_rl.py sb3 --env-steps 100000        # a few minutes
-    python experiments/train_env_rl.py torchrl --env-steps 100000
-    python -m museum_mj.run --mode learning --steps 2000 --seed 10000  # the paper's learner
+    python experiments/train_env_rl.py sb3 --env-steps 100000      # PPO through SuperSuit
+    python experiments/train_env_rl.py torchrl --env-steps 100000  # PPO through PettingZooWrapper
+    python -m museum_mj.run --mode learning --seed 10000           # the paper's learner
 
 Writes OUT/summary.json (default experiments/results/env_rl/<library>/) atomically.
 """
@@ -41,7 +41,9 @@ def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("library", choices=("sb3", "torchrl"))
     p.add_argument("--env-steps", type=int, default=100_000, help="control steps of training")
-    p.add_argument("--steps", type=int, default=2000, help="control steps (32 ms) per episode")
+    p.add_argument(
+        "--steps", type=int, default=20000, help="control steps (32 ms) per episode (the paper's)"
+    )
     p.add_argument("--batch", type=int, default=1024, help="control steps per PPO update")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--backend", choices=("kinematic", "mujoco"), default="kinematic")
