@@ -4,8 +4,11 @@ Without a display, `--viewer` is refused in one line with exit code 2 before any
 simulated (the spy policy below leaves a file `simulated` at the first step of an episode).
 Under a virtual X server (Xvfb, Debian package xvfb, which .ci/run installs) the viewer runs
 short episodes on both backends without changing their results, keeps to the requested pace,
-shows the robots in their colours, and stops the episode when its window is closed.
-Every run is a subprocess: GLFW and the viewer's threads stay out of the test process.
+shows the robots in their colours, and stops the episode when its window is closed. The text
+panels lie outside the museum's picture at any window size (MuJoCo's overlay layout against
+the walls as MuJoCo's camera projects them), and at every sync the panel and the robots'
+labels show the same weights. Every viewer is a subprocess: GLFW and the viewer's threads
+stay out of the test process.
 """
 
 from __future__ import annotations
@@ -18,8 +21,15 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+import mujoco
+import numpy as np
 import pytest
 from handmade import SPY
+
+from museum_mj import Scenario
+from museum_mj.sim.world import compile_world
+from museum_mj.viz import live
+from museum_mj.viz import viewer_layout as layout
 
 
 @pytest.fixture
@@ -173,6 +183,30 @@ with LiveViewer(sc, mode="apf", backend="kinematic", speed=8.0) as viewer:
         for r in sc.robots
     ]
 
+    out["layout"] = viewer.layout()
+
+# at every sync: the weights in the status panel and in the robots' labels
+learner = Scenario.preset("1t2r")
+with LiveViewer(learner, mode="learning", backend="kinematic", speed=1000.0) as viewer:
+    handle, shown = viewer.handle, {}
+    set_texts, sync = handle.set_texts, handle.sync
+    pairs = []
+
+    def record_texts(texts):
+        shown["values"] = texts[0][3].splitlines()
+        set_texts(texts)
+
+    def record_sync(*args):
+        scn = handle.user_scn
+        labels = [str(scn.geoms[i].label).split(" w ")[1] for i in range(scn.ngeom)]
+        pairs.append([shown["values"][4 : 4 + learner.n_robots], labels])
+        sync(*args)
+
+    handle.set_texts, handle.sync = record_texts, record_sync
+    run_episode(learner, "learning", "kinematic", seed=3, steps=800, on_step=viewer)
+    time.sleep(0.2)
+    out["pairs"] = pairs
+
 with LiveViewer(sc, mode="apf", backend="kinematic", speed=1000.0) as viewer:
     def on_step(view):
         if view.step == 20:
@@ -210,6 +244,24 @@ def test_viewer_shows_each_robot_in_its_colour(api_run):
     assert all(n >= 20 for n in api_run["robot_pixels"]), api_run["robot_pixels"]
 
 
+def test_viewer_panels_lie_outside_the_museum(api_run):
+    shown = api_run["layout"]
+    width, height = shown["viewport"]
+    left, top, right, bottom = shown["arena"]
+    assert left >= 0 and right <= width and top >= 0 and bottom <= height, shown
+    assert len(shown["panels"]) == 2  # the status and the colour key
+    for panel in shown["panels"]:
+        assert not layout.overlaps(panel, shown["arena"]), shown
+
+
+def test_panel_and_labels_show_the_same_step(api_run):
+    pairs = api_run["pairs"]
+    assert pairs and all(panel == labels for panel, labels in pairs), [
+        p for p in pairs if p[0] != p[1]
+    ][:3]
+    assert len({tuple(panel) for panel, _ in pairs}) > 1, "no weight changed while shown"
+
+
 def test_closing_the_window_stops_the_episode(api_run):
     assert api_run.get("closed") is True
 
@@ -234,3 +286,73 @@ def test_closing_the_window_on_the_command_line_is_exit_130(tmp_path, xvfb):
     assert res.returncode == 130, res.stderr
     assert res.stderr.splitlines()[-1] == "museum_mj.run: interrupted"
     assert not (tmp_path / "o" / "results.jsonl").exists()
+
+
+# The framing itself, for window sizes the test display does not open: MuJoCo's font as the
+# display check measures it, MuJoCo's camera as mjv_updateScene places it.
+
+
+@pytest.fixture(scope="module")
+def font(xvfb) -> layout.FontMetrics:
+    before = os.environ.get("DISPLAY")
+    os.environ["DISPLAY"] = xvfb["DISPLAY"]
+    try:
+        measured = live.check_display()
+    finally:
+        if before is None:
+            del os.environ["DISPLAY"]
+        else:
+            os.environ["DISPLAY"] = before
+    assert measured != live.FALLBACK_FONT, "the display check did not measure the font"
+    return measured
+
+
+def home_camera(sc: Scenario, name: str) -> tuple[mujoco.MjModel, layout.FreeCamera]:
+    model, _ = compile_world(sc)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+    pose = data.cam_xmat[cam].reshape(3, 3)
+    return model, layout.FreeCamera.from_pose(data.cam_xpos[cam], pose)
+
+
+@pytest.mark.parametrize("name", ["overview", "perspective"])
+def test_free_camera_pose_is_where_mujoco_puts_it(name):
+    model, home = home_camera(Scenario.preset("1t2r"), name)
+    data = mujoco.MjData(model)
+    scene = mujoco.MjvScene(model, maxgeom=1000)
+    for cam in (home, layout.FreeCamera((0.4, -0.3, 0.1), 7.0, 30.0, -61.0)):
+        mjv = mujoco.MjvCamera()
+        cam.to_mjv(mjv)
+        mujoco.mjv_updateScene(
+            model, data, mujoco.MjvOption(), None, mjv, mujoco.mjtCatBit.mjCAT_ALL, scene
+        )
+        eyes = scene.camera
+        pose = cam.pose(45.0, 640, 480)
+        np.testing.assert_allclose(pose.pos, (eyes[0].pos + eyes[1].pos) / 2, atol=1e-6)
+        np.testing.assert_allclose(-pose.xmat[:, 2], eyes[0].forward, atol=1e-6)
+        np.testing.assert_allclose(pose.xmat[:, 1], eyes[0].up, atol=1e-6)
+
+
+SIZES = [(853, 682), (1280, 720), (640, 480), (600, 900), (1920, 1080), (1100, 420)]
+
+
+@pytest.mark.parametrize("name", ["overview", "perspective"])
+@pytest.mark.parametrize("preset", ["1t2r", "3t3r"])
+def test_framing_keeps_the_panels_off_the_museum_at_any_window_size(font, name, preset):
+    sc = Scenario.preset(preset)
+    model, home = home_camera(sc, name)
+    fovy = float(model.vis.global_.fovy)
+    corners = layout.arena_corners(sc.half_size)
+    texts = live.framed_texts(sc, "learning", "mujoco", 1000.0)
+    for width, height in SIZES:
+        cam = layout.frame(home, fovy, width, height, texts, font, corners)
+        arena = layout.arena_rect(cam.pose(fovy, width, height), corners)
+        panels = layout.overlay_rects(texts, width, height, font)
+        assert arena[0] >= 0 and arena[2] <= width and arena[1] >= 0 and arena[3] <= height
+        assert not any(layout.overlaps(p, arena) for p in panels), (width, height, panels, arena)
+        area = layout.free_area(panels, width, height)
+        fill = max(
+            (arena[2] - arena[0]) / (area[2] - area[0]), (arena[3] - arena[1]) / (area[3] - area[1])
+        )
+        assert fill > 0.98, (width, height, fill)  # as large as the free area allows

@@ -16,13 +16,20 @@ What the window shows, where the viewer allows what the videos carry:
   while observed by two or more robots (`museum_mj.viz.render` holds the rules);
 - text in the viewer's own font (`Handle.set_texts`): time, mode, backend, the requested and
   the achieved speed, each robot's weight and the waste, top left; the colour key, bottom
-  right; and each robot's weight as a label beside it (a user-scene geom's label). The
+  left; and each robot's weight as a label beside it (a user-scene geom's label). The
   video's Pillow text and legend patch are not drawn.
+- the panels stay off the museum: the camera is framed (`museum_mj.viz.viewer_layout`) so
+  that the walls lie right of the panels, and framed again when the window is resized (as
+  long as the mouse has not moved the camera). The font's metrics come from the display
+  check, which measures MuJoCo's font in the hidden window it opens.
+- the panel and the robots' labels always show the same step: both are handed to the viewer
+  together, from one snapshot, by a thread of their own (see `_Painter`).
 - the videos' "fast" rendering: no shadows, reflections or skybox, coarse floor and cylinder
   meshes (the viewer's Rendering panel turns the effects back on).
 
-The window opens on the scenario's `overview` camera, with the viewer's side panels hidden
-(Tab and Shift+Tab show them; the mouse moves the camera as in any MuJoCo viewer). The space
+The window opens on the view of the scenario's `overview` camera (as a free camera, framed
+as above), with the viewer's side panels hidden (Tab and Shift+Tab show them; the mouse moves
+the camera as in any MuJoCo viewer). The space
 bar pauses and resumes the episode. Closing the window stops the episode: the callback raises
 `ViewerClosed`, a KeyboardInterrupt, so `python -m museum_mj.run --viewer` ends as on Ctrl-C
 (exit 130, nothing written).
@@ -42,12 +49,14 @@ own while `launch_passive` waits forever for its handle.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -56,6 +65,7 @@ import numpy as np
 from museum_mj.sim.diffdrive import pose_to_free_joint
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import compile_world
+from museum_mj.viz import viewer_layout as layout
 from museum_mj.viz.render import (
     FAST_STACKS,
     HEADLIGHT,
@@ -94,12 +104,36 @@ try:
     if not glfw.init():
         sys.exit("GLFW could not initialise")
     glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
-    if not glfw.create_window(64, 64, "probe", None, None):
+    window = glfw.create_window(64, 64, "probe", None, None)
+    if not window:
         sys.exit("GLFW could not open an OpenGL window")
+    glfw.make_context_current(window)
+    # MuJoCo's simulate.cc ComputeFontScale: the viewer's font scale on this display
+    (buf_w, _), (win_w, _) = glfw.get_framebuffer_size(window), glfw.get_window_size(window)
+    b2w = buf_w / win_w
+    monitor = glfw.get_primary_monitor()
+    width_mm = glfw.get_monitor_physical_size(monitor)[0] if monitor else 0
+    pixels = glfw.get_video_mode(monitor).size.width if monitor else 0
+    ppi = b2w * (25.4 * pixels / width_mm if width_mm else 0)
+    scale = round(b2w * 100) if buf_w > win_w else (round(ppi) if 50 < ppi < 350 else 150)
+    scale = min(300, max(100, round(scale * 0.02) * 50))
+    try:
+        import json, mujoco
+        context = mujoco.MjrContext(mujoco.MjModel.from_xml_string("<mujoco/>"), scale)
+        print(json.dumps({"scale": scale, "char_widths": [int(w) for w in context.charWidth[:128]],
+                          "char_height": int(context.charHeight)}))
+        context.free()
+    except Exception:
+        pass  # the window opens; only the font is not measured (the viewer estimates it)
     glfw.terminate()
 except glfw.GLFWError as err:
     sys.exit(f"GLFW: {err}")
 """
+# The font when it cannot be measured (macOS, or the probe could not build a context): the
+# widest character and the line height of MuJoCo's font at scale 100 (measured: 14 and 18 px)
+# for every character, doubled on macOS (Retina); wider than the real text, never narrower.
+FALLBACK_FONT = layout.FontMetrics((14,) * 128, 18)
+_font: layout.FontMetrics | None = None  # measured by the last successful check_display
 
 
 class ViewerUnavailable(RuntimeError):
@@ -110,18 +144,25 @@ class ViewerClosed(KeyboardInterrupt):
     """The viewer window was closed before the episode ended (stops it as Ctrl-C does)."""
 
 
-def check_display() -> None:
+def check_display() -> layout.FontMetrics:
     """Raise ViewerUnavailable (one line) unless a GLFW window with OpenGL can open here.
 
     Checks that a display is named (DISPLAY or WAYLAND_DISPLAY), then opens a hidden window in
-    a child process (about 0.2 s), so that a failing GL stack cannot disturb this process.
+    a child process (about 0.5 s), so that a failing GL stack cannot disturb this process.
+
+    Returns:
+        The viewer's font on this display (MuJoCo's, at the scale its viewer picks), measured
+        in that window; `FALLBACK_FONT` (scaled) where it cannot be measured.
     """
+    global _font
     if sys.platform == "darwin":
         import mujoco.viewer
 
         if mujoco.viewer._MJPYTHON is None:
             raise ViewerUnavailable("on macOS the viewer needs the mjpython launcher")
-        return
+        widths = tuple(2 * w for w in FALLBACK_FONT.char_widths)
+        _font = layout.FontMetrics(widths, 2 * FALLBACK_FONT.char_height)
+        return _font
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise ViewerUnavailable(
             "no display (DISPLAY is unset): run it on a desktop, over ssh -X, or under "
@@ -145,6 +186,14 @@ def check_display() -> None:
         raise ViewerUnavailable(
             f"cannot open a window on display {os.environ.get('DISPLAY', '')}: {reason}"
         )
+    _font = FALLBACK_FONT
+    for line in probe.stdout.splitlines():
+        try:
+            found = json.loads(line)
+            _font = layout.FontMetrics(tuple(found["char_widths"]), found["char_height"])
+        except (ValueError, KeyError, TypeError):
+            continue
+    return _font
 
 
 class LiveViewer(MarkerPainter):
@@ -200,15 +249,23 @@ class LiveViewer(MarkerPainter):
         self._paused_s = 0.0  # wall-clock time spent paused, s
         self._last_sync = -math.inf
         self._last_time = 0.0  # museum time of the last state shown, s
+        self.font = _font or check_display()
+        mujoco.mj_forward(self.model, self.data)  # cam_xpos, cam_xmat (mj_camlight)
+        self._home = layout.FreeCamera.from_pose(
+            self.data.cam_xpos[self.camera_id], self.data.cam_xmat[self.camera_id].reshape(3, 3)
+        )
+        self._fovy = float(self.model.vis.global_.fovy)
+        self._corners = layout.arena_corners(scenario.half_size)
+        self._framed: tuple[tuple[int, int], layout.FreeCamera] | None = None
         self.handle, self._threads = _launch(self.model, self.data, self._key, ui)
+        self._texts = [LEGEND]
         with self.handle.lock():
-            self.handle.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-            self.handle.cam.fixedcamid = self.camera_id
             for flag in OFF_FLAGS:
                 self.handle.user_scn.flags[flag] = 0
-        self._texts = _TextPanel(self.handle)
-        self._texts.show(self._legend())
+            self._frame()
+        self.handle.set_texts(self._texts)
         self.handle.sync()
+        self._painter = _Painter(self._paint)
 
     def __call__(self, view: Any) -> None:
         """Show the state after one control step (a `museum_mj.episode.StepView`), on pace.
@@ -244,9 +301,24 @@ class LiveViewer(MarkerPainter):
         wall = time.monotonic() - self._start[0] - self._paused_s
         return (self._last_time - self._start[1]) / wall if wall > 0 else math.nan
 
+    def layout(self) -> dict[str, Any]:
+        """Where the texts last handed to the viewer and the museum's walls lie in the window
+        now: "viewport" (width, height), "panels" and "arena" (left, top, right, bottom), px."""
+        with self.handle.lock():
+            viewport = self.handle.viewport
+            size = (int(viewport.width), int(viewport.height))
+            cam = layout.FreeCamera.of_mjv(self.handle.cam)
+            texts = list(self._texts)
+        pose = cam.pose(self._fovy, *size)
+        return {
+            "viewport": size,
+            "panels": layout.overlay_rects(texts, *size, self.font),
+            "arena": layout.arena_rect(pose, self._corners),
+        }
+
     def close(self) -> None:
         """Close the window and wait for the viewer's threads to end."""
-        self._texts.close(LAUNCH_TIMEOUT_S)
+        self._painter.close(LAUNCH_TIMEOUT_S)
         self.handle.close()
         for thread in self._threads:
             thread.join(LAUNCH_TIMEOUT_S)
@@ -264,58 +336,58 @@ class LiveViewer(MarkerPainter):
                 f"episode: {e} out of range for a batch of {view.robot_poses.shape[0]}"
             )
         self._last_time = view.time
-        with self.handle.lock():
-            self.data.qpos[self._free] = pose_to_free_joint(view.robot_poses[e])
-            self.data.mocap_pos[self.index.target_mocap, :2] = view.target_positions[e]
-            self.data.mocap_pos[self.index.target_mocap, 2] = 0.0
-            self.data.time = view.time
-            self._set_weights(np.asarray(view.weights[e], dtype=float))
-            self._set_observers(np.asarray(view.observers[e], dtype=int))
-            self._label_robots(view.robot_poses[e], view.weights[e])
-            mujoco.mj_forward(self.model, self.data)
-        self._texts.show([self._status(view), *self._legend()])
-        self.handle.sync()
+        self._painter.show(
+            _Snapshot(
+                view.time,
+                np.array(view.robot_poses[e], dtype=float),
+                np.array(view.target_positions[e], dtype=float),
+                np.array(view.weights[e], dtype=float),
+                np.array(view.observers[e], dtype=int),
+                self.achieved_speed,
+            )
+        )
         self._last_sync = now
 
-    def _status(self, view: Any) -> tuple[Any, Any, str, str]:
-        e = self.episode
-        weights = np.asarray(view.weights[e], dtype=float)
-        observers = np.asarray(view.observers[e])
-        labels = ["time", "mode", "backend", "speed"]
-        values = [
-            f"{view.time:.1f} s",
-            self.mode,
-            self.backend,
-            f"{self.speed:g}x (achieved {self.achieved_speed:.2f}x)",
-        ]
-        for r, w in enumerate(weights):
-            labels.append(f"robot {r} weight")
-            values.append(f"{w:.2f}")
-        waste = int((observers >= 2).sum())
-        labels.append("waste")
-        values.append(f"{waste} target(s) seen by 2+ robots" if waste else "none")
-        return (
-            mujoco.mjtFontScale.mjFONTSCALE_150,
-            mujoco.mjtGridPos.mjGRID_TOPLEFT,
-            "\n".join(labels),
-            "\n".join(values),
-        )
+    def _paint(self, snap: _Snapshot) -> None:
+        """Hand one snapshot to the viewer (in the painter's thread): the panel first, then
+        the state and the robots' labels, then sync. set_texts returns as soon as the viewer
+        has taken the previous texts for a frame; the sync that follows at once lands before
+        the next frame, which so shows this snapshot's texts with this snapshot's robots."""
+        texts = [status_text(snap, self.mode, self.backend, self.speed), LEGEND]
+        self.handle.set_texts(texts)
+        with self.handle.lock():
+            self._texts = texts
+            self.data.qpos[self._free] = pose_to_free_joint(snap.poses)
+            self.data.mocap_pos[self.index.target_mocap, :2] = snap.targets
+            self.data.mocap_pos[self.index.target_mocap, 2] = 0.0
+            self.data.time = snap.time
+            self._set_weights(snap.weights)
+            self._set_observers(snap.observers)
+            self._label_robots(snap.poses, snap.weights)
+            self._frame()
+            mujoco.mj_forward(self.model, self.data)
+        self.handle.sync()
 
-    def _legend(self) -> list[tuple[Any, Any, str, str]]:
-        key = (
-            ("target", "yellow: unseen, magenta: seen"),
-            ("red ring", "seen by 2+ robots (waste)"),
-            ("dot", "weight: .5 small dark, 1 grey, 1.5 large white"),
-            ("space", "pause / resume"),
-        )
-        return [
-            (
-                mujoco.mjtFontScale.mjFONTSCALE_100,
-                mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT,
-                "\n".join(k for k, _ in key),
-                "\n".join(v for _, v in key),
+    def _frame(self) -> None:
+        """Frame the camera so that the walls lie right of the panels (under the viewer's
+        lock): at the start, and again when the window's size changes, unless the mouse has
+        moved the camera since the last framing."""
+        viewport = self.handle.viewport
+        if viewport is None or viewport.width <= 0 or viewport.height <= 0:
+            return
+        size = (int(viewport.width), int(viewport.height))
+        if self._framed is not None:
+            framed_size, framed_cam = self._framed
+            moved = (
+                self.handle.cam.type != mujoco.mjtCamera.mjCAMERA_FREE
+                or layout.FreeCamera.of_mjv(self.handle.cam) != framed_cam
             )
-        ]
+            if moved or framed_size == size:
+                return
+        texts = framed_texts(self.scenario, self.mode, self.backend, self.speed)
+        cam = layout.frame(self._home, self._fovy, *size, texts, self.font, self._corners)
+        cam.to_mjv(self.handle.cam)
+        self._framed = (size, layout.FreeCamera.of_mjv(self.handle.cam))
 
     def _label_robots(self, poses: np.ndarray, weights: np.ndarray) -> None:
         """Each robot's weight as a text label beside it (invisible user-scene geoms)."""
@@ -355,30 +427,96 @@ class LiveViewer(MarkerPainter):
         m.vis.quality.numstacks = min(m.vis.quality.numstacks, FAST_STACKS)
 
 
-class _TextPanel:
-    """Hands the overlay texts to `Handle.set_texts` from a thread of its own.
+def status_text(snap: _Snapshot, mode: str, backend: str, speed: float) -> layout.Text:
+    """The status panel (top left) for one snapshot: labels and values, one per line."""
+    labels = ["time", "mode", "backend", "speed"]
+    values = [
+        f"{snap.time:.1f} s",
+        mode,
+        backend,
+        f"{speed:g}x (achieved {snap.achieved:.2f}x)",
+    ]
+    for r, w in enumerate(snap.weights):
+        labels.append(f"robot {r} weight")
+        values.append(f"{w:.2f}")
+    waste = int((snap.observers >= 2).sum())
+    labels.append("waste")
+    values.append(f"{waste} target(s) seen by 2+ robots" if waste else "none")
+    return (
+        int(mujoco.mjtFont.mjFONT_NORMAL),
+        int(mujoco.mjtGridPos.mjGRID_TOPLEFT),
+        "\n".join(labels),
+        "\n".join(values),
+    )
+
+
+def framed_texts(scenario: Scenario, mode: str, backend: str, speed: float) -> list[layout.Text]:
+    """The texts the camera is framed for: the widest the status can become in an episode of
+    `scenario` (so that the camera does not move when a value grows) and the colour key."""
+    widest = _Snapshot(
+        99999.9,
+        np.zeros((scenario.n_robots, 3)),
+        np.zeros((scenario.n_targets, 2)),
+        np.full(scenario.n_robots, 99.99),
+        np.full(scenario.n_targets, 2),
+        9999.99,
+    )
+    return [status_text(widest, mode, backend, speed), LEGEND]
+
+
+_KEY = (
+    ("target", "yellow: unseen"),
+    ("", "magenta: seen"),
+    ("red ring", "seen by 2+ robots (waste)"),
+    ("dot", "robot's weight: 1 grey,"),
+    ("", ".5 small dark, 1.5 large white"),
+    ("space", "pause / resume"),
+)
+# The colour key (bottom left), in lines narrower than the status panel above it.
+LEGEND: layout.Text = (
+    int(mujoco.mjtFont.mjFONT_NORMAL),
+    int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT),
+    "\n".join(k for k, _ in _KEY),
+    "\n".join(v for _, v in _KEY),
+)
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    """What one shown step puts on the screen (episode `LiveViewer.episode` of the batch)."""
+
+    time: float  # museum time, s
+    poses: np.ndarray  # (R, 3) x, y (m), heading (rad)
+    targets: np.ndarray  # (M, 2) m
+    weights: np.ndarray  # (R,)
+    observers: np.ndarray  # (M,) robots observing each target
+    achieved: float  # achieved real-time factor
+
+
+class _Painter:
+    """Hands snapshots to the viewer from a thread of its own, newest first.
 
     set_texts waits for the viewer's next frame (30-80 ms on a CPU renderer), which the episode
-    must not: `show` only leaves the latest texts here, and the thread passes on the newest
-    whenever the viewer has taken the previous ones.
+    must not: `show` only leaves the latest snapshot here, and the thread paints the newest
+    whenever the viewer has taken the previous one (older ones are dropped, never shown late).
     """
 
-    def __init__(self, handle: Any):
-        self._handle = handle
-        self._pending: list[tuple[Any, Any, str, str]] | None = None
+    def __init__(self, paint: Any):
+        self._paint = paint
+        self._pending: _Snapshot | None = None
         self._stop = False
         self._ready = threading.Condition()
-        self._thread = threading.Thread(target=self._run, name="museum_mj-viewer-texts")
+        self._thread = threading.Thread(target=self._run, name="museum_mj-viewer-painter")
         self._thread.daemon = True
         self._thread.start()
 
-    def show(self, texts: list[tuple[Any, Any, str, str]]) -> None:
+    def show(self, snapshot: _Snapshot) -> None:
         with self._ready:
-            self._pending = texts
+            self._pending = snapshot
             self._ready.notify()
 
     def close(self, timeout: float) -> None:
-        """Stop the thread, waiting at most `timeout` s for its last set_texts."""
+        """Stop the thread, waiting at most `timeout` s for the snapshot it paints."""
         with self._ready:
             self._stop = True
             self._ready.notify()
@@ -390,8 +528,8 @@ class _TextPanel:
                 self._ready.wait_for(lambda: self._stop or self._pending is not None)
                 if self._stop:
                     return
-                texts, self._pending = self._pending, None
-            self._handle.set_texts(texts)
+                snapshot, self._pending = self._pending, None
+            self._paint(snapshot)
 
 
 def _launch(
