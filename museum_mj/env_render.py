@@ -18,6 +18,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from museum_mj.sim.scenario import Scenario
+
 
 def check_human() -> None:
     """ViewerUnavailable (one line) unless the live viewer can open a window here."""
@@ -34,6 +36,11 @@ class Rendering:
     the scenario, its backend `_sim`, `_observers`, `_renderer` and `_viewer`)."""
 
     render_mode: str | None
+    scenario: Scenario
+    backend: str
+    action_mode: str
+    _sim: Any  # the backend, a batch of one
+    _observers: np.ndarray  # (1, M) robots observing each target
     render_width = 640  # pixels
     render_height = 480
     render_speed = 1.0  # real-time factor of render_mode "human"
