@@ -49,6 +49,7 @@ steps on exactly as the original. A renderer or viewer is not copied; the copy o
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -242,11 +243,12 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         if poses is not None:
             poses = np.asarray(poses)[None]  # a batch of one; the backend validates the poses
         sc = self.scenario
-        source = self._seed_source
         if seed is not None:
             source = np.random.default_rng(seed)
-        elif source is None:
+        elif self._seed_source is None:
             source = np.random.default_rng()
+        else:  # a copy, so that a reset the backend refuses does not use up a seed
+            source = copy.deepcopy(self._seed_source)
         episode_seed = seed if seed is not None else int(source.integers(2**31))
         self._sim.reset([episode_seed], poses)
         self._seed_source, self.episode_seed = source, episode_seed

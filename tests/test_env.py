@@ -347,3 +347,8 @@ def test_nan_start_poses_are_refused_by_the_backend():
     with pytest.raises(ConfigError, match="robot_poses: episode 0 robot 0 has a non-finite pose"):
         env.reset(seed=0, options={"robot_poses": poses})
     assert env.agents == [] and env.episode_seed is None
+    env.reset(seed=3)
+    with pytest.raises(ConfigError, match="robot_poses: episode 0 robot 0 has a non-finite pose"):
+        env.reset(options={"robot_poses": poses})
+    env.reset()  # the refused reset used up no seed: the next is the one after seed 3
+    assert env.episode_seed == int(np.random.default_rng(3).integers(2**31))
