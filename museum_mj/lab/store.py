@@ -259,7 +259,7 @@ def folder_rules(
 
     if grid is not None and any("fingerprint" not in r for r in rows):
         refuse("holds rows without a configuration fingerprint (an older museum_mj)")
-    grids = sorted({str(r.get("grid")) for r in rows})
+    grids = sorted({r["grid"] for r in rows if "grid" in r})  # museum_mj 0.1 wrote none
     if grid is not None and grids and grids != [grid]:
         refuse(f"holds rows of grid {next(g for g in grids if g != grid)!r}, not {grid!r}")
     if len(grids) > 1:
