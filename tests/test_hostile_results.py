@@ -141,13 +141,8 @@ def test_a_link_out_of_the_folder_is_not_written_through(box, capsys, target):
         (box / "configs").symlink_to(outside, target_is_directory=True)
     else:
         (box / "REPORT.md").symlink_to(outside / "REPORT.md")
-    before = snapshot(box.parents[1])
-    code, lines = run_report(box, capsys)
-    assert code == 2 and len(lines) == 1, lines
-    assert "would be written outside" in lines[0] and target in lines[0], lines[0]
+    refused(box, capsys, f"{target}: would be written outside")
     assert list(outside.iterdir()) == []
-    changed = {k for k, v in snapshot(box.parents[1]).items() if before.get(k) != v}
-    assert all(k.startswith("box/out/") for k in changed), changed
 
 
 @pytest.mark.parametrize(

@@ -294,6 +294,8 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
         raise ConfigError(f"no results in {store}")
     manifest = read_manifest(out / "configs.json")
     folder_rules(rows, manifest, str(store), allow_versions=allow_versions)
+    for name in ("configs", "summary.json", "summary.csv", "REPORT.md"):
+        inside(out, out / name)  # a link out of the folder: refused before anything is written
     versions = sorted({str(r.get("version", "before 0.2")) for r in rows})
     groups = group_rows(rows)
     table = summarise(groups)
