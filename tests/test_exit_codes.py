@@ -172,6 +172,45 @@ def test_an_executor_failure_is_1(tmp_path, capsys, monkeypatch):
     assert line.endswith("Ray: a worker died"), line
 
 
+DEAD = """
+import multiprocessing
+import os
+
+import numpy as np
+
+
+class Dead:
+    def __init__(self, scenario, n_episodes, rngs):
+        self.weights = np.ones((n_episodes, scenario.n_robots))
+
+    def update(self, readings):
+        if multiprocessing.parent_process() is not None:  # in a worker: die without a word,
+            os._exit(9)  # as the kernel's out-of-memory killer leaves it
+"""
+
+
+def test_a_dead_worker_is_1_in_one_line(tmp_path, capsys, monkeypatch):
+    (tmp_path / "dead_policy.py").write_text(DEAD)
+    monkeypatch.syspath_prepend(str(tmp_path))  # spawned workers take this sys.path
+    rc = sweep(tmp_path, "--workers", "2", "--modes", "dead_policy:Dead")
+    line = one_line(capsys, rc, 1, "museum_mj.sweep: error:")
+    assert "a worker process died" in line and "rerun to resume" in line, line
+
+
+def test_a_bug_is_one_line_and_1_unless_the_traceback_is_asked_for(tmp_path, capsys, monkeypatch):
+    def bug(*args, **kwargs):
+        raise KeyError("fingerprint")
+
+    monkeypatch.setattr(report, "write_report", bug)
+    sweep(tmp_path, "--no-report")
+    capsys.readouterr()
+    line = one_line(capsys, report.main([str(tmp_path / "out")]), 1, "museum_mj.report: internal")
+    assert "KeyError: 'fingerprint'" in line and "MUSEUM_MJ_TRACEBACK=1" in line, line
+    monkeypatch.setenv("MUSEUM_MJ_TRACEBACK", "1")
+    with pytest.raises(KeyError):
+        report.main([str(tmp_path / "out")])
+
+
 @pytest.mark.parametrize("case", ["other-grid", "bad-manifest", "bad-row", "locked"])
 def test_a_refused_sweep_leaves_the_folder_as_it_was(tmp_path, capsys, case):
     assert sweep(tmp_path, "--no-report") == 0

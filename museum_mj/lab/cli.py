@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import os
 import signal
 import sys
 import tempfile
@@ -87,7 +88,9 @@ def cli_main(
     Returns:
         body's code, or 2 (UsageError, ConfigError), 1 (OutputError, OSError,
         SimulationDiverged, PolicyError, ExecutorFailed), 130 (KeyboardInterrupt), 143
-        (Terminated). `--help` still exits 0 through SystemExit.
+        (Terminated). `--help` still exits 0 through SystemExit. Any other exception is a
+        bug of museum_mj: one line "internal error" and 1 (the traceback with the
+        environment variable MUSEUM_MJ_TRACEBACK=1).
     """
     from museum_mj.lab.executors import ExecutorFailed  # here: executors imports this module
 
@@ -117,9 +120,22 @@ def cli_main(
     except Terminated:
         _say(f"{name}: terminated{stopped() if stopped else ''}")
         return 143
+    except Exception as err:  # a bug of museum_mj: still one line, unless asked for more
+        if os.environ.get("MUSEUM_MJ_TRACEBACK"):
+            raise
+        _say(
+            f"{name}: internal error: {type(err).__name__}: {_first_line(err)} (a bug; "
+            "MUSEUM_MJ_TRACEBACK=1 shows the traceback)"
+        )
+        return 1
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _first_line(err: BaseException) -> str:
+    lines = [line for line in str(err).splitlines() if line.strip()]
+    return lines[0][:300] if lines else ""
 
 
 def _say(message: str) -> None:

@@ -36,6 +36,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -121,8 +122,10 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int) -> None:
-    """Workers ignore Ctrl-C (the sweep handles it) and exit when the sweep dies."""
+    """Workers ignore Ctrl-C and SIGTERM sent to the whole process group (the sweep handles
+    them and stops its workers) and exit when the sweep dies."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
@@ -158,7 +161,14 @@ def execute(
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
-                on_rows(future.result())
+                try:
+                    rows = future.result()
+                except BrokenProcessPool:
+                    raise executors.ExecutorFailed(
+                        "a worker process died (killed, or out of memory?); finished episodes "
+                        "are kept, rerun to resume"
+                    ) from None
+                on_rows(rows)
     except BaseException:
         _stop(pool)
         raise
