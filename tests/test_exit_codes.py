@@ -305,9 +305,14 @@ def test_fidelity_codes(tmp_path, capsys, monkeypatch):
     assert_no_part_files(tmp_path)
 
 
-def test_bench_bad_output_is_2(tmp_path, capsys):
+def test_bench_bad_output_is_2_and_a_full_disk_1(tmp_path, capsys, monkeypatch):
     rc = bench.main(["--quick", "--out", str(tmp_path)])
     one_line(capsys, rc, 2, "museum_mj.bench: error: --out")
+    monkeypatch.setattr(bench, "run_bench", lambda quick: {"measured": "nothing"})
+    full_disk(monkeypatch, "*/.bench.*.part.json")
+    line = one_line(capsys, bench.main(["--out", str(tmp_path / "bench.json")]), 1, "museum_mj")
+    assert line.endswith(f"cannot write {tmp_path / 'bench.json'}: No space left on device")
+    assert not list(tmp_path.iterdir())
 
 
 # every command: divergence 1, Ctrl-C 130, SIGTERM 143 (sent to this process, whose handler
