@@ -112,3 +112,14 @@ def test_good_start_poses_are_taken_as_given() -> None:
         sim = make_backend(Scenario.preset("1t2r"), backend=backend, seed=0)
         sim.reset(seed=1, robot_poses=poses)
         np.testing.assert_allclose(sim.robot_poses(), poses, atol=1e-6)
+
+
+def test_a_refused_reset_changes_nothing() -> None:
+    sim = make_backend(Scenario.preset("1t2r"), backend="kinematic", seed=3)
+    for _ in range(5):
+        sim.step()
+    before = (sim.batch.seeds, sim.robot_poses(), sim.time)
+    with pytest.raises(ConfigError):
+        sim.reset(seed=8, robot_poses=BAD_POSES["overlapping"][0])
+    assert sim.batch.seeds == before[0] and sim.time == before[2]
+    np.testing.assert_array_equal(sim.robot_poses(), before[1])

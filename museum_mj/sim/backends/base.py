@@ -68,21 +68,24 @@ class BatchBackend:
             seeds: one per episode (default: the current ones).
             robot_poses: optional explicit start, (E, R, 3) x [m], y [m], yaw [rad].
         """
+        sc = self.scenario
+        if robot_poses is not None:  # refused before anything changes
+            check_start_poses(sc, robot_poses)
+            robot_poses = np.asarray(robot_poses, dtype=float)
+            if len(robot_poses) != self.n_episodes:
+                raise ConfigError(
+                    f"robot_poses: expected shape {(self.n_episodes, sc.n_robots, 3)}, "
+                    f"got {robot_poses.shape}"
+                )
         if seeds is not None:
             seeds = _as_seeds(seeds)
             if len(seeds) != self.n_episodes:
                 raise ValueError(f"seeds: need {self.n_episodes} seeds, got {len(seeds)}")
-            self.seeds = seeds
-        self.streams = [episode_streams(s) for s in self.seeds]
-        sc = self.scenario
+        streams = [episode_streams(s) for s in (self.seeds if seeds is None else seeds)]
+        self.seeds = self.seeds if seeds is None else seeds  # only once every check passed
+        self.streams = streams
         drawn = np.stack([start_poses(sc, st.start) for st in self.streams])
         if robot_poses is not None:
-            check_start_poses(sc, robot_poses)
-            robot_poses = np.asarray(robot_poses, dtype=float)
-            if robot_poses.shape != drawn.shape:
-                raise ConfigError(
-                    f"robot_poses: expected shape {drawn.shape}, got {robot_poses.shape}"
-                )
             drawn = robot_poses
         self._target_positions = self._targets.reset([st.targets for st in self.streams])
         self.wheel_speeds[:] = 0.0
