@@ -5,9 +5,11 @@ file and the reason), 130 Ctrl-C, 143 SIGTERM; always exactly one line on stderr
 traceback. Most cases call the commands' `main(argv)` in this process (kinematic backend,
 20-step episodes). A full disk is simulated per writer by an `os.fsync` that fails with
 ENOSPC for one file name, as a full disk fails a flush (an OSError with no file name), and
-shown for real on a 64 kB tmpfs. SIGTERM is sent to a subprocess once its episode has begun.
-A sweep refused with exit 2 leaves no lock or manifest behind, and a sweep whose folder is
-deleted or replaced under it stops with exit 1 without recreating it.
+shown for real on a 64 kB tmpfs (skipped where mounting one is not permitted). SIGTERM is
+sent to a subprocess once its episode has begun, and in-process to every command. A sweep
+refused with exit 2 leaves its folder as it was, a sweep whose folder is deleted or replaced
+under it stops with exit 1 without recreating it, a dead worker process and a bug of
+museum_mj are one line and exit 1 as well.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from museum_mj import episode
@@ -31,6 +34,7 @@ from museum_mj.lab import sweep as sweeps
 from museum_mj.lab.executors import ExecutorFailed
 from museum_mj.run import main as run_main
 from museum_mj.sim.backends import SimulationDiverged
+from museum_mj.viz.video import VideoWriter
 
 REPO = Path(__file__).resolve().parents[1]
 GRID = """name = "{name}"
@@ -419,6 +423,19 @@ def test_run_video_on_a_full_disk_is_one_line(tiny_disk):
     assert lines[0].startswith(f"museum_mj.run: error: cannot write {out / NAME}.mp4: "), lines
     assert "the encoder (ffmpeg) failed" in lines[0] and "No space left" in lines[0], lines
     assert_no_part_files(tiny_disk)
+
+
+def test_the_video_writer_stopped_mid_stream_by_a_full_disk_says_why(tiny_disk, capfd):
+    noise = np.random.default_rng(0).integers(0, 256, (2000, 64, 64, 3), dtype=np.uint8)
+    with pytest.raises(OSError) as caught, VideoWriter(tiny_disk / "v.mp4") as writer:
+        for frame in noise:  # incompressible: the disk is full long before the last frame
+            writer.append(frame)
+    assert writer.frames < len(noise)
+    message = str(caught.value)
+    assert message.startswith("the encoder (ffmpeg) failed: ") and "No space left" in message
+    assert "\n" not in message
+    assert capfd.readouterr().err == ""  # ffmpeg printed nothing of its own
+    assert os.listdir(tiny_disk) == []
 
 
 # SIGTERM
