@@ -298,7 +298,8 @@ class _Folder:
         path = self.out / "results.jsonl"
         with writing(path):
             flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC
-            with open(os.open("results.jsonl", flags, 0o666, dir_fd=self.fd), "a") as f:
+            fd = os.open("results.jsonl", flags, 0o666, dir_fd=self.fd)
+            with open(fd, "a", encoding="utf-8") as f:
                 for row in rows:
                     f.write(json.dumps(row) + "\n")
                     f.flush()
