@@ -3,38 +3,51 @@
 local: `museum_mj.lab.sweep.execute`, mujoco batches in the sweep's process (one
 `mujoco.batch.Batch` on every core) and kinematic batches in one worker process per core.
 
-ray: `RayExecutor`, every batch a Ray task, on a local Ray instance that the sweep starts
-and stops (no `--address`) or on an existing cluster (`--address`, e.g. `auto` for the
-cluster this machine belongs to, or `ray://HEAD:10001`). A kinematic batch is a task of 1
+ray: `RayExecutor`, every batch a Ray task, on an existing cluster (`--address`, e.g. `auto`
+for the cluster this machine belongs to, or `ray://HEAD:10001`; without it the cluster that
+`RAY_ADDRESS` names, as inside `ray job submit`) or else on a local Ray instance that the
+sweep starts and stops. A kinematic batch is a task of 1
 CPU; a mujoco batch is a task of 2 CPUs (fewer on smaller nodes) that steps its
 `mujoco.batch.Batch` on that many threads, so Ray's CPU count bounds the threads in use
 (the batch's thread count does not change its rows: each episode is stepped alone). Every
 task runs `museum_mj.lab.tasks.run_task`, the function the local executor runs, on the same
 `Task`, so rows, seeding and fingerprints are the same; planning, resume, the folder lock
 and appending rows stay in the sweep's process. Rows are appended as each task ends, in the
-order tasks end.
+order tasks end. Each task is named after its batch (mode, variant/scenario/group, backend,
+seeds), so that the dashboard and `ray list tasks` say what runs.
 
-A failed task (a diverged simulation, a bad user policy) and Ctrl-C cancel every task still
-queued or running (`ray.cancel(force=True)`) before the sweep stops; the rows already
-appended are kept, and a rerun resumes. Workers must run the same museum_mj version (checked
+A failed task (a diverged simulation, a bad user policy) Ctrl-C and SIGTERM (`kill`, `ray job stop`)
+cancel every task still queued or running (`ray.cancel(force=True)`) before the sweep stops
+as it does locally (one line, exit 130 or 143); the rows already appended are kept, and a
+rerun resumes. A local instance dies with the sweep, even by SIGKILL: Ray's kernel
+fate-sharing stops its gcs, raylet and dashboard, and a small reaper process (Linux) kills
+the rest (dashboard and runtime-env agents, workers), which carry its token in their
+environment. Workers must run the same museum_mj version (checked
 on every row) and import user policies (`package.module:Class`) themselves: on an existing
 cluster, install them there.
 
-Ray is an optional dependency: `pip install "museum_mj[ray]"`.
+Ray is an optional dependency: `pip install '.[ray]'` in a checkout (or `pip install
+'ray[default]'`: the dashboard and Jobs CLI come with `[default]`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import signal
+import subprocess
+import sys
+import uuid
 from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
+from museum_mj.lab import ray_reaper
 from museum_mj.lab.cli import UsageError
+from museum_mj.lab.ray_reaper import OWNER_VARIABLE, REAP_S
 
-RAY_INSTALL = "pip install 'museum_mj[ray]'"
+RAY_INSTALL = "pip install '.[ray]' in a museum_mj checkout, or pip install 'ray[default]'"
 MUJOCO_TASK_CPUS = 2  # CPUs (and MuJoCo threads) of one mujoco batch; 2 threads: 1.94x of 1
 WAIT_S = 0.5  # s between looks at the running tasks, so that Ctrl-C is seen at once
 LOCAL_OBJECT_STORE = 256 * 1024**2  # bytes, of a local Ray instance's object store
@@ -60,12 +73,37 @@ def run_ray_task(task: Any, nthread: int | None) -> list[dict[str, Any]]:
     return run_task(task, nthread=nthread)
 
 
+def task_name(task: Any) -> str:
+    """What the dashboard calls a task: e.g. "learning default/1t2r/homogeneous mujoco seeds
+    0-99" (seeds as ranges: a resumed batch may have gaps)."""
+    c = task.configuration
+    return (
+        f"{task.mode} {c.variant}/{c.scenario.name}/{c.scenario.group} {task.backend} "
+        f"seeds {_ranges(task.seeds)}"
+    )
+
+
+def _ranges(seeds: tuple[int, ...]) -> str:
+    parts: list[str] = []
+    start = prev = None
+    for s in [*seeds, None]:
+        if start is not None and s == prev + 1:
+            prev = s
+            continue
+        if start is not None:
+            parts.append(str(start) if start == prev else f"{start}-{prev}")
+        start = prev = s
+    text = ",".join(parts)
+    return text if len(text) <= 60 else f"{text[:57]}..."
+
+
 class RayExecutor:
     """Runs a sweep's batches as Ray tasks; called as `executor(tasks, on_rows, workers)`.
 
     Args:
         address: an existing cluster's address (anything `ray.init(address=...)` takes);
-            None starts a private local instance on this machine's cores for the sweep.
+            None: the cluster `RAY_ADDRESS` names (as inside `ray job submit`), else a
+            private local instance on this machine's cores for the sweep.
     Raises:
         UsageError: Ray is not installed (at construction, before anything runs).
     """
@@ -74,6 +112,7 @@ class RayExecutor:
         self.ray = import_ray()
         self.address = address
         self._connected = False
+        self._reaper: subprocess.Popen[bytes] | None = None
 
     def __call__(
         self,
@@ -88,7 +127,8 @@ class RayExecutor:
                 Ray runs as many as the cluster's CPUs allow).
         Raises:
             whatever a task raised (SimulationDiverged, ConfigError), as raised there;
-            ExecutorFailed for Ray's own failures; UsageError for a cluster it cannot reach.
+            ExecutorFailed for Ray's own failures; UsageError for a cluster it cannot reach;
+            whatever the sweep's SIGTERM and SIGINT handlers raise (also inside Ray's calls).
         """
         if not tasks:
             return
@@ -104,52 +144,95 @@ class RayExecutor:
                 while queue and len(running) < limit:
                     task = queue.pop()
                     mujoco = task.backend == "mujoco"
-                    options = remote.options(num_cpus=threads if mujoco else 1)
+                    options = remote.options(
+                        num_cpus=threads if mujoco else 1, name=task_name(task)
+                    )
                     running[options.remote(task, threads if mujoco else None)] = task
                 done, _ = ray.wait(list(running), num_returns=1, timeout=WAIT_S)
                 for ref in done:
                     del running[ref]
                     on_rows(self._rows(ref))
-        except BaseException:
+        except BaseException as err:
             for ref in running:
                 with contextlib.suppress(Exception):  # best effort: Ray may be going down
                     ray.cancel(ref, force=True)
+            raised = _raised_by_handler(err)
+            if raised is not None:
+                raise raised from None
             raise
 
     def close(self) -> None:
-        """Disconnect; a local instance the executor started is stopped."""
+        """Disconnect; a local instance the executor started is stopped, and what is left of
+        it killed (waits at most REAP_S)."""
         if self._connected:
             self.ray.shutdown()
             self._connected = False
+        if self._reaper is not None:
+            reaper, self._reaper = self._reaper, None
+            with contextlib.suppress(OSError):
+                reaper.stdin.close()  # type: ignore[union-attr]  # EOF: reap now
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                reaper.wait(timeout=REAP_S + 1)
+
+    def _target(self) -> tuple[str | None, str]:
+        """The cluster to connect to and where it was named, or (None, "") for a local one."""
+        if self.address is not None:
+            return self.address, "--address"
+        if os.environ.get("RAY_ADDRESS"):  # set by `ray job submit` for the job's driver
+            return os.environ["RAY_ADDRESS"], "RAY_ADDRESS"
+        return None, ""
 
     def _connect(self) -> None:
         if self._connected:
             return
         ray = self.ray
+        address, source = self._target()
         handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         options: dict[str, Any] = {
             "include_dashboard": False,
             "logging_level": logging.WARNING,
             "log_to_driver": False,
         }
+        owner = os.environ.get(OWNER_VARIABLE)
+        terminated = False
         try:
-            if self.address is None:
+            if address is None:
+                self._start_reaper()
                 # Rows are small: a small object store keeps a local instance from reserving
                 # a third of the machine's memory (several at once ran a 24 GB machine out).
                 ray.init(address="local", object_store_memory=LOCAL_OBJECT_STORE, **options)
             else:
-                ray.init(address=self.address, **options)
+                ray.init(address=address, **options)
+        except SystemExit:  # SIGTERM during ray.init: Ray's own handler called sys.exit
+            terminated = True
         except Exception as err:  # whatever Ray raises, one line for the user
             reason = " ".join(f"{type(err).__name__}: {err}".split())[:300]
-            if self.address is not None:
-                raise UsageError(
-                    f"--address: cannot connect to Ray at {self.address}: {reason}"
-                ) from None
+            if address is not None:
+                message = f"{source}: cannot connect to Ray at {address}: {reason}"
+                raise UsageError(message) from None
             raise ExecutorFailed(f"Ray: could not start a local instance: {reason}") from None
         finally:
+            _restore(OWNER_VARIABLE, owner)
             for s, handler in handlers.items():  # ray.init replaces the sweep's handlers
                 signal.signal(s, handler)
+        if terminated:  # deliver it again, to the sweep's handler this time
+            signal.raise_signal(signal.SIGTERM)
+            raise ExecutorFailed("Ray: terminated while starting")  # the handler ignored it
         self._connected = True
+
+    def _start_reaper(self) -> None:
+        """Start the process that kills this sweep's Ray processes once the sweep ends or
+        dies, and mark the environment they inherit (from ray.init) with its token."""
+        if not os.path.isdir("/proc"):  # the reaper reads /proc (Linux): without it, Ray's own
+            return  # fate-sharing stops gcs, raylet and workers, not the agents
+        token = f"{os.getpid()}-{uuid.uuid4().hex}"
+        self._reaper = subprocess.Popen(
+            [sys.executable, ray_reaper.__file__, token],  # by path: no import path needed
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            start_new_session=True,  # no Ctrl-C or terminal hangup of the sweep's group
+        )
+        os.environ[OWNER_VARIABLE] = token
 
     def _mujoco_threads(self) -> int:
         """CPUs of one mujoco task: MUJOCO_TASK_CPUS, or the largest node's CPUs if fewer."""
@@ -177,6 +260,22 @@ class RayExecutor:
                 f"{__version__}: install the same version on the cluster"
             )
         return rows
+
+
+def _raised_by_handler(err: BaseException) -> BaseException | None:
+    """What a signal handler raised inside Ray's compiled code, which Ray's call then turns
+    into a SystemError ("returned a result with an exception set") caused by it; else None."""
+    cause = err.__cause__ or err.__context__
+    if isinstance(err, SystemError) and cause is not None and not isinstance(cause, SystemError):
+        return cause
+    return None
+
+
+def _restore(name: str, value: str | None) -> None:
+    if value is None:
+        os.environ.pop(name, None)
+    else:
+        os.environ[name] = value
 
 
 def _one_line(err: BaseException) -> str:
