@@ -26,7 +26,6 @@ outlive the sweep (they watch their parent and exit when it dies, even by SIGKIL
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import multiprocessing
 import os
@@ -45,7 +44,7 @@ from museum_mj import __version__
 from museum_mj.atomic import write_atomic
 from museum_mj.lab import executors
 from museum_mj.lab import grid as grids
-from museum_mj.lab.cli import EXIT_STATUS, OutputError, Parser, UsageError, cli_main, writing
+from museum_mj.lab.cli import EXIT_STATUS, Parser, UsageError, cli_main, writing
 from museum_mj.lab.grid import Configuration, Grid
 from museum_mj.lab.store import (
     folder_lock,
@@ -56,10 +55,9 @@ from museum_mj.lab.store import (
     repair_torn_tail,
     row_key,
 )
+from museum_mj.lab.sweep_folder import MANIFEST, SweepFolder, forget_created
 from museum_mj.lab.tasks import Task, run_task
 from museum_mj.sim.scenario import ConfigError, Scenario
-
-MANIFEST = "configs.json"  # fingerprint -> the configuration it names
 
 
 def check_folder(
@@ -218,7 +216,7 @@ def run_sweep(
     store = inside(out, out / "results.jsonl")
     before = {p for p in (out, out / ".lock", out / MANIFEST) if os.path.lexists(p)}
     with folder_lock(out):
-        folder = _Folder(out)
+        folder = SweepFolder(out)
         try:
             rows, _ = read_rows(store)
             manifest = _read_manifest(out)
@@ -254,71 +252,11 @@ def run_sweep(
             folder.check()
         except (ConfigError, UsageError):
             if not folder.appended:  # a refusal leaves the folder as it found it
-                _forget(out, before)
+                forget_created(out, before)
             raise
         finally:
             folder.close()
     return total
-
-
-class _Folder:
-    """The sweep's output folder, held open, so that rows go into this very folder or nowhere.
-
-    `museum_mj.lab.store.append_jsonl` creates a missing folder; a sweep must not: a folder
-    deleted (or moved, or replaced) while it runs would come back with rows and no manifest
-    or lock. Rows are created relative to the open folder (a deleted folder takes no new
-    file), after checking that `out` still is that folder and still holds the lock file.
-    """
-
-    def __init__(self, out: Path):
-        self.out = out
-        self.fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
-        info = os.fstat(self.fd)
-        self.identity = (info.st_dev, info.st_ino)
-        self.appended = 0  # rows this sweep appended
-
-    def check(self) -> None:
-        """OutputError (exit 1) unless `out` is still the folder the sweep locked."""
-        try:
-            info = os.stat(self.out)
-            same = (info.st_dev, info.st_ino) == self.identity
-        except OSError:
-            same = False
-        if not same:
-            raise OutputError(
-                f"--out: {self.out} was deleted or replaced during the sweep; stopped "
-                "without recreating it"
-            )
-        if not os.path.lexists(self.out / ".lock"):
-            raise OutputError(f"--out: {self.out / '.lock'} was deleted during the sweep; stopped")
-
-    def append(self, rows: list[dict[str, Any]]) -> None:
-        """Append rows to results.jsonl, each flushed to disk (as `store.append_jsonl`)."""
-        self.check()
-        path = self.out / "results.jsonl"
-        with writing(path):
-            flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC
-            fd = os.open("results.jsonl", flags, 0o666, dir_fd=self.fd)
-            with open(fd, "a", encoding="utf-8") as f:
-                for row in rows:
-                    f.write(json.dumps(row) + "\n")
-                    f.flush()
-                    os.fsync(f.fileno())
-                    self.appended += 1
-
-    def close(self) -> None:
-        os.close(self.fd)
-
-
-def _forget(out: Path, before: set[Path]) -> None:
-    """Remove what this sweep created in `out` (lock, manifest, the folder itself): not
-    `before`, the paths that were there already."""
-    for path in (out / ".lock", out / MANIFEST):
-        if path not in before:
-            path.unlink(missing_ok=True)
-    if out not in before:
-        with contextlib.suppress(OSError):  # not empty: someone else's files are in it
-            out.rmdir()
 
 
 def _read_manifest(out: Path) -> dict[str, Any]:
