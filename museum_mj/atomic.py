@@ -9,12 +9,15 @@ a name ending in `.part` and keeping the target's suffix (writers such as matplo
 imageio choose the format from it). If the writer fails or is interrupted, the temporary file
 is removed and the target is untouched. An OSError on the way (a full disk, often raised by a
 flush with no file name at all) names the target as its `filename`, so that the one-line
-error says which output could not be written.
+error says which output could not be written. A target that exists and is not a regular
+file (a folder, a device such as /dev/full, a pipe) is refused (FileExistsError) rather than
+replaced by the rename.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,6 +27,8 @@ from pathlib import Path
 def atomic_path(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside `path`; on success it is renamed over `path`."""
     path = Path(path)
+    if path.exists() and not path.is_file():  # a rename would replace a device or a pipe
+        raise FileExistsError(errno.EEXIST, "exists and is not a regular file", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.part{path.suffix}")
     try:

@@ -20,6 +20,7 @@ import fnmatch
 import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -131,6 +132,20 @@ def test_run_full_disk_is_1_naming_the_file(tmp_path, capsys, monkeypatch, patte
     assert line.endswith(f"cannot write {tmp_path / file}: No space left on device"), line
     assert not (tmp_path / "results.jsonl").exists() or file == "results.jsonl"
     assert_no_part_files(tmp_path)
+
+
+def test_an_output_that_is_a_pipe_or_device_is_refused_not_replaced(tmp_path, capsys):
+    from museum_mj.atomic import write_atomic
+
+    pipe = tmp_path / "pipe.mp4"
+    os.mkfifo(pipe)
+    rc = run_main([*RUN, "--out", str(tmp_path), "--video", str(pipe)])
+    line = one_line(capsys, rc, 2, "museum_mj.run: error:")
+    assert line.endswith(f"--video: {pipe} is not a regular file (a device or a pipe?)"), line
+    with pytest.raises(FileExistsError, match="not a regular file"):
+        write_atomic(pipe, "text")
+    assert stat.S_ISFIFO(os.lstat(pipe).st_mode)
+    assert os.listdir(tmp_path) == ["pipe.mp4"]
 
 
 # sweep

@@ -159,9 +159,13 @@ def check_output_dir(path: Path, flag: str) -> None:
 
 
 def check_output_file(path: Path, flag: str) -> None:
-    """`check_output_dir` for the folder of the file `path`, which must not be a directory."""
+    """`check_output_dir` for the folder of the file `path`, which must not be a directory
+    or another file that is not a regular one (a device, a pipe: the rename of
+    `museum_mj.atomic` would replace it)."""
     if path.is_dir():
         raise UsageError(f"{flag}: {path} is a directory, not a file name")
+    if path.exists() and not path.is_file():
+        raise UsageError(f"{flag}: {path} is not a regular file (a device or a pipe?)")
     check_output_dir(path.parent, flag)
 
 
