@@ -302,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--executor",
         choices=["local", "ray"],
         default="local",
-        help="local: this machine's cores; ray: Ray tasks (pip install 'museum_mj[ray]')",
+        help="local: this machine's cores; ray: Ray tasks (pip install '.[ray]')",
     )
     p.add_argument(
         "--address",
