@@ -308,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--address",
         default=None,
         help="with --executor ray: the Ray cluster to use, e.g. auto or ray://HEAD:10001 "
-        "(default: a local Ray instance for this sweep)",
+        "(default: RAY_ADDRESS, as in a Ray job, else a local Ray instance for this sweep)",
     )
     p.add_argument("--no-report", action="store_true", help="skip REPORT.md and figures")
     return p
