@@ -6,25 +6,26 @@ local: `museum_mj.lab.sweep.execute`, mujoco batches in the sweep's process (one
 ray: `RayExecutor`, every batch a Ray task, on an existing cluster (`--address`, e.g. `auto`
 for the cluster this machine belongs to, or `ray://HEAD:10001`; without it the cluster that
 `RAY_ADDRESS` names, as inside `ray job submit`) or else on a local Ray instance that the
-sweep starts and stops. A kinematic batch is a task of 1
-CPU; a mujoco batch is a task of 2 CPUs (fewer on smaller nodes) that steps its
-`mujoco.batch.Batch` on that many threads, so Ray's CPU count bounds the threads in use
-(the batch's thread count does not change its rows: each episode is stepped alone). Every
-task runs `museum_mj.lab.tasks.run_task`, the function the local executor runs, on the same
-`Task`, so rows, seeding and fingerprints are the same; planning, resume, the folder lock
-and appending rows stay in the sweep's process. Rows are appended as each task ends, in the
-order tasks end. Each task is named after its batch (mode, variant/scenario/group, backend,
-seeds), so that the dashboard and `ray list tasks` say what runs.
+sweep starts and stops. A kinematic batch is a task of 1 CPU; a mujoco batch is a task of 2
+CPUs (fewer on smaller nodes) that steps its `mujoco.batch.Batch` on that many threads, so
+Ray's CPU count bounds the threads in use (the batch's thread count does not change its
+rows: each episode is stepped alone). Every task runs `museum_mj.lab.tasks.run_task`, the
+function the local executor runs, on the same `Task`, so rows, seeding and fingerprints are
+the same; planning, resume, the folder lock and appending rows stay in the sweep's process.
+Rows are appended as each task ends, in the order tasks end. Each task is named after its
+batch (mode, variant/scenario/group, backend, seeds), so that the dashboard and `ray list
+tasks` say what runs.
 
-A failed task (a diverged simulation, a bad user policy) Ctrl-C and SIGTERM (`kill`, `ray job stop`)
-cancel every task still queued or running (`ray.cancel(force=True)`) before the sweep stops
-as it does locally (one line, exit 130 or 143); the rows already appended are kept, and a
-rerun resumes. A local instance dies with the sweep, even by SIGKILL: Ray's kernel
-fate-sharing stops its gcs, raylet and dashboard, and a small reaper process (Linux) kills
-the rest (dashboard and runtime-env agents, workers), which carry its token in their
-environment. Workers must run the same museum_mj version (checked
-on every row) and import user policies (`package.module:Class`) themselves: on an existing
-cluster, install them there.
+A failed task (a diverged simulation, a bad user policy), Ctrl-C and SIGTERM (`kill`, `ray
+job stop`) cancel every task still queued or running (`ray.cancel(force=True)`) before the
+sweep stops as it does locally (one line, exit 130 or 143); the rows already appended are
+kept, and a rerun resumes. A local instance dies with the sweep, even by SIGKILL: Ray's
+kernel fate-sharing stops its gcs, raylet and dashboard, and a reaper process
+(`museum_mj.lab.ray_reaper`, Linux) kills the rest (the dashboard and runtime-env agents,
+workers), which carry its token in their environment. Workers must run the same museum_mj
+version (checked on every row) and import user policies (`package.module:Class`)
+themselves: on an existing cluster, install them there or ship them in the job's
+`--working-dir`.
 
 Ray is an optional dependency: `pip install '.[ray]'` in a checkout (or `pip install
 'ray[default]'`: the dashboard and Jobs CLI come with `[default]`).
