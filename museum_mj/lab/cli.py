@@ -4,10 +4,11 @@ Exit status of every `python -m museum_mj.<tool>` (run, sweep, report, fidelity,
 decided here once (`cli_main`), with exactly one line on standard error for every failure
 and no traceback:
   0  done;
-  1  the simulation diverged, a weight policy failed (PolicyError), the executor failed
-     (ExecutorFailed), the output folder vanished during a sweep, or an output could not be
-     written (disk full, I/O error; the line names the file and the reason): the command
-     line was right but the run failed;
+  1  the simulation diverged, a weight policy failed (PolicyError), the executor or a worker
+     process failed (ExecutorFailed), the output folder vanished during a sweep, or an output
+     could not be written (disk full, I/O error; the line names the file and the reason): the
+     command line was right but the run failed; also a bug of museum_mj ("internal error",
+     the traceback with MUSEUM_MJ_TRACEBACK=1);
   2  bad arguments, configuration or output paths (a folder where an output file goes),
      detected before anything is simulated where they can be known in advance;
   130  interrupted (Ctrl-C);
