@@ -106,6 +106,13 @@ def marked_processes(marker: str) -> list[int]:
     return found
 
 
+def command_line(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
 def assert_no_process_left(marker: str, within: float = 20.0) -> None:
     end = time.monotonic() + within
     while time.monotonic() < end and marked_processes(marker):
@@ -300,9 +307,9 @@ def test_sigterm_stops_a_ray_sweep_in_one_line_with_143_as_locally(tmp_path):
 def test_after_a_sigkill_no_process_of_the_ray_sweep_is_left(tmp_path):
     marker = uuid.uuid4().hex
     proc, _ = start_slow_sweep(tmp_path, marker)
-    started = set(marked_processes(marker)) - {proc.pid}
-    # gcs, raylet, dashboard, the agents (ray[default]), workers and the reaper, at least
-    assert len(started) >= 6, started
+    started = " ".join(command_line(pid) for pid in marked_processes(marker))
+    for name in ("gcs_server", "raylet", "dashboard.py", "DashboardAgent", "RuntimeEnvAgent"):
+        assert name in started, started  # the agents come with ray[default]
     proc.kill()
     proc.communicate()
     assert_no_process_left(marker, within=10.0)
@@ -387,7 +394,9 @@ def test_ray_tasks_are_named_after_their_batch(tmp_path):
 
 # A local cluster, as `ray start --head` makes one, for the `ray job submit` tests.
 
-RAY = Path(sys.executable).with_name("ray")
+RAY = Path(sys.executable).with_name("ray")  # the venv's Ray command line
+if not RAY.exists():
+    RAY = Path(shutil.which("ray") or "ray")
 
 
 @dataclass
