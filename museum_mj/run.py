@@ -308,7 +308,7 @@ def _episodes(
     results, recordings = {}, {}
     for backend in backends:
         recorder = FrameRecorder(args.video_every) if video_path else None
-        with progress_bar(steps, f"{args.mode} {sc.name} {backend}") as bar:
+        with progress_bar(steps, f"{args.mode} {sc.name} {backend}", unit="step") as bar:
 
             def on_step(view: Any, recorder: FrameRecorder | None = recorder) -> None:
                 bar.update(1)

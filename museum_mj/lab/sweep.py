@@ -243,7 +243,6 @@ def run_sweep(
                 def write(batch: list[dict[str, Any]]) -> None:
                     folder.append(batch)
                     bar.update(len(batch))
-                    bar.unit = "episode"
 
                 if executor is None:
                     execute(tasks, write, workers or min(2, os.cpu_count() or 1))
