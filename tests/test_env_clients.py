@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -20,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from xserver import virtual_display
 
 from museum_mj.env import MuseumParallelEnv
 from museum_mj.episode import run_episode
@@ -97,28 +96,9 @@ env.close()
 
 @pytest.fixture(scope="module")
 def xvfb() -> Iterator[dict[str, str]]:
-    """A virtual X server; yields the environment that uses it."""
-    exe = shutil.which("Xvfb")
-    if exe is None:
-        pytest.skip("Xvfb is not installed: apt-get install xvfb (.ci/run installs it)")
-    read, write = os.pipe()
-    server = subprocess.Popen(
-        [exe, "-displayfd", str(write), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-        pass_fds=(write,),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    os.close(write)
-    try:
-        with os.fdopen(read) as pipe:
-            number = pipe.readline().strip()  # written once the server accepts clients
-        assert number.isdigit(), f"Xvfb did not start (exit status {server.poll()})"
-        env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
-        env["DISPLAY"] = f":{number}"
+    """A virtual X server for this module's tests; yields the environment that uses it."""
+    with virtual_display() as env:
         yield env
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
 
 
 def test_human_mode_passes_render_test_and_shows_the_state(xvfb, tmp_path):

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -25,6 +24,7 @@ import mujoco
 import numpy as np
 import pytest
 from handmade import SPY
+from xserver import no_display_env, virtual_display
 
 from museum_mj import Scenario
 from museum_mj.sim.world import compile_world
@@ -36,10 +36,6 @@ from museum_mj.viz import viewer_layout as layout
 def scratch(tmp_path: Path) -> Path:
     (tmp_path / "spy_policy.py").write_text(SPY)
     return tmp_path
-
-
-def no_display_env() -> dict[str, str]:
-    return {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
 
 
 def run(
@@ -113,27 +109,8 @@ def test_bad_viewer_options_are_refused_before_simulating(scratch, case):
 @pytest.fixture(scope="module")
 def xvfb() -> Iterator[dict[str, str]]:
     """A virtual X server for this module's tests; yields the environment that uses it."""
-    exe = shutil.which("Xvfb")
-    if exe is None:
-        pytest.fail("Xvfb is not installed: apt-get install xvfb (.ci/run installs it)")
-    read, write = os.pipe()
-    server = subprocess.Popen(
-        [exe, "-displayfd", str(write), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-        pass_fds=(write,),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    os.close(write)
-    try:
-        with os.fdopen(read) as pipe:
-            number = pipe.readline().strip()  # written once the server accepts clients
-        assert number.isdigit(), f"Xvfb did not start (exit status {server.poll()})"
-        env = no_display_env()
-        env["DISPLAY"] = f":{number}"
+    with virtual_display() as env:
         yield env
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
 
 
 @pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
