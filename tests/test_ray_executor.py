@@ -307,9 +307,16 @@ def test_sigterm_stops_a_ray_sweep_in_one_line_with_143_as_locally(tmp_path):
 def test_after_a_sigkill_no_process_of_the_ray_sweep_is_left(tmp_path):
     marker = uuid.uuid4().hex
     proc, _ = start_slow_sweep(tmp_path, marker)
-    started = " ".join(command_line(pid) for pid in marked_processes(marker))
-    for name in ("gcs_server", "raylet", "dashboard.py", "DashboardAgent", "RuntimeEnvAgent"):
-        assert name in started, started  # the agents come with ray[default]
+    # The agents (they come with ray[default]) by their titles or, still starting, scripts:
+    wanted = [("gcs_server",), ("raylet",), ("dashboard.py",)]
+    wanted += [("DashboardAgent", "dashboard/agent.py"), ("RuntimeEnvAgent", "agent/main.py")]
+    end = time.monotonic() + 30
+    while True:
+        started = " ".join(command_line(pid) for pid in marked_processes(marker))
+        if all(any(n in started for n in names) for names in wanted):
+            break
+        assert time.monotonic() < end, f"not all of {wanted} started: {started}"
+        time.sleep(0.1)
     proc.kill()
     proc.communicate()
     assert_no_process_left(marker, within=10.0)
