@@ -367,9 +367,9 @@ def test_ray_address_from_the_environment_unless_address_is_given(monkeypatch):
         seen.append(address)
         raise ConnectionError("no cluster\nhere")
 
-    monkeypatch.setenv("RAY_ADDRESS", "10.0.0.9:6379")
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:6380")
     for given, source, used in [
-        (None, "RAY_ADDRESS", "10.0.0.9:6379"),  # as inside `ray job submit`
+        (None, "RAY_ADDRESS", "127.0.0.1:6380"),  # as inside `ray job submit`
         ("auto", "--address", "auto"),  # Ray itself then prefers RAY_ADDRESS
         ("127.0.0.1:1", "--address", "127.0.0.1:1"),
     ]:
