@@ -88,22 +88,41 @@ def episodes_run(result: subprocess.CompletedProcess[str]) -> int:
     return int(lines[0].split(": ", 1)[1].split()[0])
 
 
-def marked_processes(marker: str) -> list[int]:
-    """Live (not zombie) processes whose environment carries `marker`."""
+def marked_processes(marker: str, folders: tuple[str, ...] = ()) -> list[int]:
+    """Live (not zombie) processes whose environment carries `marker`, or with a file open
+    under one of `folders` (a Ray session folder: a retitled Ray process may have lost the
+    environment it started with)."""
     found = []
     needle = f"MUSEUM_MJ_TEST_MARKER={marker}".encode()
+    prefixes = tuple(f.rstrip("/") + "/" for f in folders)
     for entry in os.listdir("/proc"):
-        if not entry.isdigit():
+        if not entry.isdigit() or int(entry) == os.getpid():
             continue
         try:
             stat = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
             if stat[0] in ("Z", "X"):
                 continue
-            if needle in Path(f"/proc/{entry}/environ").read_bytes().split(b"\0"):
+            if needle in Path(f"/proc/{entry}/environ").read_bytes().split(b"\0") or (
+                prefixes and any(t.startswith(prefixes) for t in open_files(entry))
+            ):
                 found.append(int(entry))
         except (FileNotFoundError, ProcessLookupError, PermissionError):
             pass
     return found
+
+
+def open_files(pid: str) -> list[str]:
+    targets = []
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        with contextlib.suppress(OSError):
+            targets.append(os.readlink(f"/proc/{pid}/fd/{fd}"))
+    return targets
+
+
+def sessions(pid: int) -> tuple[str, ...]:
+    """The session folders of the local Ray instances the process `pid` started."""
+    root = Path(os.environ.get("RAY_TMPDIR", "/tmp")) / "ray"
+    return tuple(str(p) for p in root.glob(f"session_*_{pid}"))
 
 
 def command_line(pid: int) -> str:
@@ -113,11 +132,14 @@ def command_line(pid: int) -> str:
         return ""
 
 
-def assert_no_process_left(marker: str, within: float = 20.0) -> None:
+def assert_no_process_left(
+    marker: str, within: float = 20.0, folders: tuple[str, ...] = ()
+) -> None:
     end = time.monotonic() + within
-    while time.monotonic() < end and marked_processes(marker):
+    while time.monotonic() < end and marked_processes(marker, folders):
         time.sleep(0.2)
-    assert not marked_processes(marker), "Ray processes outlived the sweep"
+    left = marked_processes(marker, folders)
+    assert not left, f"Ray processes outlived the sweep: {[command_line(p) for p in left]}"
 
 
 def test_without_ray_the_ray_executor_is_one_line_and_exit_2(tmp_path):
@@ -301,7 +323,7 @@ def test_sigterm_stops_a_ray_sweep_in_one_line_with_143_as_locally(tmp_path):
         "rerun to resume"
     )
     assert 2 <= len(rows(store)) < 8
-    assert_no_process_left(marker)
+    assert_no_process_left(marker, folders=sessions(proc.pid))
 
 
 def test_after_a_sigkill_no_process_of_the_ray_sweep_is_left(tmp_path):
@@ -312,14 +334,15 @@ def test_after_a_sigkill_no_process_of_the_ray_sweep_is_left(tmp_path):
     wanted += [("DashboardAgent", "dashboard/agent.py"), ("RuntimeEnvAgent", "agent/main.py")]
     end = time.monotonic() + 30
     while True:
-        started = " ".join(command_line(pid) for pid in marked_processes(marker))
+        started = " ".join(command_line(p) for p in marked_processes(marker, sessions(proc.pid)))
         if all(any(n in started for n in names) for names in wanted):
             break
         assert time.monotonic() < end, f"not all of {wanted} started: {started}"
         time.sleep(0.1)
     proc.kill()
     proc.communicate()
-    assert_no_process_left(marker, within=10.0)
+    assert sessions(proc.pid)
+    assert_no_process_left(marker, within=10.0, folders=sessions(proc.pid))
 
 
 class FakeRay:
@@ -451,12 +474,15 @@ def cluster():
         res = subprocess.run(start, env=e, capture_output=True, text=True, timeout=TIMEOUT)
         assert res.returncode == 0, res.stdout + res.stderr
         yield Cluster(f"http://127.0.0.1:{dashboard}", e)
-    finally:
-        for pid in marked_processes(marker):
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        assert_no_process_left(marker, within=10.0)
+    finally:  # the cluster's processes, by their marker or their session folder
+        end = time.monotonic() + 10
+        while (left := marked_processes(marker, (str(temp),))) and time.monotonic() < end:
+            for pid in left:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            time.sleep(0.2)
         shutil.rmtree(temp, ignore_errors=True)
+        assert not left, f"cluster processes left: {[command_line(p) for p in left]}"
 
 
 def test_a_sweep_submitted_as_a_ray_job_runs_on_that_cluster(cluster, tmp_path):

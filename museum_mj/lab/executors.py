@@ -201,7 +201,10 @@ class RayExecutor:
                 self._start_reaper()
                 # Rows are small: a small object store keeps a local instance from reserving
                 # a third of the machine's memory (several at once ran a 24 GB machine out).
-                ray.init(address="local", object_store_memory=LOCAL_OBJECT_STORE, **options)
+                context = ray.init(
+                    address="local", object_store_memory=LOCAL_OBJECT_STORE, **options
+                )
+                self._tell_reaper(getattr(context, "address_info", {}).get("session_dir"))
             else:
                 ray.init(address=address, **options)
         except SystemExit:  # SIGTERM during ray.init: Ray's own handler called sys.exit
@@ -234,6 +237,13 @@ class RayExecutor:
             start_new_session=True,  # no Ctrl-C or terminal hangup of the sweep's group
         )
         os.environ[OWNER_VARIABLE] = token
+
+    def _tell_reaper(self, session_dir: str | None) -> None:
+        """Give the reaper the local instance's session folder, where Ray's processes write."""
+        if self._reaper is not None and self._reaper.stdin is not None and session_dir:
+            with contextlib.suppress(OSError):
+                self._reaper.stdin.write(f"{session_dir}\n".encode())
+                self._reaper.stdin.flush()
 
     def _mujoco_threads(self) -> int:
         """CPUs of one mujoco task: MUJOCO_TASK_CPUS, or the largest node's CPUs if fewer."""
