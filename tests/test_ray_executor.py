@@ -540,3 +540,38 @@ def test_ray_job_stop_stops_the_sweep_in_one_line(cluster, tmp_path):
         f"museum_mj.sweep: terminated; finished episodes are kept in {store}, rerun to resume"
     )
     assert 2 <= len(rows(store)) < 8
+
+
+def test_the_reaper_kills_what_carries_its_token_or_writes_in_its_folders(tmp_path):
+    from museum_mj.lab import ray_reaper
+
+    token = uuid.uuid4().hex
+    folder = tmp_path / "session"
+    folder.mkdir()
+    (folder / "log").write_text("")
+    hold = "import sys, time; f = open(*sys.argv[1:]); print(1, flush=True); time.sleep(60)"
+
+    def child(mode: str, **extra: str) -> subprocess.Popen[str]:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", hold, str(folder / "log"), mode],
+            env={**os.environ, **extra}, stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        proc.stdout.readline()  # type: ignore[union-attr]  # the file is open
+        return proc
+
+    carrier = child("r", **{ray_reaper.OWNER_VARIABLE: token})
+    writer, reader = child("a"), child("r")  # a Ray log being written; a `tail -f` of it
+    reaper = subprocess.Popen(
+        [sys.executable, ray_reaper.__file__, token], stdin=subprocess.PIPE, text=True
+    )
+    try:
+        assert ray_reaper.owned_processes(token, [str(folder)]) == {carrier.pid, writer.pid}
+        reaper.communicate(f"{folder}\n", timeout=30)  # then EOF, as when the sweep dies
+        assert carrier.wait(timeout=5) == -signal.SIGKILL
+        assert writer.wait(timeout=5) == -signal.SIGKILL
+        assert reader.poll() is None  # not Ray's: left alone
+    finally:
+        for proc in (carrier, writer, reader, reaper):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
