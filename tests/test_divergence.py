@@ -8,22 +8,26 @@ simulation (its time, state and warning counters go back to zero), which only th
 
 from __future__ import annotations
 
+import copy
 import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
 from museum_mj import Scenario, make_batch
 from museum_mj.sim.backends import SimulationDiverged
-from museum_mj.sim.params import RobotSpec
+from museum_mj.sim.backends import mujoco as mujoco_backend
 
-# Allowed by the configuration (gains and torque limits have no upper bound), but a 1e4 N m
-# velocity servo on a 0.001 kg m^2 wheel is unstable at the 16 ms timestep: MuJoCo resets the
-# simulation without raising its warning counters.
-UNSTABLE_MOTORS = RobotSpec(motor_gain=1e4, motor_torque_limit=1e4)
-UNSTABLE_TOML = "[robot]\nmotor_gain = 1e4\nmotor_torque_limit = 1e4\n"
+# Inside every documented range (museum_mj.sim.limits), yet unstable at the 16 ms timestep:
+# the stiffest velocity servo (10 N m s/rad, 100 N m) on a near-weightless wheel (1e-6 kg m^2
+# armature, 0.1 g). MuJoCo flags bad accelerations within a few control steps.
+UNSTABLE_TOML = (
+    "[robot]\nmotor_gain = 10.0\nmotor_torque_limit = 100.0\nwheel_armature = 1e-6\n"
+    "wheel_mass = 1e-4\n"
+)
 
 
 def test_nan_velocity_raises_naming_episode_seed_and_step():
@@ -54,9 +58,21 @@ def test_non_finite_state_is_caught_even_if_mujoco_says_nothing(monkeypatch):
     assert batch._warnings[..., 0].sum() == 0  # no warning counter would have told
 
 
-def test_silent_reset_by_mujoco_is_caught():
-    sc = Scenario.custom(2, 1, robot=UNSTABLE_MOTORS)
-    batch = make_batch(sc, "mujoco", seeds=[0])
+def test_silent_reset_by_mujoco_is_caught(monkeypatch):
+    # A 1e4 N m velocity servo, beyond the configuration's ranges, set in a copy of the
+    # compiled model: MuJoCo then resets the simulation without raising its warning counters.
+    compile_world = mujoco_backend.compile_world
+
+    def unstable(sc: Scenario) -> tuple[mujoco.MjModel, object]:
+        model, index = compile_world(sc)
+        model = copy.deepcopy(model)  # the compiled model is shared: never change it
+        model.actuator_gainprm[:, 0] = 1e4
+        model.actuator_biasprm[:, 2] = -1e4
+        model.actuator_forcerange[:] = (-1e4, 1e4)
+        return model, index
+
+    monkeypatch.setattr(mujoco_backend, "compile_world", unstable)
+    batch = make_batch(Scenario.preset("1t2r"), "mujoco", seeds=[0])
     batch.set_wheel_speeds(np.array([[[10.0, -10.0], [10.0, -10.0]]]))
     with pytest.raises(SimulationDiverged) as info:
         for _ in range(300):
