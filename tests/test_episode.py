@@ -212,9 +212,13 @@ def test_unknown_mode_and_backend_raise_config_error():
         run_episode(SC, "apf", "nope", 0, steps=10)
 
 
+# Every mode at full length on the twin, and the learner on mujoco: test_claim.py runs apf and
+# all-adjust for 20000 steps on mujoco already.
+FULL = [(mode, "kinematic") for mode in MODES] + [("learning", "mujoco")]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize(("mode", "backend"), FULL)
 def test_full_default_episode(mode, backend):
     # the paper's 20000 steps (640 s), two seeds batched (about 6 s kinematic, 11 s mujoco)
     results = run_episodes(SC, mode, backend, seeds=[0, 1], record_trace=True)
