@@ -54,6 +54,10 @@ class OutputError(Exception):
     """An output could not be written (disk full, I/O error); one line, exit code 1."""
 
 
+class ExecutorFailed(Exception):
+    """The executor itself failed (Ray could not start, a worker died); one line, exit 1."""
+
+
 class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors raise UsageError (one line) instead of printing usage."""
 
@@ -93,8 +97,6 @@ def cli_main(
         bug of museum_mj: one line "internal error" and 1 (the traceback with the
         environment variable MUSEUM_MJ_TRACEBACK=1).
     """
-    from museum_mj.lab.executors import ExecutorFailed  # here: executors imports this module
-
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:

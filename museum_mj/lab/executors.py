@@ -45,17 +45,13 @@ from types import ModuleType
 from typing import Any
 
 from museum_mj.lab import ray_reaper
-from museum_mj.lab.cli import UsageError
+from museum_mj.lab.cli import ExecutorFailed, UsageError
 from museum_mj.lab.ray_reaper import OWNER_VARIABLE, REAP_S
 
 RAY_INSTALL = "pip install '.[ray]' in a museum_mj checkout, or pip install 'ray[default]'"
 MUJOCO_TASK_CPUS = 2  # CPUs (and MuJoCo threads) of one mujoco batch; 2 threads: 1.94x of 1
 WAIT_S = 0.5  # s between looks at the running tasks, so that Ctrl-C is seen at once
 LOCAL_OBJECT_STORE = 256 * 1024**2  # bytes, of a local Ray instance's object store
-
-
-class ExecutorFailed(Exception):
-    """The executor itself failed (Ray could not start, a worker died); one line, exit 1."""
 
 
 def import_ray() -> ModuleType:

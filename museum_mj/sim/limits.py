@@ -19,13 +19,25 @@ class method (the concurrent learner does).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 from museum_mj.sim.errors import ConfigError
 
-if TYPE_CHECKING:
-    from museum_mj.sim.scenario import Scenario
+
+class Museum(Protocol):
+    """What these checks read of a `museum_mj.sim.scenario.Scenario` (which calls them)."""
+
+    @property
+    def n_robots(self) -> int: ...
+
+    n_targets: int
+    control_dt: float
+    physics_dt: float
+    fast_factor: float
+    robots: Sequence[Any]
+    targets: Any
 
 
 @dataclass(frozen=True)
@@ -70,7 +82,7 @@ def check_range(name: str, value: float) -> None:
         )
 
 
-def check_physical_ranges(sc: Scenario) -> None:
+def check_physical_ranges(sc: Museum) -> None:
     """Every parameter of PHYSICAL_RANGES (of every robot), and the substep count."""
     for name in PHYSICAL_RANGES:
         section, _, field = name.rpartition(".")
@@ -91,7 +103,7 @@ def check_physical_ranges(sc: Scenario) -> None:
         )
 
 
-def batch_bytes(sc: Scenario, n_episodes: int) -> dict[str, int]:
+def batch_bytes(sc: Museum, n_episodes: int) -> dict[str, int]:
     """Estimated bytes of one batch's own arrays, by the parameter that sizes them.
 
     Sensing and the APF hold (E, R, M), (E, R, R) and (E, R, 4) positions and masks plus
@@ -105,7 +117,7 @@ def batch_bytes(sc: Scenario, n_episodes: int) -> dict[str, int]:
     }
 
 
-def check_memory(sc: Scenario, n_episodes: int, extra: dict[str, int] | None = None) -> None:
+def check_memory(sc: Museum, n_episodes: int, extra: dict[str, int] | None = None) -> None:
     """ConfigError naming the parameter that needs most, if a batch of `n_episodes` episodes
     would take more than MAX_BATCH_BYTES.
 
