@@ -239,6 +239,10 @@ def load(source: str, name: str, cache: Path) -> object:
         sys.path.remove(str(cache))
 
 
+# name -> f(poses, targets, weights) -> (read the result, run once): state prepared once
+RESIDENT: dict[str, object] = {}
+
+
 def candidates(cache: Path) -> tuple[dict[str, object], dict[str, float]]:
     """{name: f(poses, targets, weights) -> (E, R, 2)} and each one's first-call time, s."""
     os.environ.setdefault("NUMBA_CACHE_DIR", str(cache / "numba"))
@@ -268,6 +272,19 @@ def candidates(cache: Path) -> tuple[dict[str, object], dict[str, float]]:
         return out.numpy()
 
     found["warp-cpu"] = run_warp
+
+    def resident(poses, targets, weights):  # noqa: ANN001, ANN202
+        """Warp as an engine would use it: the state lives in Warp arrays; only launches."""
+        args = [wp.array(a, dtype=wp.float64, device="cpu") for a in (poses, targets, weights)]
+        out = wp.empty(poses.shape[:2] + (2,), dtype=wp.float64, device="cpu")
+        dim = poses.shape[0] * poses.shape[1]
+        # a recorded launch replays with the least Python overhead Warp offers
+        cmd = wp.launch(wk.slice_, dim=dim, inputs=[*args, wknots, out], device="cpu",
+                        record_cmd=True)  # fmt: skip
+        cmd.launch()
+        return out.numpy, cmd.launch
+
+    RESIDENT["warp-cpu-resident"] = resident
     state = random_state(8)
     for name, fn in found.items():
         t0 = time.perf_counter()
@@ -298,14 +315,18 @@ def main() -> None:
         for n in args.episodes:
             state = random_state(n, seed=n)
             want = reference(*state)
-            error = {k: float(np.abs(fn(*state) - want).max()) for k, fn in found.items()}
+            runs = {k: (lambda fn=fn, state=state: fn(*state)) for k, fn in found.items()}
+            error = {k: float(np.abs(run() - want).max()) for k, run in runs.items()}
+            for name, prepare in RESIDENT.items():
+                read, runs[name] = prepare(*state)
+                error[name] = float(np.abs(read() - want).max())
             calls = max(3, math.ceil(20000 / n))
-            times: dict[str, list[float]] = {k: [] for k in found}
+            times: dict[str, list[float]] = {k: [] for k in runs}
             for _ in range(args.repeats):
-                for name, fn in found.items():
+                for name, run in runs.items():
                     t0 = time.perf_counter()
                     for _ in range(calls):
-                        fn(*state)
+                        run()
                     times[name].append((time.perf_counter() - t0) / calls)
             rate = {k: n / statistics.median(v) for k, v in times.items()}
             result["batches"][str(n)] = {"max_abs_error": error, "episode_steps_per_s": rate}
