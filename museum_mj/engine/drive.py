@@ -1,0 +1,57 @@
+"""The drive law of one robot, as `museum_mj.control.drive.drive` with
+`museum_mj.sim.diffdrive.body_to_wheels` and `saturate`, operation for operation."""
+
+from __future__ import annotations
+
+from museum_mj.engine._warp import wp
+from museum_mj.engine.geometry import hypot
+from museum_mj.sim.params import DriveParams
+
+
+@wp.struct
+class DriveLaw:
+    """`params.DriveParams`: turn gain [1/s], standstill and saturation forces
+    (dimensionless)."""
+
+    turn_gain: wp.float64
+    min_force: wp.float64
+    force_saturation: wp.float64
+
+
+def drive_law(p: DriveParams) -> DriveLaw:
+    """The Warp struct of a scenario's `DriveParams`."""
+    law = DriveLaw()
+    law.turn_gain = float(p.turn_gain)
+    law.min_force = float(p.min_force)
+    law.force_saturation = float(p.force_saturation)
+    return law
+
+
+@wp.func
+def drive_robot(
+    fx: wp.float64,
+    fy: wp.float64,
+    law: DriveLaw,
+    wheel_radius: wp.float64,
+    axle_length: wp.float64,
+    max_wheel_speed: wp.float64,
+) -> tuple[wp.float64, wp.float64]:
+    """(left, right) wheel speeds [rad/s] for the APF vector (fx, fy) in the robot frame, of a
+    robot with wheel_radius and axle_length [m] and max_wheel_speed [rad/s], saturated
+    keeping their ratio."""
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    magnitude = hypot(fx, fy)
+    phi = wp.atan2(fy, fx)
+    v = zero
+    yaw_rate = zero
+    if magnitude >= law.min_force:
+        v_max = wheel_radius * max_wheel_speed
+        share = wp.min(magnitude / law.force_saturation, one)
+        v = v_max * share * wp.max(wp.cos(phi), zero)
+        yaw_rate = law.turn_gain * phi
+    half = yaw_rate * axle_length / wp.float64(2.0)
+    left = (v - half) / wheel_radius
+    right = (v + half) / wheel_radius
+    scale = wp.max(wp.max(wp.abs(left), wp.abs(right)) / max_wheel_speed, one)
+    return left / scale, right / scale

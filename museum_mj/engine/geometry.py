@@ -1,0 +1,101 @@
+"""Planar geometry for one robot, as Warp functions in float64: distances, frames, walls.
+
+Bit-equality with the NumPy reference is the point of each function's arithmetic order:
+
+- `hypot` is glibc's algorithm (glibc 2.35 and later, without FMA), which NumPy's `np.hypot`
+  calls; `sqrt(dx * dx + dy * dy)` differs from it in the last bit for about one input pair
+  in six, which would move the sensing-range boundary. Inputs are finite.
+- `rotate_into` is `museum_mj.sim.sensing._rotate_into` for one offset.
+- `nearest_on_segment` treats axis-parallel segments by clamping the free coordinate, so the
+  four faces of the square museum give exactly `museum_mj.sim.sensing.wall_points` (the
+  robot's own coordinate on the wall) for any robot inside it; other segments project.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from museum_mj.engine._warp import wp
+
+# glibc's sysdeps/ieee754/dbl-64/e_hypot.c: scaling thresholds and the ratio beyond which
+# the smaller leg no longer changes the result
+_SCALE = 2.0**-600
+_LARGE = 2.0**511
+_TINY = 2.0**-459
+_EPS = 2.0**-54
+
+
+@wp.func
+def _hypot_kernel(ax: wp.float64, ay: wp.float64) -> wp.float64:
+    """One Newton-like correction of sqrt(ax^2 + ay^2), ax >= ay > 0 (glibc, no FMA)."""
+    two = wp.float64(2.0)
+    h = wp.sqrt(ax * ax + ay * ay)
+    delta = wp.float64(0.0)
+    t1 = wp.float64(0.0)
+    t2 = wp.float64(0.0)
+    if h <= two * ay:
+        delta = h - ay
+        t1 = ax * (two * delta - ax)
+        t2 = (delta - two * (ax - ay)) * delta
+    else:
+        delta = h - ax
+        t1 = two * delta * (ax - two * ay)
+        t2 = (wp.float64(4.0) * delta - ay) * ay + delta * delta
+    return h - (t1 + t2) / (two * h)
+
+
+@wp.func
+def hypot(x: wp.float64, y: wp.float64) -> wp.float64:
+    """sqrt(x^2 + y^2) exactly as glibc's `hypot` (NumPy's `np.hypot`), for finite x, y."""
+    ax = wp.max(wp.abs(x), wp.abs(y))
+    ay = wp.min(wp.abs(x), wp.abs(y))
+    eps = wp.float64(_EPS)
+    scale = wp.float64(_SCALE)
+    if ax > wp.float64(_LARGE):
+        if ay <= ax * eps:
+            return ax + ay
+        return _hypot_kernel(ax * scale, ay * scale) / scale
+    if ay < wp.float64(_TINY):
+        if ax >= ay / eps:
+            return ax + ay
+        return _hypot_kernel(ax / scale, ay / scale) * scale
+    if ay <= ax * eps:
+        return ax + ay
+    return _hypot_kernel(ax, ay)
+
+
+@wp.func
+def rotate_into(
+    dx: wp.float64, dy: wp.float64, c: wp.float64, s: wp.float64
+) -> tuple[wp.float64, wp.float64]:
+    """A world-frame offset (dx, dy) [m] in the frame of a robot with cos/sin of its yaw
+    (c, s): (forward, left) [m]."""
+    return c * dx + s * dy, c * dy - s * dx
+
+
+@wp.func
+def nearest_on_segment(
+    px: wp.float64,
+    py: wp.float64,
+    x0: wp.float64,
+    y0: wp.float64,
+    x1: wp.float64,
+    y1: wp.float64,
+) -> tuple[wp.float64, wp.float64]:
+    """The point of the segment (x0, y0)-(x1, y1) nearest to (px, py), all in m."""
+    if y0 == y1:  # parallel to x (or a single point): exact for the museum's faces
+        return wp.clamp(px, wp.min(x0, x1), wp.max(x0, x1)), y0
+    if x0 == x1:
+        return x0, wp.clamp(py, wp.min(y0, y1), wp.max(y0, y1))
+    ex = x1 - x0
+    ey = y1 - y0
+    t = ((px - x0) * ex + (py - y0) * ey) / (ex * ex + ey * ey)
+    t = wp.clamp(t, wp.float64(0.0), wp.float64(1.0))
+    return x0 + t * ex, y0 + t * ey
+
+
+def square_walls(half_size: float) -> np.ndarray:
+    """(4, 4) segments (x0, y0, x1, y1) [m] of the square museum's faces, in the reference's
+    order north, south, east, west (`museum_mj.sim.sensing.WALLS`)."""
+    h = float(half_size)
+    return np.array([[-h, h, h, h], [-h, -h, h, -h], [h, -h, h, h], [-h, -h, -h, h]])

@@ -1,0 +1,78 @@
+"""Sensing for one robot of one episode, as `museum_mj.sim.sensing.sense` computes it.
+
+Each object's offset is formed in the world frame (target - robot, other - robot, nearest
+wall point - robot), its range from that offset with glibc's `hypot` (so |a - b| == |b - a|
+and seeing is mutual, the boundary included), then one rotation gives the robot frame
+(x forward, y left). Unseen objects read as zero; a robot never senses itself.
+"""
+
+from __future__ import annotations
+
+from museum_mj.engine._warp import wp
+from museum_mj.engine.geometry import hypot, nearest_on_segment, rotate_into
+
+
+@wp.func
+def read_offset(
+    dx: wp.float64, dy: wp.float64, c: wp.float64, s: wp.float64, sensing_range: wp.float64
+) -> tuple[wp.bool, wp.float64, wp.float64]:
+    """(seen, forward [m], left [m]) of a world offset (dx, dy) [m] from a robot whose yaw has
+    cosine c and sine s: seen within `sensing_range` m, boundary included; zero if unseen."""
+    if hypot(dx, dy) <= sensing_range:
+        lx, ly = rotate_into(dx, dy, c, s)
+        return True, lx, ly
+    return False, wp.float64(0.0), wp.float64(0.0)
+
+
+@wp.func
+def sense_robot(
+    e: wp.int32,
+    r: wp.int32,
+    poses: wp.array3d(dtype=wp.float64),
+    targets: wp.array3d(dtype=wp.float64),
+    walls: wp.array2d(dtype=wp.float64),
+    sensing_range: wp.float64,
+    target_xy: wp.array4d(dtype=wp.float64),
+    target_seen: wp.array3d(dtype=wp.bool),
+    robot_xy: wp.array4d(dtype=wp.float64),
+    robot_seen: wp.array3d(dtype=wp.bool),
+    wall_xy: wp.array4d(dtype=wp.float64),
+    wall_seen: wp.array3d(dtype=wp.bool),
+) -> wp.int32:
+    """Write robot r's readings of episode e; returns how many targets it senses.
+
+    Args:
+        poses: (E, R, 3) x [m], y [m], yaw [rad]. targets: (E, M, 2) m.
+        walls: (W, 4) segments x0, y0, x1, y1 [m], shared by the batch's episodes.
+        sensing_range: m.
+        target_xy, robot_xy, wall_xy: (E, R, M | R | W, 2) outputs, m, in the robot frame.
+        target_seen, robot_seen, wall_seen: (E, R, M | R | W) outputs.
+    """
+    x = poses[e, r, 0]
+    y = poses[e, r, 1]
+    c = wp.cos(poses[e, r, 2])
+    s = wp.sin(poses[e, r, 2])
+    n_seen = wp.int32(0)
+    for m in range(targets.shape[1]):
+        seen, lx, ly = read_offset(targets[e, m, 0] - x, targets[e, m, 1] - y, c, s, sensing_range)
+        target_seen[e, r, m] = seen
+        target_xy[e, r, m, 0] = lx
+        target_xy[e, r, m, 1] = ly
+        if seen:
+            n_seen += 1
+    for j in range(poses.shape[1]):
+        seen, lx, ly = read_offset(poses[e, j, 0] - x, poses[e, j, 1] - y, c, s, sensing_range)
+        if j == r:
+            seen = False
+            lx = wp.float64(0.0)
+            ly = wp.float64(0.0)
+        robot_seen[e, r, j] = seen
+        robot_xy[e, r, j, 0] = lx
+        robot_xy[e, r, j, 1] = ly
+    for w in range(walls.shape[0]):
+        qx, qy = nearest_on_segment(x, y, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
+        seen, lx, ly = read_offset(qx - x, qy - y, c, s, sensing_range)
+        wall_seen[e, r, w] = seen
+        wall_xy[e, r, w, 0] = lx
+        wall_xy[e, r, w, 1] = ly
+    return n_seen
