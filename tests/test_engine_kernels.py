@@ -148,6 +148,26 @@ def test_objects_exactly_at_the_sensing_range_are_seen_mutually():
     assert got.wall_seen[0, 2].tolist() == [True, False, False, True]  # north and west at 0.5 m
 
 
+def test_objects_within_ulps_of_the_sensing_range_are_seen_as_the_reference_sees_them():
+    """The engine decides by the offset's square away from the boundary and by `hypot` only
+    near it; a few ulp either side of the range it must still agree with the reference."""
+    sc = Scenario.preset("3t3r")
+    rng = np.random.default_rng(8)
+    poses = np.zeros((400, 3, 3))
+    poses[:, :, :2] = [[-1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]
+    poses[:, :, 2] = rng.uniform(-np.pi, np.pi, (400, 3))
+    angle = rng.uniform(-np.pi, np.pi, (400, 3))
+    reach = sc.sensing_range * (1.0 + rng.integers(-4, 5, (400, 3)) * 2.0**-52)
+    poses[:, 1, :2] = poses[:, 0, :2] + reach[:, 2, None] * np.stack(
+        [np.cos(angle[:, 2]), np.sin(angle[:, 2])], axis=-1
+    )
+    targets = poses[:, :, :2] + reach[..., None] * np.stack([np.cos(angle), np.sin(angle)], -1)
+    want = sense(poses, targets, sc)
+    assert_readings_equal(engine_readings(sc, poses, targets), want)
+    assert 0.2 < want.target_seen[:, np.arange(3), np.arange(3)].mean() < 0.8
+    assert 0.2 < want.robot_seen[:, 0, 1].mean() < 0.8
+
+
 def test_robots_touching_and_on_top_of_each_other():
     sc = Scenario.preset("3t3r", "heterogeneous")
     touch = 2 * sc.robots[0].chassis_radius

@@ -12,6 +12,10 @@ from museum_mj.engine.drive import DriveLaw, drive_robot
 from museum_mj.engine.geometry import hypot, nearest_on_segment
 from museum_mj.engine.sensing import sense_robot
 
+# No fused multiply-add: NumPy rounds every product and sum, and so must the engine to agree
+# in the last bit (CUDA fuses by default; every module holding engine kernels sets this)
+wp.set_module_options({"fuse_fp": False})
+
 
 @wp.kernel
 def sense_kernel(

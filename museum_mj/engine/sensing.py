@@ -11,14 +11,29 @@ from __future__ import annotations
 from museum_mj.engine._warp import wp
 from museum_mj.engine.geometry import hypot, nearest_on_segment, rotate_into
 
+# hypot decides what is seen within this relative band around the range squared; formed in
+# Python, since arithmetic on literals inside a Warp function is float32
+_BELOW = 1.0 - 1e-9
+_ABOVE = 1.0 + 1e-9
+
 
 @wp.func
 def read_offset(
     dx: wp.float64, dy: wp.float64, c: wp.float64, s: wp.float64, sensing_range: wp.float64
 ) -> tuple[wp.bool, wp.float64, wp.float64]:
     """(seen, forward [m], left [m]) of a world offset (dx, dy) [m] from a robot whose yaw has
-    cosine c and sine s: seen within `sensing_range` m, boundary included; zero if unseen."""
-    if hypot(dx, dy) <= sensing_range:
+    cosine c and sine s: seen within `sensing_range` m, boundary included; zero if unseen.
+
+    `hypot` decides only near the boundary: dx^2 + dy^2 and hypot are both within 2 ulp of the
+    true square and length, so outside a relative band of 1e-9 around the range squared the
+    square alone decides as hypot would, at a fraction of its cost.
+    """
+    square = dx * dx + dy * dy
+    reach = sensing_range * sensing_range
+    seen = square < reach * wp.float64(_BELOW)
+    if not seen and square <= reach * wp.float64(_ABOVE):
+        seen = hypot(dx, dy) <= sensing_range
+    if seen:
         lx, ly = rotate_into(dx, dy, c, s)
         return True, lx, ly
     return False, wp.float64(0.0), wp.float64(0.0)
