@@ -89,7 +89,12 @@ def check_all(sc: Scenario, poses, targets, weight=None) -> Readings:  # noqa: A
     return got
 
 
-@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="np.hypot is the C library's")
+def _glibc_version() -> tuple[int, ...]:
+    name, version = platform.libc_ver()
+    return tuple(int(v) for v in version.split(".")[:2]) if name == "glibc" else ()
+
+
+@pytest.mark.skipif(_glibc_version() < (2, 35), reason="np.hypot is the C library's: glibc 2.35+")
 def test_hypot_is_glibcs_bit_for_bit():
     rng = np.random.default_rng(0)
     xy = rng.uniform(-2.0, 2.0, (100_000, 2)) * 10.0 ** rng.integers(-12, 2, (100_000, 2))
