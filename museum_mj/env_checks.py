@@ -78,8 +78,7 @@ def weight_indices(actions: Mapping[str, Any], agents: Sequence[str], n: int) ->
         value = a.item() if isinstance(a, np.ndarray) and a.shape == () else a
         if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
             raise ValueError(
-                f"actions[{agent!r}]: a weight is one integer index 0..{n - 1}, got "
-                f"{_describe(a)}"
+                f"actions[{agent!r}]: a weight is one integer index 0..{n - 1}, got {_describe(a)}"
             )
         if not 0 <= value < n:
             raise ValueError(f"actions[{agent!r}]: weights are indices 0..{n - 1}, got {value}")

@@ -447,7 +447,11 @@ class Cluster:
 
     def ray(self, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
         return subprocess.run(
-            [str(RAY), *args], cwd=cwd, env=self.env, capture_output=True, text=True,
+            [str(RAY), *args],
+            cwd=cwd,
+            env=self.env,
+            capture_output=True,
+            text=True,
             timeout=TIMEOUT,
         )
 

@@ -74,9 +74,7 @@ def checked_weights(
 
 
 @contextlib.contextmanager
-def calling_policy(
-    mode: str, method: str, seeds: Sequence[int], step: int
-) -> Iterator[None]:
+def calling_policy(mode: str, method: str, seeds: Sequence[int], step: int) -> Iterator[None]:
     """Turn anything a policy's `method` raises (a bug, `sys.exit`) into a PolicyError;
     a ConfigError (a configuration the policy refuses) passes unchanged."""
     try:
@@ -85,8 +83,7 @@ def calling_policy(
         raise
     except (Exception, SystemExit) as err:
         raise PolicyError(
-            f"mode {mode}: {method} raised {type(err).__name__}: {err} "
-            f"{_where(seeds, step, None)}"
+            f"mode {mode}: {method} raised {type(err).__name__}: {err} {_where(seeds, step, None)}"
         ) from None
 
 
@@ -107,4 +104,3 @@ def checked_report(report: dict[str, Any], mode: str, seed: int) -> None:
                 f"mode {mode}: report() value {key!r} is not finite JSON ({err}) "
                 f"(episode seed {seed})"
             ) from None
-

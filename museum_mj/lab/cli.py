@@ -77,9 +77,7 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
 
 
-def cli_main(
-    name: str, body: Callable[[], int], stopped: Callable[[], str] | None = None
-) -> int:
+def cli_main(name: str, body: Callable[[], int], stopped: Callable[[], str] | None = None) -> int:
     """Run a command's `body`, turning each failure into one line on stderr and an exit code.
 
     The codes are those of the module docstring. While `body` runs (in the main thread),

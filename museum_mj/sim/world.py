@@ -245,4 +245,3 @@ def check_start_poses(sc: Scenario, poses: np.ndarray) -> None:
             f"robot_poses: episode {e} robots {i} and {j} overlap ({gap[e, i, j]:.4g} m apart, "
             f"footprints need {reach[i, j]:.4g} m)"
         )
-
