@@ -12,6 +12,11 @@ robots and over a block of control steps) will call, in float64 on Warp's CPU de
   `museum_mj.control.apf`, `museum_mj.control.drive` and `museum_mj.sim.diffdrive`;
 - `kernels`: thin kernels launching them per (episode, robot), and `arrays`, the NumPy
   wrappers the equivalence tests call.
+- `policies`, `learner`: the built-in weight policies for all robots of one episode (APF's
+  fixed weight, all-adjust with every rule, scope and recovery, the concurrent learner with
+  its reward terms, both credits and the (1, 1) trace, on pre-drawn uniforms), in the order
+  of `museum_mj.control.all_adjust` and `museum_mj.control.learner`; `policy_kernels`
+  (one thread per episode) and `policy_arrays` (stateful NumPy wrappers) for the tests.
 
 Importing any of them initialises Warp once, printing nothing (`_warp`).
 
