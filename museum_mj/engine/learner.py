@@ -10,8 +10,9 @@ the new state plus (2 u - 1) * exploration, u the step's pre-drawn uniform in [0
 first highest winning as `argmax` does; with credit "current" the value of (new state, new
 action) increased; the visit counted. Then the `LearningTrace` of state (1, 1): robot-steps
 per action over each window, and at each window's end the mean over robots of (1, 1)'s
-values (summed in robot order from robot 0, then divided, as NumPy's mean over fewer than 8
-robots does).
+values (summed in robot order from robot 0, then divided, as NumPy's mean over the robot
+axis of the value table does with two or more actions; with a single action and more than
+8 robots NumPy sums pairwise and the last bit may differ; the report rounds to 4 digits).
 
 Layouts (E episodes, R robots, A actions, S = max_count + 1 counts): values (E, R, S * S, A),
 cell a * S + b for a robots and b targets sensed (the reference's (E, R, S, S, A) reshaped);
