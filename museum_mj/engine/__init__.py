@@ -17,6 +17,13 @@ robots and over a block of control steps) will call, in float64 on Warp's CPU de
   its reward terms, both credits and the (1, 1) trace, on pre-drawn uniforms), in the order
   of `museum_mj.control.all_adjust` and `museum_mj.control.learner`; `policy_kernels`
   (one thread per episode) and `policy_arrays` (stateful NumPy wrappers) for the tests.
+- `world`, `twin`, `metrics`: the rest of a step for all robots and targets of one episode:
+  the targets' walk and wander on pre-drawn numbers, the twin's saturation, arc, separation
+  and clamp (inside the walls' bounding box), the metric sums with the exact minimum cover,
+  in the order of `museum_mj.sim.targets`, `museum_mj.control.wander`,
+  `museum_mj.sim.backends.kinematic` and `museum_mj.metrics`; `world_kernels` (one thread
+  per episode over a block of steps) and `world_arrays` (NumPy wrappers and the pre-draws)
+  for the tests.
 
 Importing any of them initialises Warp once, printing nothing (`_warp`).
 

@@ -1,0 +1,123 @@
+"""The kinematic twin's step for one episode, as `museum_mj.sim.backends.kinematic.twin_step`.
+
+Every robot drives the exact circular arc of its wheel speeds over the control step, then
+each pair closer than the sum of their chassis radii is pushed apart along the line of
+centres, each by half the overlap (all pushes from the positions after the arc), then every
+centre is clamped at least one chassis radius inside the walls. Before all that the wheel
+speeds are saturated as `BatchBackend.set_wheel_speeds` saturates what it is sent.
+
+The clamp reads the wall segments (W, 4) but keeps every robot inside their bounding box
+(for the square museum the reference's box exactly: -h + c == -(h - c) in floating point).
+Segments inside that box are not yet obstacles to it: a clamp against them needs to know
+which side of a segment is inside (a robot pushed through a wall by the separation must come
+back, not go further out), which the unoriented segment array of `engine.geometry` does not
+say.
+"""
+
+from __future__ import annotations
+
+from museum_mj.engine._warp import wp
+from museum_mj.engine.world import _MIN_DIST, _STRAIGHT, wheels_to_body, wrap_angle
+
+
+@wp.func
+def arc(
+    x: wp.float64,
+    y: wp.float64,
+    yaw: wp.float64,
+    v: wp.float64,
+    yaw_rate: wp.float64,
+    dt: wp.float64,
+) -> tuple[wp.float64, wp.float64, wp.float64]:
+    """The pose (x [m], y [m], yaw [rad]) after dt s at forward speed v [m/s] and yaw_rate
+    [rad/s]: the chord v dt sinc(dyaw / 2) along the mean heading, a straight line when
+    |dyaw| < 1e-9 rad."""
+    dyaw = yaw_rate * dt
+    half = wp.float64(1.0)
+    ratio = wp.float64(1.0)
+    if not (wp.abs(dyaw) < wp.float64(_STRAIGHT)):
+        half = dyaw / wp.float64(2.0)
+        ratio = wp.sin(half) / half
+    chord = v * dt * ratio
+    mid = yaw + dyaw / wp.float64(2.0)
+    return x + chord * wp.cos(mid), y + chord * wp.sin(mid), wrap_angle(yaw + dyaw)
+
+
+@wp.func
+def saturate(
+    e: wp.int32, wheels: wp.array3d(dtype=wp.float64), max_wheel_speed: wp.array(dtype=wp.float64)
+):
+    """Scale episode e's (left, right) wheel speeds (E, R, 2) rad/s in place so neither
+    exceeds the robot's max_wheel_speed (R,) rad/s, as `sim.diffdrive.saturate`."""
+    for r in range(wheels.shape[1]):
+        peak = wp.max(wp.abs(wheels[e, r, 0]), wp.abs(wheels[e, r, 1]))
+        scale = wp.max(peak / max_wheel_speed[r], wp.float64(1.0))
+        wheels[e, r, 0] = wheels[e, r, 0] / scale
+        wheels[e, r, 1] = wheels[e, r, 1] / scale
+
+
+@wp.func
+def bounds(walls: wp.array2d(dtype=wp.float64)) -> wp.vec4d:
+    """(x_min, y_min, x_max, y_max) [m] of the wall segments (W, 4), W >= 1."""
+    lo_x = wp.min(walls[0, 0], walls[0, 2])
+    lo_y = wp.min(walls[0, 1], walls[0, 3])
+    hi_x = wp.max(walls[0, 0], walls[0, 2])
+    hi_y = wp.max(walls[0, 1], walls[0, 3])
+    for w in range(1, walls.shape[0]):
+        lo_x = wp.min(lo_x, wp.min(walls[w, 0], walls[w, 2]))
+        lo_y = wp.min(lo_y, wp.min(walls[w, 1], walls[w, 3]))
+        hi_x = wp.max(hi_x, wp.max(walls[w, 0], walls[w, 2]))
+        hi_y = wp.max(hi_y, wp.max(walls[w, 1], walls[w, 3]))
+    return wp.vec4d(lo_x, lo_y, hi_x, hi_y)
+
+
+@wp.func
+def twin_step(
+    e: wp.int32,
+    wheels: wp.array3d(dtype=wp.float64),
+    wheel_radius: wp.array(dtype=wp.float64),
+    axle_length: wp.array(dtype=wp.float64),
+    chassis_radius: wp.array(dtype=wp.float64),
+    walls: wp.array2d(dtype=wp.float64),
+    dt: wp.float64,
+    poses: wp.array3d(dtype=wp.float64),
+    push: wp.array3d(dtype=wp.float64),
+):
+    """Move episode e's robots one control step in place.
+
+    Args:
+        wheels: (E, R, 2) saturated left/right wheel speeds, rad/s.
+        wheel_radius, axle_length, chassis_radius: (R,) m.
+        walls: (W, 4) segments x0, y0, x1, y1 [m]. dt: control step, s.
+        poses: (E, R, 3) x [m], y [m], yaw [rad], updated in place.
+        push: (E, R, 2) scratch for the separation's displacements, m.
+    """
+    n = poses.shape[1]
+    for r in range(n):
+        v, w = wheels_to_body(wheels[e, r, 0], wheels[e, r, 1], wheel_radius[r], axle_length[r])
+        x, y, yaw = arc(poses[e, r, 0], poses[e, r, 1], poses[e, r, 2], v, w, dt)
+        poses[e, r, 0] = x
+        poses[e, r, 1] = y
+        poses[e, r, 2] = yaw
+    zero = wp.float64(0.0)
+    half = wp.float64(0.5)
+    for i in range(n):
+        sx = zero
+        sy = zero
+        for j in range(n):
+            if j != i:  # the reference's diagonal adds an exact zero
+                dx = poses[e, i, 0] - poses[e, j, 0]
+                dy = poses[e, i, 1] - poses[e, j, 1]
+                dist = wp.sqrt(dx * dx + dy * dy)  # np.linalg.norm's order
+                overlap = wp.max(chassis_radius[i] + chassis_radius[j] - dist, zero)
+                guard = wp.max(dist, wp.float64(_MIN_DIST))
+                sx = sx + half * overlap * (dx / guard)
+                sy = sy + half * overlap * (dy / guard)
+        push[e, i, 0] = sx
+        push[e, i, 1] = sy
+    box = bounds(walls)
+    for r in range(n):
+        c = chassis_radius[r]
+        for k in range(2):
+            inner = wp.max(poses[e, r, k] + push[e, r, k], box[k] + c)
+            poses[e, r, k] = wp.min(inner, box[k + 2] - c)

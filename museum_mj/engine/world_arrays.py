@@ -1,0 +1,144 @@
+"""NumPy in, NumPy out: the engine's world functions over a block of steps, for the tests.
+
+The random numbers are drawn beforehand from the episodes' own generators exactly as the
+reference draws them (`draw_targets`, `draw_wander`: `museum_mj.sim.seeding.BlockNoise`
+blocks, in the reference's order) and handed to the kernels as (E, steps, ...) arrays.
+Each call runs one thread per episode over all the steps and returns the state after every
+step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from museum_mj.engine import world_kernels as kernels
+from museum_mj.engine._warp import wp
+from museum_mj.engine.arrays import DEVICE, _in, _out
+from museum_mj.engine.geometry import square_walls
+from museum_mj.engine.world import target_walk
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.seeding import BlockNoise
+
+
+def pre_draw(
+    generators: Sequence[np.random.Generator],
+    shape: tuple[int, ...],
+    steps: int,
+    normal: bool = False,
+) -> np.ndarray:
+    """(E, steps, *shape) the numbers `BlockNoise(generators, shape, normal=normal)` hands
+    out over `steps` steps, uniform in [0, 1) or standard normal."""
+    noise = BlockNoise(generators, shape, normal=normal)
+    return np.stack([noise.next().copy() for _ in range(steps)], axis=1)
+
+
+def draw_targets(
+    generators: Sequence[np.random.Generator], n_targets: int, steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The target walk's draws from the episodes' targets streams, in the order of
+    `RandomHeadingWalk.reset` and `step`: start uniforms (E, M, 3) and heading steps
+    (E, steps, M)."""
+    start = np.stack([g.random((n_targets, 3)) for g in generators])
+    return start, pre_draw(generators, (n_targets,), steps, normal=True)
+
+
+def draw_wander(generators: Sequence[np.random.Generator], n_robots: int, steps: int) -> np.ndarray:
+    """The wander behaviour's uniforms (E, steps, R, 2) from the episodes' wander streams."""
+    return pre_draw(generators, (n_robots, 2), steps)
+
+
+def target_walk_log(
+    sc: Scenario, start: np.ndarray, noise: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (E, steps, M, 2) [m] and headings (E, steps, M) [rad] of the targets after
+    each step, from `draw_targets`'s start (E, M, 3) and noise (E, steps, M)."""
+    n_episodes, steps, n_targets = noise.shape
+    position = _out((n_episodes, n_targets, 2))
+    heading = _out((n_episodes, n_targets))
+    position_log = _out((n_episodes, steps, n_targets, 2))
+    heading_log = _out((n_episodes, steps, n_targets))
+    inputs = [_in(start), _in(noise), target_walk(sc), position, heading, position_log,
+              heading_log]  # fmt: skip
+    wp.launch(kernels.targets_kernel, dim=n_episodes, inputs=inputs, device=DEVICE)
+    return position_log.numpy(), heading_log.numpy()
+
+
+def wander_log(
+    sc: Scenario, uniforms: np.ndarray, target_seen: np.ndarray, wheels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Wander vectors (E, steps, R, 2) (scaled by the strength) and desired headings
+    (E, steps, R, 2) [rad] after the vector and after the turn, per step, from a zero
+    heading, with uniforms (E, steps, R, 2), target_seen (E, steps, R, M) and the wheel
+    speeds (E, steps, R, 2) rad/s whose rotation is dead-reckoned."""
+    n_episodes, steps, n_robots, n_targets = target_seen.shape
+    vector_log = _out((n_episodes, steps, n_robots, 2))
+    heading_log = _out((n_episodes, steps, n_robots, 2))
+    inputs = [
+        _in(uniforms),
+        _in(target_seen, wp.bool),
+        _in(wheels),
+        float(sc.wander.turn_probability),
+        float(sc.wander.strength),
+        _in(sc.robot_values("wheel_radius")),
+        _in(sc.robot_values("axle_length")),
+        float(sc.control_dt),
+        _out((n_episodes, n_robots, n_targets), wp.bool),
+        _out((n_episodes, n_robots, 2)),
+        _out((n_episodes, n_robots)),
+        _out((n_episodes, n_robots, 2)),
+        vector_log,
+        heading_log,
+    ]
+    wp.launch(kernels.wander_kernel, dim=n_episodes, inputs=inputs, device=DEVICE)
+    return vector_log.numpy(), heading_log.numpy()
+
+
+def twin_log(
+    sc: Scenario, poses: np.ndarray, wheels: np.ndarray, walls: np.ndarray | None = None
+) -> np.ndarray:
+    """Poses (E, steps, R, 3) [m, m, rad] after each twin step from `poses` (E, R, 3) with
+    the wheel speeds (E, steps, R, 2) rad/s, saturated first as the backend saturates them,
+    inside `walls` (W, 4) segments [m] (default: the scenario's square)."""
+    n_episodes, steps, n_robots = wheels.shape[:3]
+    poses_log = _out((n_episodes, steps, n_robots, 3))
+    per_robot = ("wheel_radius", "axle_length", "chassis_radius", "max_wheel_speed")
+    inputs = [
+        _in(wheels),
+        *(_in(sc.robot_values(k)) for k in per_robot),
+        _in(square_walls(sc.half_size) if walls is None else walls),
+        float(sc.control_dt),
+        _out((n_episodes, n_robots, 2)),
+        _in(poses),
+        _out((n_episodes, n_robots, 2)),
+        poses_log,
+    ]
+    wp.launch(kernels.twin_kernel, dim=n_episodes, inputs=inputs, device=DEVICE)
+    return poses_log.numpy()
+
+
+def metrics_log(target_seen: np.ndarray) -> dict[str, np.ndarray]:
+    """The running sums (E, steps) after each step of `EpisodeMetrics.record` for
+    target_seen (E, steps, R, M): waste_steps (int), targets_observed_sum,
+    free_robots_sum and unneeded_robots_sum."""
+    n_episodes, steps, n_robots, n_targets = target_seen.shape
+    waste_log = _out((n_episodes, steps), wp.int64)
+    sums_log = _out((n_episodes, steps, 3))
+    inputs = [
+        _in(target_seen, wp.bool),
+        _out((n_episodes, n_robots, n_targets), wp.bool),
+        _out((n_episodes, n_targets), wp.int32),
+        _out((n_episodes,), wp.int64),
+        *(_out((n_episodes,)) for _ in range(3)),
+        waste_log,
+        sums_log,
+    ]
+    wp.launch(kernels.metrics_kernel, dim=n_episodes, inputs=inputs, device=DEVICE)
+    sums = sums_log.numpy()
+    return {
+        "waste_steps": waste_log.numpy(),
+        "targets_observed_sum": sums[..., 0],
+        "free_robots_sum": sums[..., 1],
+        "unneeded_robots_sum": sums[..., 2],
+    }
