@@ -25,7 +25,7 @@ from museum_mj.metrics import EpisodeMetrics, minimum_cover_size  # noqa: E402
 from museum_mj.sim.backends.kinematic import twin_step  # noqa: E402
 from museum_mj.sim.diffdrive import saturate, wheels_to_body  # noqa: E402
 from museum_mj.sim.scenario import WanderParams  # noqa: E402
-from museum_mj.sim.seeding import episode_streams  # noqa: E402
+from museum_mj.sim.seeding import BlockNoise, episode_streams  # noqa: E402
 from museum_mj.sim.targets import RandomHeadingWalk  # noqa: E402
 
 TOL = 1e-12
@@ -56,6 +56,14 @@ def assert_close(got: np.ndarray, want: np.ndarray, what: str) -> None:
     assert err <= TOL, f"{what}: max |error| {err}"
 
 
+@pytest.mark.parametrize("normal", [False, True], ids=["uniform", "normal"])
+def test_pre_drawn_numbers_are_the_block_noise_of_the_reference(normal):
+    noise = BlockNoise(streams(3, "wander"), (2, 2), normal=normal)
+    want = np.stack([noise.next().copy() for _ in range(2 * engine.BLOCK + 10)], axis=1)
+    np.testing.assert_array_equal(engine.pre_draw(streams(3, "wander"), (2, 2), want.shape[1],
+                                                  normal=normal), want)  # fmt: skip
+
+
 def reference_walk(sc: Scenario, start: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """The reference walk from given draws: (E, steps, M, 3) positions and headings."""
     walk = RandomHeadingWalk(sc)
@@ -77,7 +85,9 @@ def test_target_walk_matches_the_reference_step_by_step(name, group):
     position, heading = engine.target_walk_log(sc, start, noise)
     assert_close(position, want[..., :2], "target positions")
     assert_close(heading, want[..., 2], "target headings")
-    assert np.abs(position).max() == pytest.approx(walk.bound, abs=0.05)  # walls were hit
+    turned = heading[:, :-1] + walk.sigma * noise[:, 1:]  # before any mirroring
+    ahead = position[:, :-1] + walk.speed * np.stack([np.cos(turned), np.sin(turned)], -1) * walk.dt
+    assert (np.abs(ahead) > walk.bound).any(axis=(0, 1, 2)).all()  # mirrored in x and in y
 
 
 def test_targets_mirror_off_a_wall_and_a_corner():

@@ -1,14 +1,17 @@
 """NumPy in, NumPy out: the engine's world functions over a block of steps, for the tests.
 
 The random numbers are drawn beforehand from the episodes' own generators exactly as the
-reference draws them (`draw_targets`, `draw_wander`: `museum_mj.sim.seeding.BlockNoise`
-blocks, in the reference's order) and handed to the kernels as (E, steps, ...) arrays.
+reference draws them, in its order, and handed to the kernels as (E, steps, ...) arrays:
+`draw_block` is one refill of `museum_mj.sim.seeding.BlockNoise` for every episode (what the
+engine's step will consume block by block), `pre_draw` a run of them, `draw_targets` and
+`draw_wander` the draws of the targets' walk and of wander.
 Each call runs one thread per episode over all the steps and returns the state after every
 step.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 
 import numpy as np
@@ -21,6 +24,21 @@ from museum_mj.engine.world import target_walk
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.seeding import BlockNoise
 
+BLOCK = inspect.signature(BlockNoise).parameters["block"].default  # steps per refill
+
+
+def draw_block(
+    generators: Sequence[np.random.Generator],
+    shape: tuple[int, ...],
+    block: int = BLOCK,
+    normal: bool = False,
+) -> np.ndarray:
+    """(E, block, *shape) the next block of each episode's numbers, uniform in [0, 1) or
+    standard normal, exactly as one refill of `BlockNoise(generators, shape, block)`."""
+    draw = [g.standard_normal((block, *shape)) if normal else g.random((block, *shape))
+            for g in generators]  # fmt: skip
+    return np.stack(draw) if draw else np.empty((0, block, *shape))
+
 
 def pre_draw(
     generators: Sequence[np.random.Generator],
@@ -29,9 +47,9 @@ def pre_draw(
     normal: bool = False,
 ) -> np.ndarray:
     """(E, steps, *shape) the numbers `BlockNoise(generators, shape, normal=normal)` hands
-    out over `steps` steps, uniform in [0, 1) or standard normal."""
-    noise = BlockNoise(generators, shape, normal=normal)
-    return np.stack([noise.next().copy() for _ in range(steps)], axis=1)
+    out over its first `steps` steps (whole blocks are drawn, the rest of the last unused)."""
+    blocks = [draw_block(generators, shape, normal=normal) for _ in range(-(-steps // BLOCK))]
+    return np.concatenate(blocks, axis=1)[:, :steps]
 
 
 def draw_targets(
