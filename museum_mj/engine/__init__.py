@@ -24,6 +24,10 @@ robots and over a block of control steps) will call, in float64 on Warp's CPU de
   `museum_mj.sim.backends.kinematic` and `museum_mj.metrics`; `world_kernels` (one thread
   per episode over a block of steps) and `world_arrays` (NumPy wrappers and the pre-draws)
   for the tests.
+- `step`, `twin_episodes`: the kinematic twin's whole control step as one kernel (one thread
+  per episode, a block of steps, the three built-in modes), and `run_twin_episodes`, which
+  draws on the host from the episodes' streams, launches it per 512-step block and returns
+  `museum_mj.episode.EpisodeResult`s equal to `run_episodes`'s with the kinematic backend.
 
 Importing any of them initialises Warp once, printing nothing (`_warp`).
 
