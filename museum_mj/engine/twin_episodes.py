@@ -60,9 +60,11 @@ def _zeros(shape: tuple[int, ...], dtype: type = wp.float64) -> wp.array:
     return wp.zeros(shape, dtype=dtype, device=DEVICE)
 
 
-def _state(sc: Scenario, n_episodes: int, steps: int, learning: bool) -> dict[str, wp.array]:
+def _state(
+    sc: Scenario, n_episodes: int, n_walls: int, steps: int, learning: bool
+) -> dict[str, wp.array]:
     """The kernel's state arrays, zero or at their start values (`step_kernel`'s order)."""
-    e, r, m, w = n_episodes, sc.n_robots, sc.n_targets, 4
+    e, r, m, w = n_episodes, sc.n_robots, sc.n_targets, n_walls
     p = sc.learning
     size, n_actions = p.max_count + 1, len(p.actions)
     cells = (e, r, size * size) if learning else (e, r, 1)  # the learner's state, if used
@@ -137,7 +139,8 @@ def run_twin_episodes(
         steps: control steps (default: scenario.steps).
         backend: only "kinematic".
     Raises:
-        ConfigError: another mode or backend, or bad steps.
+        ConfigError: another mode or backend, bad steps, or a batch too large for memory.
+        ValueError: no seeds, or a negative one.
     """
     return run_twin_state(scenario, mode, seeds, steps, backend)[0]
 
@@ -157,13 +160,14 @@ def run_twin_state(
     learning = mode == "learning"
     n, n_actions = len(seeds), len(sc.learning.actions)
     streams = [episode_streams(s) for s in seeds]
-    s = _state(sc, n, steps, learning)
+    walls = square_walls(sc.half_size)
+    s = _state(sc, n, len(walls), steps, learning)
     s["poses"].numpy()[:] = np.stack([start_poses(sc, st.start) for st in streams])
     start = np.stack([st.targets.random((sc.n_targets, 3)) for st in streams])
     per_robot = [wp.array(sc.robot_values(k), dtype=wp.float64, device=DEVICE) for k in
                  ("wheel_radius", "axle_length", "chassis_radius", "max_wheel_speed")]  # fmt: skip
-    shared = [kernel.MODE_APF, 0, 0, _constants(sc), *per_robot,
-              wp.array(square_walls(sc.half_size), dtype=wp.float64, device=DEVICE),
+    fixed = [_constants(sc), *per_robot,
+              wp.array(walls, dtype=wp.float64, device=DEVICE),
               wp.array(np.asarray(sc.learning.actions, dtype=float), dtype=wp.float64,
                        device=DEVICE),
               wp.array(start, dtype=wp.float64, device=DEVICE)]  # fmt: skip
@@ -176,9 +180,8 @@ def run_twin_state(
         if learning:
             draws[2].numpy()[:] = draw_block([st.learner for st in streams],
                                              (sc.n_robots, n_actions))  # fmt: skip
-        shared[:3] = [MODES[mode], t0, min(BLOCK, steps - t0)]
-        wp.launch(kernel.step_kernel, dim=n, inputs=[*shared, *draws, *s.values()],
-                  device=DEVICE)  # fmt: skip
+        inputs = [MODES[mode], t0, min(BLOCK, steps - t0), *fixed, *draws, *s.values()]
+        wp.launch(kernel.step_kernel, dim=n, inputs=inputs, device=DEVICE)
     return _results(sc, mode, seeds, steps, s), {k: v.numpy().copy() for k, v in s.items()}
 
 
