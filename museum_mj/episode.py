@@ -132,7 +132,7 @@ def run_episodes(
             )
     reports = policy_reports(controller.policy, sim.n_episodes, mode)
     return [
-        _result(scenario, mode, sim, reports[e], metrics, trace, e, steps)
+        episode_result(scenario, mode, sim.name, sim.seeds, reports[e], metrics, trace, e, steps)
         for e in range(sim.n_episodes)
     ]
 
@@ -163,26 +163,30 @@ def _refuse_reserved(report: dict[str, Any], mode: str) -> None:
         raise ConfigError(f"mode: {mode}.report() uses reserved keys {sorted(clash)}")
 
 
-def _result(
+def episode_result(
     sc: Scenario,
     mode: str,
-    sim: BatchBackend,
+    backend: str,
+    seeds: Sequence[int],
     report: dict[str, Any],
     metrics: EpisodeMetrics,
     trace: np.ndarray | None,
     e: int,
     steps: int,
 ) -> EpisodeResult:
+    """The result of episode `e` of a batch run on `backend` (its name) with these `seeds`,
+    from the metric sums, the policy's report for it and the (steps, E, R) weight trace;
+    every engine builds its results here."""
     _refuse_reserved(report, mode)
-    checked_report(report, mode, int(sim.seeds[e]))
+    checked_report(report, mode, int(seeds[e]))
     arrays = {k: v for k, v in report.items() if isinstance(v, np.ndarray)}
     values = {k: v for k, v in report.items() if k not in arrays}
     result = EpisodeResult(
         mode=mode,
-        backend=sim.name,
+        backend=backend,
         scenario=sc.name,
         group=sc.group,
-        seed=int(sim.seeds[e]),
+        seed=int(seeds[e]),
         steps=steps,
         control_dt=sc.control_dt,
         waste_steps=int(metrics.waste_steps[e]),

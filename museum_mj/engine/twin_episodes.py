@@ -14,7 +14,6 @@ Not yet used by `run_episodes`, the sweep or the command-line tools.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -30,7 +29,7 @@ from museum_mj.engine.learner import learner_rule
 from museum_mj.engine.policies import all_adjust_rule
 from museum_mj.engine.world import target_walk
 from museum_mj.engine.world_arrays import BLOCK, draw_block
-from museum_mj.episode import EpisodeResult, _result
+from museum_mj.episode import EpisodeResult, episode_result
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.sim.limits import check_memory
 from museum_mj.sim.scenario import ConfigError, Scenario
@@ -193,9 +192,10 @@ def _results(sc: Scenario, mode: str, seeds: list[int], steps: int,
     for key in ("targets_observed_sum", "free_robots_sum", "unneeded_robots_sum"):
         setattr(metrics, key, s[key].numpy().copy())
     reports = _learner_reports(sc, steps, s) if mode == "learning" else [{} for _ in seeds]
-    sim = SimpleNamespace(name="kinematic", seeds=seeds)
-    return [_result(sc, mode, sim, reports[e], metrics, None, e, steps)
-            for e in range(len(seeds))]  # fmt: skip
+    return [
+        episode_result(sc, mode, "kinematic", seeds, reports[e], metrics, None, e, steps)
+        for e in range(len(seeds))
+    ]
 
 
 def _learner_reports(sc: Scenario, steps: int, s: dict[str, wp.array]) -> list[dict[str, Any]]:
