@@ -80,8 +80,10 @@ def test_episodes_equal_the_reference_bit_for_bit(name: str, group: str, mode: s
         assert any(r.policy_report["weight_difference_11"] is not None for r in results)
 
 
-@pytest.mark.parametrize(("rule", "scope", "recovery"), [("per-step", "target", "per-step"),
-                                                         ("per-encounter", "robot", "on-loss")])
+@pytest.mark.parametrize(
+    ("rule", "scope", "recovery"),
+    [("per-step", "target", "per-step"), ("per-encounter", "robot", "on-loss")],
+)
 def test_all_adjust_variants_equal_the_reference(rule: str, scope: str, recovery: str) -> None:
     params = AllAdjustParams(rule=rule, scope=scope, recovery=recovery, robot_near_target=0.35)
     assert_same_run(Scenario.preset("3t3r", all_adjust=params), "all-adjust", [5, 6], 600)

@@ -86,8 +86,9 @@ def _state(
         "attraction": _zeros((e, r, m)),
         "was_crowded": _zeros((e, r, m), wp.bool),
         "target_weights": wp.array(np.ones((e, r, m)), dtype=wp.float64, device=DEVICE),
-        "q": wp.array(np.full((*cells, n_actions), float(p.initial_value)), dtype=wp.float64,
-                      device=DEVICE),  # fmt: skip
+        "q": wp.array(
+            np.full((*cells, n_actions), float(p.initial_value)), dtype=wp.float64, device=DEVICE
+        ),  # fmt: skip
         "visits": _zeros(cells, wp.int64),
         "action": _zeros((e, r), wp.int32),
         "state": _zeros((e, r, 2), wp.int32),
