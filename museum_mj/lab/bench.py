@@ -7,7 +7,10 @@ Measures, for the 3 targets + 3 robots model with the scenario's substeps:
 - the kinematic backend's full pipeline in episode-steps/s;
 - step + render + encode frames/s at 640x480 (`measure_fps`);
 - the estimated wall time of the paper's grid (12 configurations x 100 episodes x 20000 steps)
-  on each backend, from the measured rates of both scenarios.
+  on each backend, from the measured rates of both scenarios;
+- the compiled twin (issue 14, `museum_mj.lab.bench_twin`) beside `run_episodes` kinematic,
+  its results checked equal first, and its step kernel's first-call time (--cold-compile:
+  also with an empty kernel cache, in a subprocess).
 Timings on a shared machine are noisy: compare the ratios of one run. With --out FILE the
 report is also written, as JSON, to FILE (a temporary file, then a rename).
 """
@@ -27,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.atomic import write_atomic
+from museum_mj.lab.bench_twin import compiled_twin, format_section
 from museum_mj.lab.cli import EXIT_STATUS, Parser, check_output_file, cli_main, writing
 from museum_mj.sim.scenario import Scenario
 
@@ -189,16 +193,23 @@ def render_fps(sc: Scenario, frames: int) -> float | None:
     return float(measure_fps(sc, n_frames=frames, width=640, height=480)["fps"])
 
 
+def paper_grid_minutes(rate_3t3r: float, rate_1t2r: float) -> float:
+    """Estimated minutes of the paper's grid from the episode-steps/s of both scenarios."""
+    per_scenario = PAPER_CONFIGS_PER_SCENARIO * PAPER_EPISODES * PAPER_STEPS
+    return per_scenario * (1 / rate_3t3r + 1 / rate_1t2r) / 60
+
+
 def _median_of(repeats: int, measure: Any) -> float:
     return float(np.median([measure() for _ in range(repeats)]))
 
 
-def run_bench(quick: bool) -> dict[str, Any]:
+def run_bench(quick: bool, cold_compile: bool = False) -> dict[str, Any]:
     sc = Scenario.preset("3t3r")
     small = Scenario.preset("1t2r")
     nsim = 16 if quick else PAPER_EPISODES
     steps = 20 if quick else 1000
     repeats = 1 if quick else 3
+    twin = compiled_twin(nsim, steps * 2, repeats, paper_grid_minutes, cold=cold_compile)
     # interleaved repeats, medians: the machine is shared and its load drifts
     one, two, ratio, mj = [], [], [], []
     for _ in range(repeats):
@@ -213,7 +224,6 @@ def run_bench(quick: bool) -> dict[str, Any]:
     kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers)
     kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers)
     raw_control = two / sc.substeps
-    per_scenario = PAPER_CONFIGS_PER_SCENARIO * PAPER_EPISODES * PAPER_STEPS
     return {
         "quick": quick,
         "repeats": repeats,
@@ -232,8 +242,9 @@ def run_bench(quick: bool) -> dict[str, Any]:
         "kinematic_sweep_episode_steps_per_s": kin_sweep,
         "kinematic_sweep_workers": workers,
         "render_fps": render_fps(sc, 30 if quick else 300),
-        "paper_grid_minutes_mujoco": per_scenario * (1 / mj_rate + 1 / mj_rate_small) / 60,
-        "paper_grid_minutes_kinematic": per_scenario * (1 / kin_sweep + 1 / kin_sweep_small) / 60,
+        "paper_grid_minutes_mujoco": paper_grid_minutes(mj_rate, mj_rate_small),
+        "paper_grid_minutes_kinematic": paper_grid_minutes(kin_sweep, kin_sweep_small),
+        "compiled_twin": twin,
     }
 
 
@@ -256,6 +267,7 @@ def format_report(r: dict[str, Any]) -> str:
             f"render + encode  {fps} at 640x480",
             f"paper grid       {r['paper_grid_minutes_mujoco']:.1f} min on mujoco, "
             f"{r['paper_grid_minutes_kinematic']:.1f} min on kinematic",
+            *format_section(r["compiled_twin"]),
         ]
     )
 
@@ -270,6 +282,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the results as one JSON line")
     p.add_argument("--quick", action="store_true", help="tiny sizes (for CI: runs, not speed)")
     p.add_argument(
+        "--cold-compile",
+        action="store_true",
+        help="also time the step kernel's first call with an empty Warp kernel cache (~10 s)",
+    )
+    p.add_argument(
         "--out", type=Path, default=None, metavar="FILE", help="also write the report as JSON"
     )
     return p
@@ -282,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_file(args.out, "--out")
-    report = run_bench(args.quick)
+    report = run_bench(args.quick, args.cold_compile)
     if args.out is not None:
         with writing(args.out):
             write_atomic(args.out, json.dumps(report, indent=2) + "\n")
