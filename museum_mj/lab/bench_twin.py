@@ -98,9 +98,7 @@ def cold_first_call(
     }
 
 
-def alternate(
-    runs: dict[str, Callable[[], Any]], repeats: int
-) -> dict[str, float]:
+def alternate(runs: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
     """Median wall time, s, of each run, timed in `repeats` rounds in the dict's order."""
     times: dict[str, list[float]] = {k: [] for k in runs}
     for _ in range(repeats):
