@@ -197,7 +197,7 @@ def test_bench_failed_write_is_exit_1_and_leaves_no_file(tmp_path):
     code = (
         "import sys\n"
         "from museum_mj.lab import bench\n"
-        "bench.run_bench = lambda quick: {'figures': list(range(100))}\n"
+        "bench.run_bench = lambda quick, cold_compile=False: {'figures': list(range(100))}\n"
         "sys.exit(bench.main(['--json', '--out', 'r/bench.json']))\n"
     )
     res = subprocess.run(

@@ -327,7 +327,8 @@ def test_fidelity_codes(tmp_path, capsys, monkeypatch):
 def test_bench_bad_output_is_2_and_a_full_disk_1(tmp_path, capsys, monkeypatch):
     rc = bench.main(["--quick", "--out", str(tmp_path)])
     one_line(capsys, rc, 2, "museum_mj.bench: error: --out")
-    monkeypatch.setattr(bench, "run_bench", lambda quick: {"measured": "nothing"})
+    measured = {"measured": "nothing"}
+    monkeypatch.setattr(bench, "run_bench", lambda quick, cold_compile=False: measured)
     full_disk(monkeypatch, "*/.bench.*.part.json")
     line = one_line(capsys, bench.main(["--out", str(tmp_path / "bench.json")]), 1, "museum_mj")
     assert line.endswith(f"cannot write {tmp_path / 'bench.json'}: No space left on device")
