@@ -84,13 +84,12 @@ class BatchBackend:
         streams = [episode_streams(s) for s in (self.seeds if seeds is None else seeds)]
         self.seeds = self.seeds if seeds is None else seeds  # only once every check passed
         self.streams = streams
-        drawn = np.stack([start_poses(sc, st.start) for st in self.streams])
-        if robot_poses is not None:
-            drawn = robot_poses
+        if robot_poses is None:  # the start stream serves nothing else: explicit poses skip it
+            robot_poses = np.stack([start_poses(sc, st.start) for st in self.streams])
         self._target_positions = self._targets.reset([st.targets for st in self.streams])
         self.wheel_speeds[:] = 0.0
         self.step_count = 0
-        self._place_robots(drawn)
+        self._place_robots(robot_poses)
 
     def set_wheel_speeds(self, wheel_speeds: np.ndarray) -> None:
         """Command (E, R, 2) left/right wheel angular speeds, rad/s (saturated, ratio kept)."""
