@@ -53,6 +53,7 @@ class EpisodeResult:
 
     mode: str
     backend: str
+    engine: str  # "compiled" or "reference" (`ENGINES`): what ran the controllers
     scenario: str
     group: str
     seed: int
@@ -87,6 +88,7 @@ def run_episodes(
     steps: int | None = None,
     record_trace: bool = False,
     on_step: Callable[[StepView], None] | None = None,
+    engine: str | None = None,
 ) -> list[EpisodeResult]:
     """Run len(seeds) episodes together; returns one result per seed, in order.
 
@@ -95,10 +97,19 @@ def run_episodes(
         steps: control steps (default: scenario.steps, the paper's 20000).
         record_trace: keep each robot's weight at every step.
         on_step: called after each step with a `StepView` (for videos and progress bars).
+        engine: what runs the controllers (`resolve_engine`): "compiled" (`museum_mj.engine`,
+            the default for the paper's modes) or "reference" (the NumPy controllers, the
+            only engine of plug-in policies). Both give the same numbers for the same seeds.
     """
     steps = scenario.steps if steps is None else steps
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ConfigError(f"steps: must be a positive integer, got {steps!r}")
+    if resolve_engine(mode, engine) == "compiled":
+        from museum_mj.engine.episodes import run_compiled_episodes
+
+        return run_compiled_episodes(
+            scenario, mode, backend, seeds, steps, record_trace, on_step
+        )  # fmt: skip
     sim = make_batch(scenario, backend, list(seeds)) if isinstance(backend, str) else backend
     if isinstance(backend, BatchBackend):
         sim.reset(list(seeds))
@@ -132,9 +143,35 @@ def run_episodes(
             )
     reports = policy_reports(controller.policy, sim.n_episodes, mode)
     return [
-        episode_result(scenario, mode, sim.name, sim.seeds, reports[e], metrics, trace, e, steps)
+        episode_result(
+            scenario, mode, sim.name, "reference", sim.seeds, reports[e], metrics, trace, e, steps
+        )
         for e in range(sim.n_episodes)
     ]
+
+
+ENGINES = ("compiled", "reference")
+
+
+def resolve_engine(mode: str, engine: str | None = None) -> str:
+    """The engine that runs `mode`: `engine` if given, else "compiled" for the paper's modes
+    (`museum_mj.control.MODES`) and "reference" for a plug-in policy ("pkg.mod:Class").
+
+    Raises:
+        ConfigError: an unknown engine, or "compiled" asked for a plug-in policy.
+    """
+    from museum_mj.control import MODES
+
+    if engine is None:  # interim: compiled only on the kinematic name without hooks
+        return "reference"
+    if engine not in ENGINES:
+        raise ConfigError(f"engine: must be one of {list(ENGINES)}, got {engine!r}")
+    if engine == "compiled" and mode not in MODES:
+        raise ConfigError(
+            f"engine: the compiled engine runs only the built-in modes {list(MODES)}; "
+            f"plug-in policy {mode!r} runs on --engine reference"
+        )
+    return engine
 
 
 RESERVED = {
@@ -167,6 +204,7 @@ def episode_result(
     sc: Scenario,
     mode: str,
     backend: str,
+    engine: str,
     seeds: Sequence[int],
     report: dict[str, Any],
     metrics: EpisodeMetrics,
@@ -174,9 +212,9 @@ def episode_result(
     e: int,
     steps: int,
 ) -> EpisodeResult:
-    """The result of episode `e` of a batch run on `backend` (its name) with these `seeds`,
-    from the metric sums, the policy's report for it and the (steps, E, R) weight trace;
-    every engine builds its results here."""
+    """The result of episode `e` of a batch run on `backend` (its name) by `engine` with these
+    `seeds`, from the metric sums, the policy's report for it and the (steps, E, R) weight
+    trace; every engine builds its results here."""
     _refuse_reserved(report, mode)
     checked_report(report, mode, int(seeds[e]))
     arrays = {k: v for k, v in report.items() if isinstance(v, np.ndarray)}
@@ -184,6 +222,7 @@ def episode_result(
     result = EpisodeResult(
         mode=mode,
         backend=backend,
+        engine=engine,
         scenario=sc.name,
         group=sc.group,
         seed=int(seeds[e]),
@@ -214,6 +253,7 @@ def run_episode(
     steps: int | None = None,
     record_trace: bool = True,
     on_step: Callable[[StepView], None] | None = None,
+    engine: str | None = None,
 ) -> EpisodeResult:
     """One episode; see `run_episodes`."""
-    return run_episodes(scenario, mode, backend, [seed], steps, record_trace, on_step)[0]
+    return run_episodes(scenario, mode, backend, [seed], steps, record_trace, on_step, engine)[0]

@@ -29,9 +29,12 @@ STEPS = {"apf": BLOCK + 150, "all-adjust": BLOCK + 150, "learning": 2000}
 
 
 def assert_same_result(got: EpisodeResult, want: EpisodeResult) -> None:
-    """Every field equal: numbers exactly, the report's JSON values and arrays exactly."""
+    """Every field equal but the engine: numbers exactly, the report's JSON values and arrays
+    exactly."""
     for f in fields(EpisodeResult):
         a, b = getattr(got, f.name), getattr(want, f.name)
+        if f.name == "engine":
+            continue
         if f.name == "arrays":
             assert a.keys() == b.keys()
             for key in b:
@@ -59,6 +62,7 @@ def assert_same_run(sc: Scenario, mode: str, seeds: list[int], steps: int) -> li
     want, view = reference(sc, mode, seeds, steps)
     assert len(got) == len(want) == len(seeds)
     for g, w in zip(got, want, strict=True):
+        assert (g.engine, w.engine) == ("compiled", "reference")
         assert_same_result(g, w)
     np.testing.assert_array_equal(state["poses"], view.robot_poses)
     np.testing.assert_array_equal(state["target_pos"], view.target_positions)

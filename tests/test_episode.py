@@ -30,6 +30,7 @@ ACTIONS = set(SC.learning.actions)
 SUMMARY_KEYS = {
     "mode",
     "backend",
+    "engine",
     "scenario",
     "group",
     "seed",

@@ -194,7 +194,9 @@ def _results(sc: Scenario, mode: str, seeds: list[int], steps: int,
         setattr(metrics, key, s[key].numpy().copy())
     reports = _learner_reports(sc, steps, s) if mode == "learning" else [{} for _ in seeds]
     return [
-        episode_result(sc, mode, "kinematic", seeds, reports[e], metrics, None, e, steps)
+        episode_result(
+            sc, mode, "kinematic", "compiled", seeds, reports[e], metrics, None, e, steps
+        )
         for e in range(len(seeds))
     ]
 
