@@ -4,6 +4,7 @@
     python -m museum_mj.run --mode apf --scenario 3t3r --group heterogeneous --backend kinematic \
         --steps 5000 --seed 3 --json
     python -m museum_mj.run --backend kinematic --viewer --viewer-speed 4   # live, 4x real time
+    python -m museum_mj.run --mode learning --backend kinematic --engine reference  # NumPy path
 
 Results are appended to OUT/results.jsonl (one JSON line per run, flushed, once the run's other
 files are written); the run's full summary goes to OUT/<run name>.json, its learning trace
@@ -11,7 +12,10 @@ files are written); the run's full summary goes to OUT/<run name>.json, its lear
 over time to OUT/<run name>_weights.png and, with --video, the video to OUT/<run name>.mp4;
 each file is written under a temporary name and renamed (`museum_mj.atomic`), so a file
 under its final name is always whole. --viewer shows the episode live in MuJoCo's viewer
-(`museum_mj.viz.live`); closing its window stops the run as Ctrl-C does.
+(`museum_mj.viz.live`); closing its window stops the run as Ctrl-C does. --engine picks what
+runs the controllers (`museum_mj.episode.resolve_engine`; the row records it): compiled (the
+default for the paper's modes) or reference (the NumPy controllers, the only engine of a
+plug-in policy).
 
 Exit status (`museum_mj.lab.cli`), with one line on standard error for every failure:
   0  done;
@@ -35,6 +39,7 @@ import numpy as np
 
 from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.control.weighting import MODES
+from museum_mj.episode import ENGINES, resolve_engine
 from museum_mj.lab.cli import (
     EXIT_STATUS,
     Parser,
@@ -83,6 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="heterogeneous: robot 0 is 30%% faster",
     )
     p.add_argument("--backend", choices=sorted(BACKENDS), default="mujoco")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=None,
+        help="what runs the controllers: compiled or reference (the NumPy controllers, the "
+        "only engine of plug-in policies); default: compiled for the paper's modes, "
+        "reference for a plug-in policy",
+    )
     p.add_argument(
         "--steps",
         type=int,
@@ -187,6 +200,7 @@ def _check(args: argparse.Namespace) -> Scenario:
     if sc.steps > MAX_STEPS:
         raise ConfigError(f"steps (from --config): at most {MAX_STEPS}, got {sc.steps}")
     check_mode(args.mode, sc)
+    resolve_engine(args.mode, args.engine)  # "compiled" for a plug-in policy: refused here
     if args.video is not None:
         steps = args.steps or sc.steps
         frames = -(-steps // args.video_every)
@@ -318,7 +332,14 @@ def _episodes(
                     viewer(view)
 
             results[backend] = run_episode(
-                sc, args.mode, backend, args.seed, steps, record_trace=True, on_step=on_step
+                sc,
+                args.mode,
+                backend,
+                args.seed,
+                steps,
+                record_trace=True,
+                on_step=on_step,
+                engine=args.engine,
             )
         recordings[backend] = recorder
     return results, recordings
@@ -355,7 +376,8 @@ def _save_trace(path: Path, result: Any) -> None:
 
 def format_summary(s: dict[str, Any]) -> str:
     lines = [
-        f"{s['mode']} on {s['backend']}: scenario {s['scenario']} ({s['group']}), "
+        f"{s['mode']} on {s['backend']} ({s['engine']} engine): scenario {s['scenario']} "
+        f"({s['group']}), "
         f"seed {s['seed']}, "
         f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms",
         f"  waste time        {s['waste_time_s']:.1f} s ({s['waste_steps']} steps, "

@@ -11,6 +11,8 @@ Measures, for the 3 targets + 3 robots model with the scenario's substeps:
 - the compiled twin (issue 14, `museum_mj.lab.bench_twin`) beside `run_episodes` kinematic,
   its results checked equal first, and its step kernel's first-call time (--cold-compile:
   also with an empty kernel cache, in a subprocess).
+--engine compiled|reference: the engine of the pipelines' `run_episodes` (default: each mode's
+own, `museum_mj.episode.resolve_engine`); the compiled-twin section runs both.
 Timings on a shared machine are noisy: compare the ratios of one run. With --out FILE the
 report is also written, as JSON, to FILE (a temporary file, then a rename).
 """
@@ -30,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.atomic import write_atomic
+from museum_mj.episode import ENGINES, resolve_engine
 from museum_mj.lab.bench_twin import compiled_twin, format_section
 from museum_mj.lab.cli import EXIT_STATUS, Parser, check_output_file, cli_main, writing
 from museum_mj.sim.scenario import Scenario
@@ -75,26 +78,35 @@ def raw_physics(sc: Scenario, nsim: int, nthread: int, control_steps: int) -> fl
     return nsim * control_steps * sc.substeps / (time.perf_counter() - start)
 
 
-def pipeline(sc: Scenario, backend: str, nsim: int, control_steps: int) -> float:
-    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes."""
+def pipeline(
+    sc: Scenario, backend: str, nsim: int, control_steps: int, engine: str | None = None
+) -> float:
+    """Episode control steps/s of the full learning pipeline on a batch of nsim episodes, on
+    `engine` (None: the default, `museum_mj.episode.resolve_engine`)."""
     from museum_mj.episode import run_episodes
     from museum_mj.sim.backends import make_batch
 
     seeds = list(range(nsim))
     sim = make_batch(sc, backend, seeds)
-    run_episodes(sc, "learning", sim, seeds, steps=min(50, control_steps))  # warm up
+    warm_up = min(50, control_steps)
+    run_episodes(sc, "learning", sim, seeds, steps=warm_up, engine=engine)
     start = time.perf_counter()
-    run_episodes(sc, "learning", sim, seeds, steps=control_steps)
+    run_episodes(sc, "learning", sim, seeds, steps=control_steps, engine=engine)
     return nsim * control_steps / (time.perf_counter() - start)
 
 
 def parallel_pipeline(
-    sc: Scenario, backend: str, nsim: int, control_steps: int, workers: int
+    sc: Scenario,
+    backend: str,
+    nsim: int,
+    control_steps: int,
+    workers: int,
+    engine: str | None = None,
 ) -> float:
     """Summed episode-steps/s of `workers` processes each running `pipeline` at once, as the
     kinematic sweep does (numpy in one process uses one core)."""
     if workers == 1:
-        return pipeline(sc, backend, nsim, control_steps)
+        return pipeline(sc, backend, nsim, control_steps, engine)
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -106,6 +118,7 @@ def parallel_pipeline(
             [backend] * workers,
             [nsim] * workers,
             [control_steps] * workers,
+            [engine] * workers,
         )
         return float(sum(rates))
 
@@ -203,7 +216,8 @@ def _median_of(repeats: int, measure: Any) -> float:
     return float(np.median([measure() for _ in range(repeats)]))
 
 
-def run_bench(quick: bool, cold_compile: bool = False) -> dict[str, Any]:
+def run_bench(quick: bool, cold_compile: bool = False, engine: str | None = None) -> dict[str, Any]:
+    """Every figure of the module docstring; `engine` runs the pipelines (None: the default)."""
     sc = Scenario.preset("3t3r")
     small = Scenario.preset("1t2r")
     nsim = 16 if quick else PAPER_EPISODES
@@ -215,14 +229,14 @@ def run_bench(quick: bool, cold_compile: bool = False) -> dict[str, Any]:
     for _ in range(repeats):
         one.append(raw_physics(sc, nsim, 1, steps // 2))
         two.append(raw_physics(sc, nsim, 2, steps))
-        mj.append(pipeline(sc, "mujoco", nsim, steps))
+        mj.append(pipeline(sc, "mujoco", nsim, steps, engine))
         ratio.append(mj[-1] / (two[-1] / sc.substeps))
     one, two, mj_rate = float(np.median(one)), float(np.median(two)), float(np.median(mj))
-    mj_rate_small = _median_of(repeats, lambda: pipeline(small, "mujoco", nsim, steps))
-    kin_rate = _median_of(repeats, lambda: pipeline(sc, "kinematic", nsim, steps * 2))
+    mj_rate_small = _median_of(repeats, lambda: pipeline(small, "mujoco", nsim, steps, engine))
+    kin_rate = _median_of(repeats, lambda: pipeline(sc, "kinematic", nsim, steps * 2, engine))
     workers = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
-    kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers)
-    kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers)
+    kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers, engine)
+    kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers, engine)
     raw_control = two / sc.substeps
     return {
         "quick": quick,
@@ -235,6 +249,7 @@ def run_bench(quick: bool, cold_compile: bool = False) -> dict[str, Any]:
         "control_dt_s": sc.control_dt,
         "raw_physics_steps_per_s": {"1_thread": one, "2_threads": two},
         "thread_scaling": two / one,
+        "pipeline_engine": resolve_engine("learning", engine),
         "pipeline_control_steps_per_s": mj_rate,
         "raw_physics_control_steps_per_s": raw_control,
         "pipeline_to_raw_physics_ratio": float(np.median(ratio)),
@@ -289,6 +304,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", type=Path, default=None, metavar="FILE", help="also write the report as JSON"
     )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=None,
+        help="engine of the pipelines (default: compiled for the paper's modes)",
+    )
     return p
 
 
@@ -299,7 +320,9 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_file(args.out, "--out")
-    report = run_bench(args.quick, args.cold_compile)
+    # no --engine: run_bench's own default, so a stand-in without the argument still works
+    engine = {} if args.engine is None else {"engine": args.engine}
+    report = run_bench(args.quick, args.cold_compile, **engine)
     if args.out is not None:
         with writing(args.out):
             write_atomic(args.out, json.dumps(report, indent=2) + "\n")

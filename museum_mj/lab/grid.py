@@ -7,6 +7,7 @@ A grid is a TOML file (`experiments/paper.toml`, `experiments/smoke.toml`):
     groups = ["homogeneous", "heterogeneous"]
     modes = ["apf", "all-adjust", "learning"]   # or package.module:ClassName
     backends = ["kinematic", "mujoco"]
+    engine = "compiled"                     # optional: or "reference" (the NumPy controllers)
     episodes = 100                          # seeds first_seed .. first_seed + episodes - 1
     first_seed = 0
     steps = 20000                           # control steps per episode
@@ -14,6 +15,8 @@ A grid is a TOML file (`experiments/paper.toml`, `experiments/smoke.toml`):
     [variants.nearby_040]                   # optional named variants: scenario overrides in
     learning = { nearby = 0.40 }            # the keys of a --config file
 
+Without `engine` each mode runs on its own default engine (`museum_mj.episode.resolve_engine`:
+compiled for the paper's modes, reference for a plug-in policy, which "compiled" refuses).
 Without `[variants]` the grid has one variant, "default", with no overrides. Every variant
 runs on every (scenario, group, mode, backend). The grid's name and its variants' names
 become folder and file names, so they must be safe tokens (`museum_mj.lab.schema.TOKEN`:
@@ -51,7 +54,10 @@ MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memor
 BATCH_EPISODES = 100  # episodes stepped together: memory is bounded by this, not --episodes
 # Keys a grid owns: set them in the grid, not in a variant or --config (they would mislabel rows).
 GRID_KEYS = ("preset", "group", "n_robots", "n_targets", "steps", "name")
-_FIELDS = {"name", "scenarios", "groups", "modes", "backends", "episodes", "first_seed", "steps"}
+_FIELDS = {
+    *("name", "scenarios", "groups", "modes", "backends", "engine"),
+    *("episodes", "first_seed", "steps"),
+}
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,7 @@ class Grid:
     groups: tuple[str, ...] = GROUPS
     modes: tuple[str, ...] = ("apf", "all-adjust", "learning")
     backends: tuple[str, ...] = ("kinematic", "mujoco")
+    engine: str | None = None  # None: each mode's default (`museum_mj.episode.resolve_engine`)
     episodes: int = 100
     first_seed: int = 0
     steps: int = 20000
@@ -109,6 +116,7 @@ def _strings(where: str, value: Any, allowed: tuple[str, ...] | None = None) -> 
 
 def load_grid(path: Path) -> Grid:
     """Parse and check a grid file; any problem is a one-line ConfigError."""
+    from museum_mj.episode import ENGINES
     from museum_mj.sim.backends import BACKENDS
 
     table = read_toml(path, "grid")
@@ -121,6 +129,9 @@ def load_grid(path: Path) -> Grid:
         raise ConfigError(f"grid.name: must be a name of {TOKEN_RULE} characters, got {show(name)}")
     if "scenarios" not in table:
         raise ConfigError("grid.scenarios: missing (a list of presets such as ['1t2r'])")
+    engine = table.get("engine")
+    if engine is not None and (not isinstance(engine, str) or engine not in ENGINES):
+        raise ConfigError(f"grid.engine: must be one of {list(ENGINES)}, got {show(engine)}")
     if not isinstance(variants, dict) or not variants:
         raise ConfigError("grid.variants: must be a table of named override tables")
     for vname, over in variants.items():
@@ -139,6 +150,7 @@ def load_grid(path: Path) -> Grid:
         backends=_strings(
             "grid.backends", table.get("backends", list(Grid.backends)), tuple(BACKENDS)
         ),
+        engine=engine,
         episodes=positive_count("grid.episodes", table.get("episodes", 100), MAX_EPISODES),
         first_seed=_seed("grid.first_seed", table.get("first_seed", 0)),
         steps=positive_count("grid.steps", table.get("steps", 20000), MAX_STEPS),

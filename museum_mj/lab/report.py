@@ -1,13 +1,18 @@
 """python -m museum_mj.report DIR: tables, verdicts, figures and REPORT.md from a sweep.
 
-Rows are grouped by configuration fingerprint, mode and backend: different configurations are
-never pooled. The folder is read under the sweep's own rules (`museum_mj.lab.store`): its
-rows are checked against the row schema, and a folder that holds rows of two grids, of two
-museum_mj versions (unless --allow-versions), of configurations configs.json does not name,
-or one episode twice, is refused in one line (exit 2). Modes named in rows are names, never
-imported; every file name made from data is a safe token and lies inside DIR.
+Rows are grouped by configuration fingerprint, mode, backend and engine: different
+configurations are never pooled, and rows of the compiled and the reference engine are kept
+apart as rows of two backends are (one seed on two engines is two episodes, whose trajectories
+part after thousands of steps: pooled, a cell would count the seed twice and the seed-paired
+claims would pair rows of different engines). A folder of one engine reads as before: the
+engine shows in cell labels (`backend-engine`, e.g. `kinematic-compiled`) only when the folder
+holds two. The folder is read under the sweep's own rules (`museum_mj.lab.store`): its rows are
+checked against the row schema, and a folder that holds rows of two grids, of two museum_mj
+versions (unless --allow-versions), of configurations configs.json does not name, or one
+episode twice, is refused in one line (exit 2). Modes named in rows are names, never imported;
+every file name made from data is a safe token and lies inside DIR.
 
-For each (variant, backend) the paper's five claims get a verdict with its statistic
+For each (variant, backend[-engine]) the paper's five claims get a verdict with its statistic
 (`museum_mj.lab.claims`); every mean carries a 95 % interval. For each configuration the
 report prints the `python -m museum_mj.run` command that reproduces one of its episodes,
 with the configuration's overrides written to DIR/configs/<fingerprint>.toml.
@@ -38,15 +43,24 @@ from museum_mj.sim.scenario import ConfigError
 
 __all__ = ["plot_trace", "rerun_command", "summarise", "write_report"]
 
-Key = tuple[str, str, str]  # (configuration, mode, backend); see store.config_id
+Key = tuple[str, str, str, str]  # (configuration, mode, backend, engine); see store.config_id
 PAPER_MODES = claims.MODES
 
 
 def group_rows(rows: list[dict[str, Any]]) -> dict[Key, list[dict[str, Any]]]:
     groups: dict[Key, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
-        groups[(config_id(r), r["mode"], r["backend"])].append(r)
+        groups[(config_id(r), r["mode"], r["backend"], r["engine"])].append(r)
     return groups
+
+
+def cells_of(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows as the claims, figures and maps see them: when the rows come from two engines,
+    copies whose `backend` is the cell label 'backend-engine' (a safe token), so everything
+    grouped by backend keeps the engines apart; else the rows themselves."""
+    if len({r["engine"] for r in rows}) < 2:
+        return rows
+    return [{**r, "backend": f"{r['backend']}-{r['engine']}"} for r in rows]
 
 
 def _mode_order(modes: set[str]) -> list[str]:
@@ -67,12 +81,15 @@ def _sort_key(row: dict[str, Any]) -> tuple[Any, ...]:
         rank,
         mode,
         row["backend"],
+        row["engine"],
     )
 
 
 def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """One entry per (fingerprint, mode, backend): means with 95 % CI bounds, draw rates."""
+    """One entry per (fingerprint, mode, backend, engine): means with 95 % CI bounds, draw
+    rates; the entry names its engine when the groups hold two."""
     table = []
+    mixed = len({k[3] for k in groups}) > 1
     for key in sorted(groups, key=lambda k: _sort_key(groups[k][0])):
         rows = groups[key]
         first = rows[0]
@@ -82,6 +99,7 @@ def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
             "group": first["group"],
             "mode": key[1],
             "backend": key[2],
+            **({"engine": key[3]} if mixed else {}),
             "fingerprint": first.get("fingerprint", "-"),
             "episodes": len(rows),
             "steps": first["steps"],
@@ -128,8 +146,9 @@ def markdown_table(table: list[dict[str, Any]]) -> str:
                 f"{100 * t['draw_rate']:.0f} % [{100 * low:.0f}, {100 * high:.0f}] of "
                 f"{t['decided_11']}"
             )
+        backend = t["backend"] + (f"-{t['engine']}" if "engine" in t else "")
         lines.append(
-            f"| {t['variant']} | {t['scenario']} | {t['group']} | {t['mode']} | {t['backend']} "
+            f"| {t['variant']} | {t['scenario']} | {t['group']} | {t['mode']} | {backend} "
             f"| {t['episodes']} | {_cell(t, 'waste_time_s', 1)} | "
             f"{_cell(t, 'mean_targets_observed', 2)} | {_cell(t, 'mean_free_robots', 2)} | "
             f"{_cell(t, 'mean_unneeded_robots', 2)} | {draws} |"
@@ -144,6 +163,7 @@ def csv_table(table: list[dict[str, Any]]) -> str:
         "group",
         "mode",
         "backend",
+        *(["engine"] if any("engine" in t for t in table) else []),
         "fingerprint",
         "episodes",
         "steps",
@@ -173,10 +193,11 @@ def csv_table(table: list[dict[str, Any]]) -> str:
 
 
 def rerun_command(row: dict[str, Any], config_file: Path | None) -> str:
-    """The `python -m museum_mj.run` command that reproduces this row's episode, every value
-    shell-quoted (they come from the results file)."""
+    """The `python -m museum_mj.run` command that reproduces this row's episode, on its engine
+    (always named: the default engine is not the one of older rows), every value shell-quoted
+    (they come from the results file)."""
     args = ["python", "-m", "museum_mj.run"]
-    for flag in ("mode", "scenario", "group", "backend", "steps", "seed"):
+    for flag in ("mode", "scenario", "group", "backend", "engine", "steps", "seed"):
         args += [f"--{flag}", str(row[flag])]
     if config_file is not None:
         args += ["--config", str(config_file)]
@@ -279,6 +300,32 @@ def _figures(rows: list[dict[str, Any]], out: Path, variants: set[str]) -> list[
     return written
 
 
+def _engine_note(engines: list[str]) -> list[str]:
+    """Which engine made the rows, unless all come from the reference engine (as every row
+    before the compiled engine does: their reports read as before)."""
+    if engines == ["reference"]:
+        return []
+    if len(engines) == 1:
+        return ["", f"**Note:** every row comes from the {engines[0]} engine."]
+    return [
+        "",
+        f"**Note:** rows of the {' and '.join(engines)} engines, never pooled: every cell, "
+        "verdict and figure is of one engine, labelled backend-engine.",
+    ]
+
+
+def _physics(rows: list[dict[str, Any]], engines: list[str]) -> list[str]:
+    """The physics-against-twin section (`museum_mj.lab.physics`), once per engine: it pairs
+    mujoco and kinematic rows of one engine, never of two."""
+    lines = []
+    for engine in engines:
+        part = physics.section([r for r in rows if r["engine"] == engine])
+        if part and len(engines) > 1:
+            part = [part[0], "", f"Rows of the {engine} engine.", *part[1:]]
+        lines += part
+    return lines
+
+
 def write_report(out: Path, allow_versions: bool = False) -> Path:
     """Write OUT/summary.json, summary.csv, the figures and OUT/REPORT.md; returns its path.
 
@@ -297,6 +344,7 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
     for name in ("configs", "summary.json", "summary.csv", "REPORT.md"):
         inside(out, out / name)  # a link out of the folder: refused before anything is written
     versions = sorted({str(r.get("version", "before 0.2")) for r in rows})
+    engines = sorted({r["engine"] for r in rows})
     groups = group_rows(rows)
     table = summarise(groups)
     configs = write_configs(out, manifest, {k[0] for k in groups})
@@ -304,9 +352,10 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
     # A sensitivity grid (many variants): full verdicts and figures for the default reading,
     # and the map of every claim under every variant.
     focus = variants if len(variants) <= 3 or "default" not in variants else {"default"}
-    verdict_lines, verdicts = claims_section(rows, focus)
-    figure_names = _figures(rows, out, focus)
-    map_lines = sensitivity.section(rows, manifest, out) if len(variants) > 1 else []
+    cells = cells_of(rows)
+    verdict_lines, verdicts = claims_section(cells, focus)
+    figure_names = _figures(cells, out, focus)
+    map_lines = sensitivity.section(cells, manifest, out) if len(variants) > 1 else []
     write_atomic(
         inside(out, out / "summary.json"),
         json.dumps({"configurations": table, "claims": verdicts}, indent=1),
@@ -316,9 +365,10 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
     for key in sorted(groups, key=lambda k: _sort_key(groups[k][0])):
         row = min(groups[key], key=lambda r: r["seed"])
         cfg = configs.get(key[0])
+        backend = key[2] if len(engines) == 1 else f"{key[2]}-{key[3]}"
         reruns.append(
             f"- `{row.get('variant', 'default')}` {row['scenario']} {row['group']} "
-            f"{key[1]} {key[2]} (`{row.get('fingerprint', '-')}`): "
+            f"{key[1]} {backend} (`{row.get('fingerprint', '-')}`): "
             f"`{rerun_command(row, cfg.relative_to(out) if cfg else None)}`"
         )
     text = "\n".join(
@@ -345,12 +395,13 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
                 if len(versions) > 1
                 else []
             ),
+            *_engine_note(engines),
             "",
             "## The paper's claims",
             "",
             *verdict_lines,
             *map_lines,
-            *physics.section(rows),
+            *_physics(rows, engines),
             "## All configurations",
             "",
             markdown_table(table),

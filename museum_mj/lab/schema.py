@@ -5,7 +5,8 @@ A results folder may come from someone else: its rows are data to check, never t
 string for a number, a non-integer seed, a garbage `trace_11`, a name that could become a
 path); `museum_mj.lab.store.read_rows` refuses the file naming the line and the key.
 `manifest_problem` does the same for configs.json. Keys a policy's `report()` adds are
-kept as they are: nothing reads them.
+kept as they are: nothing reads them. A row without `engine` (every row written before
+issue 14) was made by the NumPy controllers: `read_rows` gives it `ENGINE_OF_OLD_ROWS`.
 
 Names that end up in file names, folders or commands (grid, variant, backend, scenario,
 group) are safe tokens (`TOKEN`): letters, digits, '_', '-' and '.', starting with a letter
@@ -20,6 +21,8 @@ import re
 from collections.abc import Callable
 from typing import Any
 
+from museum_mj.episode import ENGINES
+
 TOKEN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 TOKEN_RULE = "letters, digits, '_', '-' and '.', starting with a letter or digit, at most 64"
 FINGERPRINT = re.compile(r"[0-9a-f]{16}")  # museum_mj.lab.grid.fingerprint
@@ -27,6 +30,7 @@ FINGERPRINT = re.compile(r"[0-9a-f]{16}")  # museum_mj.lab.grid.fingerprint
 # the report never imports it.
 MODE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}(:[A-Za-z_][A-Za-z0-9_]{0,99})?")
 VERSION = re.compile(r"[A-Za-z0-9][A-Za-z0-9.+_-]{0,63}")
+ENGINE_OF_OLD_ROWS = "reference"  # rows before the compiled engine carry no `engine`
 
 
 def safe_name(text: str) -> str:
@@ -97,10 +101,11 @@ def _matches(pattern: re.Pattern[str]) -> Callable[[Any], bool]:
 _token = _matches(TOKEN)
 NUMBER = "a finite number (|x| < 1e100)"
 NAME = f"a name ({TOKEN_RULE} characters)"
-# key -> (check, what the key must hold). The first seven are in every row.
+# key -> (check, what the key must hold). The first seven but `engine` are in every row.
 ROW_SCHEMA: dict[str, tuple[Callable[[Any], bool], str]] = {
     "mode": (_matches(MODE), "a mode name such as 'apf' or 'package.module:ClassName'"),
     "backend": (_token, NAME),
+    "engine": (lambda v: v in ENGINES, f"one of {list(ENGINES)}"),
     "scenario": (_token, NAME),
     "group": (_token, NAME),
     "seed": (lambda v: type(v) is int and 0 <= v < 2**63, "an integer in [0, 2**63)"),

@@ -7,10 +7,13 @@
 - `repair_torn_tail` cuts a torn last line off before anything is appended, keeping it in a
   side file `<name>.torn`, so the next row is not glued onto it.
   Every row is checked against `museum_mj.lab.schema` there, once, so no consumer meets a
-  string for a number or a name that could become a path.
+  string for a number or a name that could become a path; a row without `engine` (written
+  before the compiled engine) is given "reference" there, so every consumer sees one.
 - `folder_rules` holds the rules of a results folder, the same for the sweep that resumes it
   and the report that reads it: one grid, one museum_mj version, one configuration per name,
-  one row per episode (`row_key`), rows that match configs.json (`read_manifest`).
+  one row per episode (`row_key`: of one engine; rows of the compiled and the reference engine
+  are different episodes, like rows of two backends), rows that match configs.json
+  (`read_manifest`).
 - `folder_lock` holds an exclusive lock on an output folder (flock, released by the kernel
   when the process dies, even by SIGKILL): a second writer is refused, not interleaved.
 - Whole files are written atomically (`museum_mj.atomic`); `inside` checks that a path
@@ -28,7 +31,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from museum_mj.atomic import write_atomic
-from museum_mj.lab.schema import manifest_problem, row_problem
+from museum_mj.lab.schema import ENGINE_OF_OLD_ROWS, manifest_problem, row_problem
 from museum_mj.sim.scenario import ConfigError
 
 __all__ = [
@@ -83,7 +86,8 @@ def read_rows(path: Path, keys: tuple[str, ...] = ROW_KEYS) -> tuple[Rows, bool]
     """(rows, torn): every complete row, and whether a torn last line follows them.
 
     Raises ConfigError naming the first line that is not a result row, or the line and key
-    of the first row that breaks `museum_mj.lab.schema` (a mistyped or unsafe value).
+    of the first row that breaks `museum_mj.lab.schema` (a mistyped or unsafe value). A row
+    without `engine` comes back with `engine = "reference"` (`ENGINE_OF_OLD_ROWS`).
     """
     if path.is_dir():
         raise ConfigError(f"{path}: is a folder, not a results file")
@@ -106,6 +110,7 @@ def read_rows(path: Path, keys: tuple[str, ...] = ROW_KEYS) -> tuple[Rows, bool]
         problem = row_problem(row)
         if problem is not None:
             raise ConfigError(f"{path} line {n}: {problem}")
+        row.setdefault("engine", ENGINE_OF_OLD_ROWS)
         rows.append(row)
         rows.lines.append(n)
     return rows, bool(tail.strip())
@@ -204,8 +209,11 @@ def config_id(row: dict[str, Any]) -> str:
 
 
 def row_key(row: dict[str, Any]) -> tuple[Any, ...]:
-    """What identifies an episode: (configuration, mode, backend, seed, steps)."""
-    return (config_id(row), row["mode"], row["backend"], row["seed"], row["steps"])
+    """What identifies an episode: (configuration, mode, backend, engine, seed, steps).
+
+    The engine is part of it (a row from `read_rows` always has one): a compiled row and a
+    reference row of one seed are two episodes, neither stands in for the other."""
+    return (config_id(row), row["mode"], row["backend"], row["engine"], row["seed"], row["steps"])
 
 
 def _label(row: dict[str, Any]) -> tuple[str, str, str, int]:
@@ -249,7 +257,7 @@ def folder_rules(
       (variant, scenario, group, steps), the one configs.json gives it when there is one.
     - Rows of one configuration, mode and backend agree on the control step and the layout
       of their learning trace.
-    - One row per episode, (configuration, mode, backend, seed, steps) (`row_key`): a
+    - One row per episode, (configuration, mode, backend, engine, seed, steps) (`row_key`): a
       duplicate is refused, not dropped, since which copy is the episode cannot be known.
     """
     lines = getattr(rows, "lines", None) or list(range(1, len(rows) + 1))
@@ -307,7 +315,7 @@ def folder_rules(
         if key in seen:
             refuse(
                 f"holds one episode twice (lines {seen[key]} and {n}: {cid} {row['mode']} "
-                f"{row['backend']} seed {row['seed']}, {row['steps']} steps), which a sweep never "
-                "writes; keep one"
+                f"{row['backend']} {row['engine']} seed {row['seed']}, {row['steps']} steps), "
+                "which a sweep never writes; keep one"
             )
         seen[key] = n

@@ -4,23 +4,26 @@
     python -m museum_mj.sweep experiments/paper.toml --backend mujoco --episodes 20
     python -m museum_mj.sweep experiments/smoke.toml            # seconds, both backends
     python -m museum_mj.sweep experiments/paper.toml --executor ray [--address auto]  # Ray tasks
+    python -m museum_mj.sweep experiments/paper.toml --engine reference  # the NumPy controllers
 
 Every (variant, scenario, group) of the grid (`museum_mj.lab.grid`) runs under every mode and
-backend, for the grid's seeds. Episodes of one configuration run as batches of at most 100:
-on mujoco one `mujoco.batch.Batch` on every core (GIL released), on kinematic one process per
-core; with --executor ray, as Ray tasks on a local instance or an existing cluster
-(`museum_mj.lab.executors`), with the same rows. Each episode's row is appended to
-OUT/results.jsonl as its batch ends, carrying the configuration's fingerprint, variant, grid
-name, steps, seed and package version.
+backend, for the grid's seeds, on one engine: --engine, else the grid's `engine`, else each
+mode's default (`museum_mj.episode.resolve_engine`); every row records its engine. Episodes of
+one configuration run as batches of at most 100: on mujoco one `mujoco.batch.Batch` on every
+core (GIL released), on kinematic one process per core; with --executor ray, as Ray tasks on a
+local instance or an existing cluster (`museum_mj.lab.executors`), with the same rows. Each
+episode's row is appended to OUT/results.jsonl as its batch ends, carrying the configuration's
+fingerprint, variant, grid name, steps, seed and package version.
 
-Resume and safety: a rerun skips exactly the (fingerprint, mode, backend, seed, steps) rows
-already present; a folder that holds rows of another grid or of a different configuration
-under the same name is refused (exit 2, one line naming what differs); a torn last line is
-cut off into results.jsonl.torn first; a lock makes a second concurrent sweep into the same
-folder exit 2, and a refused sweep removes the lock and manifest it created; a folder
-deleted or replaced during the sweep stops it (exit 1) and is not recreated; Ctrl-C and
-SIGTERM stop with one line and exit code 130 or 143 (`museum_mj.lab.cli`), and workers never
-outlive the sweep (they watch their parent and exit when it dies, even by SIGKILL).
+Resume and safety: a rerun skips exactly the (fingerprint, mode, backend, engine, seed, steps)
+rows already present (rows of the other engine are other episodes, never skipped for); a folder
+that holds rows of another grid or of a different configuration under the same name is refused
+(exit 2, one line naming what differs); a torn last line is cut off into results.jsonl.torn
+first; a lock makes a second concurrent sweep into the same folder exit 2, and a refused sweep
+removes the lock and manifest it created; a folder deleted or replaced during the sweep stops
+it (exit 1) and is not recreated; Ctrl-C and SIGTERM stop with one line and exit code 130 or
+143 (`museum_mj.lab.cli`), and workers never outlive the sweep (they watch their parent and
+exit when it dies, even by SIGKILL).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from typing import Any
 
 from museum_mj import __version__
 from museum_mj.atomic import write_atomic
+from museum_mj.episode import ENGINES, resolve_engine
 from museum_mj.lab import executors
 from museum_mj.lab import grid as grids
 from museum_mj.lab.cli import EXIT_STATUS, Parser, UsageError, cli_main, writing
@@ -96,19 +100,23 @@ def plan(
     backends: Iterable[str],
     done: set[tuple[Any, ...]],
 ) -> list[Task]:
-    """The batches still to run, each of at most `BATCH_EPISODES` missing seeds."""
+    """The batches still to run, each of at most `BATCH_EPISODES` missing seeds, on the
+    grid's engine resolved per mode (`museum_mj.episode.resolve_engine`).
+
+    done: the `museum_mj.lab.store.row_key` of every row already written."""
     tasks = []
     for c in configs:
         for mode in modes:
+            engine = resolve_engine(mode, grid.engine)
             for backend in backends:
                 missing = [
                     s
                     for s in grid.seeds
-                    if (c.fingerprint, mode, backend, s, c.scenario.steps) not in done
+                    if (c.fingerprint, mode, backend, engine, s, c.scenario.steps) not in done
                 ]
                 for i in range(0, len(missing), grids.BATCH_EPISODES):
                     chunk = tuple(missing[i : i + grids.BATCH_EPISODES])
-                    tasks.append(Task(c, mode, backend, chunk, grid.name))
+                    tasks.append(Task(c, mode, backend, chunk, grid.name, engine))
     return tasks
 
 
@@ -211,6 +219,7 @@ def run_sweep(
     backends = backends or grid.backends
     for mode in modes:
         policy_class(mode)
+        resolve_engine(mode, grid.engine)  # "compiled" for a plug-in policy: refused here
     configs = grids.configurations(grid, grid.steps, config)
     check_batch_memory(configs, modes, min(grid.episodes, grids.BATCH_EPISODES))
     store = inside(out, out / "results.jsonl")
@@ -277,6 +286,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="backends to run (default: the grid's)",
     )
     p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=None,
+        help="what runs the controllers: compiled or reference (the NumPy controllers, the "
+        "only engine of plug-in policies); default: the grid's engine, else compiled for the "
+        "paper's modes and reference for a plug-in policy",
+    )
+    p.add_argument(
         "--modes",
         nargs="+",
         default=None,
@@ -327,6 +344,8 @@ def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]
         changes["backends"] = ("kinematic", "mujoco") if args.backend == "both" else (args.backend,)
     if args.modes is not None:
         changes["modes"] = tuple(dict.fromkeys(args.modes))
+    if args.engine is not None:
+        changes["engine"] = args.engine
     if args.workers is not None:
         grids.positive_count("--workers", args.workers, 64)
     if args.address is not None and args.executor != "ray":

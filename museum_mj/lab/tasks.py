@@ -6,18 +6,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from museum_mj.episode import resolve_engine
 from museum_mj.lab.grid import Configuration
 
 
 @dataclass(frozen=True)
 class Task:
-    """One batch: some seeds of one configuration under one mode on one backend."""
+    """One batch: some seeds of one configuration under one mode on one backend and engine.
+
+    engine: "compiled" or "reference"; None (the default) is resolved at once to the mode's
+    default (`museum_mj.episode.resolve_engine`), so a task always names the engine its rows
+    record. ConfigError for "compiled" with a plug-in policy.
+    """
 
     configuration: Configuration
     mode: str
     backend: str
     seeds: tuple[int, ...]
     grid: str
+    engine: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "engine", resolve_engine(self.mode, self.engine))
 
 
 def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
@@ -35,7 +45,9 @@ def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
         from museum_mj.sim.backends.mujoco import MujocoBackend
 
         backend = MujocoBackend(c.scenario, task.seeds, nthread=nthread)
-    results = run_episodes(c.scenario, task.mode, backend, task.seeds, c.scenario.steps)
+    results = run_episodes(
+        c.scenario, task.mode, backend, task.seeds, c.scenario.steps, engine=task.engine
+    )
     meta = {
         "grid": task.grid,
         "variant": c.variant,
