@@ -1,4 +1,4 @@
-"""Speed of the compiled twin (issue 14, in progress): `run_twin_episodes` against
+"""Speed of the compiled twin (issue 14, in progress): `run_compiled_episodes` against
 `run_episodes` with the kinematic backend, on the same episodes.
 
     python experiments/engine_speed.py [--scenario 3t3r] [--mode learning] [--batch 100]
@@ -29,16 +29,17 @@ from museum_mj.episode import run_episodes
 PROBE = """
 import sys, time
 from museum_mj import Scenario
-from museum_mj.engine.twin_episodes import run_twin_episodes
+from museum_mj.engine.episodes import run_compiled_episodes
 sc = Scenario.preset(sys.argv[1])
 t0 = time.perf_counter()
-run_twin_episodes(sc, sys.argv[2], [0], 1)
+run_compiled_episodes(sc, sys.argv[2], "kinematic", [0], 1)
 print(time.perf_counter() - t0)
 """
 
 
 def first_call(cache: str, scenario: str, mode: str) -> float:
-    """Seconds of the first `run_twin_episodes` call in a new process with kernel cache `cache`."""
+    """Seconds of the first `run_compiled_episodes` call in a new process with kernel cache
+    `cache`."""
     env = {**os.environ, "WARP_CACHE_PATH": cache}
     out = subprocess.run([sys.executable, "-c", PROBE, scenario, mode], env=env, check=True,
                          capture_output=True, text=True).stdout  # fmt: skip
@@ -66,15 +67,20 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         cold = first_call(cache, args.scenario, args.mode)
         cached = first_call(cache, args.scenario, args.mode)
-    from museum_mj.engine.twin_episodes import run_twin_episodes
+    from museum_mj.engine.episodes import run_compiled_episodes
 
     sc = Scenario.preset(args.scenario)
     seeds = list(range(args.batch))
-    run_twin_episodes(sc, args.mode, seeds[:1], 1)  # compiled or loaded before timing
+    run_compiled_episodes(
+        sc, args.mode, "kinematic", seeds[:1], 1
+    )  # compiled or loaded before timing
     runs = {
-        "compiled twin": lambda: run_twin_episodes(sc, args.mode, seeds, args.steps),
-        "run_episodes kinematic": lambda: run_episodes(sc, args.mode, "kinematic", seeds,
-                                                       args.steps),  # fmt: skip
+        "compiled twin": lambda: run_compiled_episodes(
+            sc, args.mode, "kinematic", seeds, args.steps
+        ),
+        "run_episodes kinematic": lambda: run_episodes(
+            sc, args.mode, "kinematic", seeds, args.steps, engine="reference"
+        ),  # fmt: skip
     }
     times: dict[str, list[float]] = {k: [] for k in runs}
     results: dict[str, list] = {}

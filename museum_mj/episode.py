@@ -162,8 +162,8 @@ def resolve_engine(mode: str, engine: str | None = None) -> str:
     """
     from museum_mj.control import MODES
 
-    if engine is None:  # interim: compiled only on the kinematic name without hooks
-        return "reference"
+    if engine is None:
+        return "compiled" if mode in MODES else "reference"
     if engine not in ENGINES:
         raise ConfigError(f"engine: must be one of {list(ENGINES)}, got {engine!r}")
     if engine == "compiled" and mode not in MODES:

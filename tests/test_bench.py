@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from museum_mj.engine import twin_episodes
+from museum_mj.engine import episodes as compiled_episodes
 from museum_mj.lab import bench_twin
 from museum_mj.lab.bench import paper_grid_minutes
 from museum_mj.sim.scenario import Scenario
@@ -83,11 +83,11 @@ def test_quick_bench_json_is_complete(tmp_path):
 
 
 def test_a_compiled_twin_that_differs_is_not_timed(monkeypatch):
-    real = twin_episodes.run_twin_episodes
+    real = compiled_episodes.run_compiled_episodes
     timed = []
     monkeypatch.setattr(
-        twin_episodes, "run_twin_episodes", lambda sc, mode, seeds, steps: real(
-            sc, mode, seeds, steps)[::-1]  # the results of the wrong episodes
+        compiled_episodes, "run_compiled_episodes", lambda sc, mode, backend, seeds, steps: real(
+            sc, mode, backend, seeds, steps)[::-1]  # the results of the wrong episodes
     )  # fmt: skip
     monkeypatch.setattr(bench_twin, "alternate", lambda *a: timed.append(a))
     with pytest.raises(bench_twin.TwinMismatch, match="1t2r learning"):
@@ -98,7 +98,9 @@ def test_a_compiled_twin_that_differs_is_not_timed(monkeypatch):
 def test_first_call_reports_the_kernel_cache_it_used(tmp_path):
     """The probe runs against the cache it is given: here a copy of this process's filled
     cache (Warp keeps one folder per version under it), since an empty one compiles ~10 s."""
-    twin_episodes.run_twin_episodes(Scenario.preset("1t2r"), "apf", [0], 1)  # compiled now
+    compiled_episodes.run_compiled_episodes(
+        Scenario.preset("1t2r"), "apf", "kinematic", [0], 1
+    )  # compiled now
     here = bench_twin.first_call("1t2r", "apf")
     assert here["kernel_cache_filled"]
     filled = Path(here["kernel_cache_dir"])

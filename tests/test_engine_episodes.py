@@ -1,10 +1,12 @@
-"""Whole episodes on the compiled step (issue 14) against `run_episodes` with the kinematic twin.
+"""Whole episodes on the compiled engine (issue 14) against the reference engine.
 
 Every built-in mode on the paper's scenarios, both groups, a few seeds, over more than one
-512-step block of pre-drawn numbers (the learner past a trace window): every field of every
-`EpisodeResult` and the final poses, target positions, wheel speeds and weights are equal,
-bit for bit. Then: a batch equals its episodes run alone, and what the compiled twin does
-not run is refused.
+512-step block of pre-drawn numbers (the learner past a trace window), on the kinematic twin:
+every field of every `EpisodeResult` and the final poses, target positions, wheel speeds and
+weights are equal, bit for bit. Then the step-by-step path: every `StepView` and the weight
+trace equal on the twin, and every result on MuJoCo (where only the controllers are
+compiled) and on a batch passed in. A batch equals its episodes run alone, and what the
+compiled engine does not run is refused.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import pytest
 pytest.importorskip("warp", reason="warp-lang is not installed: the compiled engine needs it")
 
 from museum_mj import Scenario  # noqa: E402
-from museum_mj.engine.twin_episodes import run_twin_episodes, run_twin_state  # noqa: E402
+from museum_mj.engine.episodes import run_compiled_episodes, run_compiled_state  # noqa: E402
 from museum_mj.engine.world_arrays import BLOCK  # noqa: E402
 from museum_mj.episode import EpisodeResult, StepView, run_episodes  # noqa: E402
 from museum_mj.sim.params import AllAdjustParams  # noqa: E402
@@ -40,7 +42,11 @@ def assert_same_result(got: EpisodeResult, want: EpisodeResult) -> None:
             for key in b:
                 np.testing.assert_array_equal(a[key], b[key], err_msg=key)
         elif f.name == "weight_trace":
-            assert a is None and b is None
+            if b is None:
+                assert a is None
+            else:
+                assert a.dtype == b.dtype
+                np.testing.assert_array_equal(a, b)
         else:
             assert a == b, f"{f.name}: {a!r} != {b!r}"
 
@@ -54,11 +60,12 @@ def reference(
     def keep(view: StepView) -> None:
         last[:] = [view]
 
-    return run_episodes(sc, mode, "kinematic", seeds, steps, on_step=keep), last[0]
+    return run_episodes(sc, mode, "kinematic", seeds, steps, on_step=keep,
+                        engine="reference"), last[0]  # fmt: skip
 
 
 def assert_same_run(sc: Scenario, mode: str, seeds: list[int], steps: int) -> list[EpisodeResult]:
-    got, state = run_twin_state(sc, mode, seeds, steps)
+    got, state = run_compiled_state(sc, mode, "kinematic", seeds, steps)
     want, view = reference(sc, mode, seeds, steps)
     assert len(got) == len(want) == len(seeds)
     for g, w in zip(got, want, strict=True):
@@ -96,16 +103,88 @@ def test_all_adjust_variants_equal_the_reference(rule: str, scope: str, recovery
 def test_a_batch_equals_its_episodes_alone() -> None:
     sc = Scenario.preset("3t3r", "heterogeneous")
     seeds = [7, 3, 11]
-    batch = run_twin_episodes(sc, "learning", seeds, BLOCK + 20)
+    batch = run_compiled_episodes(sc, "learning", "kinematic", seeds, BLOCK + 20)
     for seed, together in zip(seeds, batch, strict=True):
-        assert_same_result(run_twin_episodes(sc, "learning", [seed], BLOCK + 20)[0], together)
+        alone = run_compiled_episodes(sc, "learning", "kinematic", [seed], BLOCK + 20)[0]
+        assert_same_result(alone, together)
+
+
+def views_of(sc: Scenario, mode: str, backend: object, seeds: list[int], steps: int,
+             engine: str) -> tuple[list[EpisodeResult], list[StepView]]:  # fmt: skip
+    views: list[StepView] = []
+    results = run_episodes(sc, mode, backend, seeds, steps, record_trace=True,
+                           on_step=views.append, engine=engine)  # fmt: skip
+    return results, views
+
+
+def assert_same_views(got: list[StepView], want: list[StepView]) -> None:
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        for f in fields(StepView):
+            a, b = getattr(g, f.name), getattr(w, f.name)
+            np.testing.assert_array_equal(a, b, err_msg=f"step {w.step}: {f.name}")
+            assert np.asarray(a).dtype == np.asarray(b).dtype, f.name
+
+
+@pytest.mark.parametrize("mode", list(STEPS))
+def test_step_by_step_twin_shows_what_the_reference_shows(mode: str) -> None:
+    """With on_step and record_trace the twin runs one launch per step: the same views after
+    every step, the same weight trace, the same results."""
+    sc = Scenario.preset("3t3r", "heterogeneous")
+    got, got_views = views_of(sc, mode, "kinematic", [4, 9], BLOCK + 30, "compiled")
+    want, want_views = views_of(sc, mode, "kinematic", [4, 9], BLOCK + 30, "reference")
+    assert_same_views(got_views, want_views)
+    for g, w in zip(got, want, strict=True):
+        assert w.weight_trace is not None
+        assert_same_result(g, w)
+
+
+@pytest.mark.parametrize("mode", list(STEPS))
+@pytest.mark.parametrize("name", ["1t2r", "3t3r"])
+def test_mujoco_with_compiled_controllers_equals_the_reference(name: str, mode: str) -> None:
+    """Real physics between the compiled act and observe: bit-equal results, views, trace."""
+    sc = Scenario.preset(name, "heterogeneous")
+    got, got_views = views_of(sc, mode, "mujoco", [3, 5], 120, "compiled")
+    want, want_views = views_of(sc, mode, "mujoco", [3, 5], 120, "reference")
+    assert_same_views(got_views, want_views)
+    for g, w in zip(got, want, strict=True):
+        assert (g.backend, g.engine, w.engine) == ("mujoco", "compiled", "reference")
+        assert_same_result(g, w)
+    assert any(v.observers.any() for v in want_views)  # targets were met
+
+
+def test_a_batch_passed_in_is_reset_and_stepped() -> None:
+    """A backend built elsewhere (as the sweep and the bench pass one) runs stepwise."""
+    from museum_mj.sim.backends import make_batch
+
+    sc = Scenario.preset("1t2r")
+    sim = make_batch(sc, "kinematic", [1, 2])
+    got = run_episodes(sc, "learning", sim, [3, 8], 300, engine="compiled")
+    want = run_episodes(sc, "learning", "kinematic", [3, 8], 300, engine="reference")
+    assert sim.seeds == [3, 8] and sim.step_count == 300
+    for g, w in zip(got, want, strict=True):
+        assert_same_result(g, w)
+    np.testing.assert_array_equal(sim.robot_poses(), run_compiled_state(
+        sc, "learning", "kinematic", [3, 8], 300)[1]["poses"])  # fmt: skip
+
+
+def test_the_default_engine_is_compiled_for_the_paper_modes_only() -> None:
+    sc = Scenario.preset("1t2r")
+    assert run_episodes(sc, "apf", "kinematic", [0], 5)[0].engine == "compiled"
+    plug_in = run_episodes(sc, "tests.policies_for_tests:HalfWeight", "kinematic", [0], 5)
+    assert plug_in[0].engine == "reference"
+    with pytest.raises(ConfigError, match="^engine: the compiled engine runs only"):
+        run_episodes(sc, "tests.policies_for_tests:HalfWeight", "kinematic", [0], 5,
+                     engine="compiled")  # fmt: skip
+    with pytest.raises(ConfigError, match="^engine: must be one of"):
+        run_episodes(sc, "apf", "kinematic", [0], 5, engine="numba")
 
 
 @pytest.mark.parametrize(("mode", "backend", "steps", "what"), [
     ("tests.policies:Custom", "kinematic", 10, "mode"),
-    ("learning", "mujoco", 10, "backend"),
+    ("learning", "nowhere", 10, "backend"),
     ("apf", "kinematic", 0, "steps"),
 ])  # fmt: skip
 def test_refuses_what_it_does_not_run(mode: str, backend: str, steps: int, what: str) -> None:
     with pytest.raises(ConfigError, match=f"^{what}: "):
-        run_twin_episodes(Scenario.preset("1t2r"), mode, [0], steps, backend=backend)
+        run_compiled_episodes(Scenario.preset("1t2r"), mode, backend, [0], steps)

@@ -1,26 +1,208 @@
-"""`museum_mj.episode.run_episodes` on the compiled engine: the entry point of `engine`."""
+"""Whole episodes on the compiled engine: `run_episodes(..., engine="compiled")`.
+
+What stays on the host is what makes an episode's numbers its own: each episode's streams
+(`museum_mj.sim.seeding`) draw the start poses (`museum_mj.sim.world.start_poses`), the
+targets' start uniforms and, per block of `BLOCK` steps, the targets' heading steps, wander's
+and the learner's uniforms, exactly as the reference's `BlockNoise` refills; so an episode
+gives the same result alone or in any batch, and the same as the reference engine.
+
+Two ways to run (`museum_mj.engine.step`):
+
+- the kinematic twin by name, without per-step hooks: one `step_kernel` launch per block of
+  steps, nothing else on the host;
+- any backend (MuJoCo, or a batch passed in), or the twin with `record_trace` or `on_step`:
+  per step `act_kernel`, then the backend's physics with those wheels and targets
+  (`BatchBackend.step_with`), then `observe_kernel` on its poses. Launches are recorded once
+  and replayed, and on Warp's CPU device the host reads and writes the state in place.
+
+The results are the reference's `EpisodeResult`s, built by the same code from the metric
+sums and, for the learner, its values, visits and (1, 1) trace.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from museum_mj.episode import EpisodeResult, StepView
-from museum_mj.sim.scenario import Scenario
+import numpy as np
+
+from museum_mj.control.learner import ConcurrentLearner, LearningTrace, learned_weights
+from museum_mj.engine import state as st
+from museum_mj.engine import step as kernel
+from museum_mj.engine._warp import wp
+from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.geometry import square_walls
+from museum_mj.engine.world_arrays import BLOCK
+from museum_mj.episode import EpisodeResult, StepView, episode_result
+from museum_mj.metrics import EpisodeMetrics
+from museum_mj.sim.backends import BatchBackend, make_batch
+from museum_mj.sim.limits import check_memory
+from museum_mj.sim.scenario import ConfigError, Scenario
+from museum_mj.sim.seeding import episode_streams
+from museum_mj.sim.world import start_poses
+
+MODES = {"apf": kernel.MODE_APF, "all-adjust": kernel.MODE_ALL_ADJUST,
+         "learning": kernel.MODE_LEARNING}  # fmt: skip
 
 
 def run_compiled_episodes(
     scenario: Scenario,
     mode: str,
-    backend: Any,
+    backend: str | BatchBackend,
     seeds: Sequence[int],
-    steps: int,
+    steps: int | None = None,
     record_trace: bool = False,
     on_step: Callable[[StepView], None] | None = None,
 ) -> list[EpisodeResult]:
-    """`run_episodes(..., engine="compiled")`."""
-    from museum_mj.engine.twin_episodes import run_twin_episodes
+    """`museum_mj.episode.run_episodes` with `engine="compiled"`: the same arguments and the
+    same results, field for field, but `engine`.
 
-    if backend != "kinematic" or record_trace or on_step is not None:
-        raise NotImplementedError("compiled engine: only the kinematic twin without hooks yet")
-    return run_twin_episodes(scenario, mode, seeds, steps)
+    Raises:
+        ConfigError: a mode other than the built-in three, an unknown backend, bad steps, or
+            a batch too large for memory.
+        ValueError: no seeds, or a negative one.
+    """
+    return run_compiled_state(scenario, mode, backend, seeds, steps, record_trace, on_step)[0]
+
+
+def run_compiled_state(
+    scenario: Scenario,
+    mode: str,
+    backend: str | BatchBackend,
+    seeds: Sequence[int],
+    steps: int | None = None,
+    record_trace: bool = False,
+    on_step: Callable[[StepView], None] | None = None,
+) -> tuple[list[EpisodeResult], dict[str, np.ndarray]]:
+    """`run_compiled_episodes` and the final `engine.state.Episodes` arrays by name (for the
+    tests): "poses" (E, R, 3), "target_pos" (E, M, 2), "wheels" (E, R, 2) saturated, ..."""
+    sc = scenario
+    seeds, steps = _checked(sc, mode, seeds, steps)
+    sim: BatchBackend | None = None
+    if isinstance(backend, BatchBackend):
+        sim = backend
+        sim.reset(seeds)
+    elif backend != "kinematic":
+        sim = make_batch(sc, backend, seeds)
+    learning = mode == "learning"
+    streams = [episode_streams(s) for s in seeds]
+    poses = sim.robot_poses() if sim else np.stack([start_poses(sc, x.start) for x in streams])
+    walls = square_walls(sc.half_size)
+    start = np.stack([x.targets.random((sc.n_targets, 3)) for x in streams])
+    c = st.constants(sc, walls, start)
+    d = st.draws(sc, len(seeds), learning)
+    s = st.episodes(sc, len(seeds), len(walls), steps, learning)
+    s.poses.numpy()[:] = poses
+    args = (sc, MODES[mode], steps, c, d, s, streams, learning)
+    if sim is None and not record_trace and on_step is None:
+        _run_blocks(*args)
+        trace = None
+    else:
+        trace = _run_stepwise(*args, sim, record_trace, on_step)
+    name = "kinematic" if sim is None else sim.name
+    results = _results(sc, mode, name, seeds, steps, s, trace)
+    return results, st.as_numpy(s)
+
+
+def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
+             steps: int | None) -> tuple[list[int], int]:  # fmt: skip
+    if mode not in MODES:
+        raise ConfigError(f"mode: the compiled engine runs {list(MODES)}, got {mode!r}")
+    steps = sc.steps if steps is None else steps
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ConfigError(f"steps: must be a positive integer, got {steps!r}")
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds: need at least one episode seed")
+    check_memory(sc, len(seeds))
+    if mode == "learning":
+        check_memory(sc, len(seeds), ConcurrentLearner.memory_bytes(sc, len(seeds)))
+    return seeds, steps
+
+
+def _run_blocks(sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws,
+                s: st.Episodes, streams: list, learning: bool) -> None:  # fmt: skip
+    """The twin alone: one launch per block of steps."""
+    n = len(streams)
+    for t0 in range(0, steps, BLOCK):
+        st.draw_into(d, sc, streams, learning)
+        inputs = [mode, t0, 0, min(BLOCK, steps - t0), c, d, s]
+        wp.launch(kernel.step_kernel, dim=n, inputs=inputs, device=DEVICE)
+
+
+def _run_stepwise(
+    sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
+    streams: list, learning: bool, sim: BatchBackend | None, record_trace: bool,
+    on_step: Callable[[StepView], None] | None,
+) -> np.ndarray | None:  # fmt: skip
+    """One step at a time: the twin in the kernel (sim None) or the backend's physics on
+    the host between act and observe; the (steps, E, R) weight trace if asked for."""
+    n = len(streams)
+    launch = {"dim": n, "device": DEVICE, "record_cmd": True}
+    if sim is None:
+        act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, c, d, s], **launch)
+    else:
+        act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, c, d, s], **launch)
+        observe = wp.launch(kernel.observe_kernel, inputs=[c, s], **launch)
+    views = {key: getattr(s, key).numpy() for key in
+             ("poses", "target_pos", "weights", "target_seen", "wheels")}  # fmt: skip
+    trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
+    for t in range(steps):
+        if t % BLOCK == 0:
+            st.draw_into(d, sc, streams, learning)
+        act.set_param_at_index(1, t)
+        act.set_param_at_index(2, t % BLOCK)
+        act.launch()
+        if trace is not None:
+            trace[t] = views["weights"]
+        if sim is not None:
+            sim.step_with(views["wheels"].copy(), views["target_pos"].copy())
+            views["poses"][:] = sim.robot_poses()
+            observe.launch()
+        if on_step is not None:
+            on_step(StepView(t, (t + 1) * sc.control_dt, views["poses"].copy(),
+                             views["target_pos"].copy(), views["weights"].copy(),
+                             views["target_seen"].sum(axis=1),
+                             views["wheels"].copy()))  # fmt: skip
+    return trace
+
+
+def _results(sc: Scenario, mode: str, backend: str, seeds: list[int], steps: int,
+             s: st.Episodes, trace: np.ndarray | None) -> list[EpisodeResult]:  # fmt: skip
+    metrics = EpisodeMetrics(len(seeds), sc.n_robots, sc.n_targets, sc.control_dt)
+    metrics.steps = steps
+    metrics.waste_steps = s.waste_steps.numpy().copy()
+    for key in ("targets_observed_sum", "free_robots_sum", "unneeded_robots_sum"):
+        setattr(metrics, key, getattr(s, key).numpy().copy())
+    reports = _learner_reports(sc, steps, s) if mode == "learning" else [{} for _ in seeds]
+    return [
+        episode_result(sc, mode, backend, "compiled", seeds, reports[e], metrics, trace, e, steps)
+        for e in range(len(seeds))
+    ]
+
+
+def _learner_reports(sc: Scenario, steps: int, s: st.Episodes) -> list[dict[str, Any]]:
+    """`ConcurrentLearner.report()` from the kernel's values, visits and trace."""
+    size = sc.learning.max_count + 1
+    q = s.q.numpy()
+    values = q.reshape(*q.shape[:2], size, size, q.shape[-1])
+    visits = s.visits.numpy().reshape(*q.shape[:2], size, size)
+    actions = np.asarray(sc.learning.actions, dtype=float)
+    best = actions[values.argmax(axis=-1)]
+    unique = (values == values.max(axis=-1, keepdims=True)).sum(axis=-1) == 1
+    preferred = np.where((visits > 0) & unique, best, np.nan)
+    done = steps // LearningTrace.WINDOW
+    counts = s.window_counts.numpy()[:, :done]
+    means = s.window_values.numpy()[:, :done]
+    return [
+        {
+            **learned_weights(preferred[e]),
+            "trace_11": {
+                "window_steps": LearningTrace.WINDOW,
+                "action_counts": [c.tolist() for c in counts[e]],
+                "values": [[round(float(v), 4) for v in w] for w in means[e]],
+            },
+            "state_action_values": values[e].copy(),
+        }
+        for e in range(q.shape[0])
+    ]

@@ -1,4 +1,4 @@
-"""The bench's compiled-twin section (issue 14): `run_twin_episodes` beside `run_episodes`.
+"""The bench's compiled-twin section (issue 14): `run_compiled_episodes` beside `run_episodes`.
 
 `compiled_twin` checks that the compiled twin's results equal the reference's on the very
 episodes it then times, times both alternately (reference, compiled, reference, ...) in this
@@ -28,11 +28,11 @@ PROBE = """
 import json, os, sys, time
 from museum_mj import Scenario
 from museum_mj.engine._warp import wp
-from museum_mj.engine.twin_episodes import run_twin_episodes
+from museum_mj.engine.episodes import run_compiled_episodes
 cache = wp.config.kernel_cache_dir
 before = os.listdir(cache)
 t0 = time.perf_counter()
-run_twin_episodes(Scenario.preset(sys.argv[1]), sys.argv[2], [0], 1)
+run_compiled_episodes(Scenario.preset(sys.argv[1]), sys.argv[2], "kinematic", [0], 1)
 print(json.dumps({"seconds": time.perf_counter() - t0, "cache": cache, "entries": before}))
 """
 
@@ -42,9 +42,14 @@ class TwinMismatch(RuntimeError):
 
 
 def same_results(got: list, want: list) -> bool:
-    """Every EpisodeResult equal: the summary (every field and the report) and the arrays."""
+    """Every EpisodeResult equal but for the engine that made it: the summary (every field
+    and the report) and the arrays."""
+
+    def summary(r: Any) -> dict[str, Any]:
+        return {k: v for k, v in r.summary().items() if k != "engine"}
+
     return all(
-        g.summary() == w.summary()
+        summary(g) == summary(w)
         and g.arrays.keys() == w.arrays.keys()
         and all(np.array_equal(g.arrays[k], w.arrays[k]) for k in w.arrays)
         for g, w in zip(got, want, strict=True)
@@ -59,12 +64,12 @@ def first_call(scenario: str = "3t3r", mode: str = "learning") -> dict[str, Any]
     the cache), False when it generated and compiled the kernel}.
     """
     from museum_mj.engine._warp import wp
-    from museum_mj.engine.twin_episodes import run_twin_episodes
+    from museum_mj.engine.episodes import run_compiled_episodes
 
     cache = wp.config.kernel_cache_dir
     before = set(os.listdir(cache)) if os.path.isdir(cache) else set()
     t0 = time.perf_counter()
-    run_twin_episodes(Scenario.preset(scenario), mode, [0], 1)
+    run_compiled_episodes(Scenario.preset(scenario), mode, "kinematic", [0], 1)
     seconds = time.perf_counter() - t0
     new = {e for e in os.listdir(cache) if e.startswith(STEP_MODULE)} - before
     return {"seconds": seconds, "kernel_cache_dir": str(cache), "kernel_cache_filled": not new}
@@ -128,7 +133,7 @@ def compiled_twin(
     Raises:
         TwinMismatch: a compiled result differs from the reference's on these episodes.
     """
-    from museum_mj.engine.twin_episodes import run_twin_episodes
+    from museum_mj.engine.episodes import run_compiled_episodes
     from museum_mj.episode import run_episodes
 
     first = first_call("3t3r", mode)  # before anything else here loads the step kernel
@@ -137,8 +142,10 @@ def compiled_twin(
     for name in ("1t2r", "3t3r"):
         sc = Scenario.preset(name)
         runs = {
-            "reference": lambda sc=sc: run_episodes(sc, mode, "kinematic", seeds, steps),
-            "compiled": lambda sc=sc: run_twin_episodes(sc, mode, seeds, steps),
+            "reference": lambda sc=sc: run_episodes(
+                sc, mode, "kinematic", seeds, steps, engine="reference"
+            ),
+            "compiled": lambda sc=sc: run_compiled_episodes(sc, mode, "kinematic", seeds, steps),
         }
         if not same_results(runs["compiled"](), runs["reference"]()):
             raise TwinMismatch(f"compiled twin differs from the reference on {name} {mode}")

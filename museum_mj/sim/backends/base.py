@@ -104,7 +104,13 @@ class BatchBackend:
 
     def step(self) -> None:
         """Advance every episode by one control step of `scenario.control_dt` s."""
-        self._target_positions = self._targets.step()
+        self.step_with(self.wheel_speeds, self._targets.step())
+
+    def step_with(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
+        """`step` with wheel speeds (E, R, 2) rad/s already saturated and the targets already
+        moved to (E, M, 2) m by the caller: the compiled engine, which walks them itself."""
+        self.wheel_speeds = wheel_speeds
+        self._target_positions = target_positions
         self._advance()
         self.step_count += 1
 

@@ -1,0 +1,191 @@
+"""What the compiled step reads and writes, as three Warp structs, and their host builders.
+
+- `Constants`: the scenario's laws, per-robot sizes, the wall segments, the learner's actions
+  and the targets' start uniforms; read, never written.
+- `Draws`: one block of `BLOCK` steps of each episode's random numbers, drawn on the host from
+  its own streams exactly as the reference's `BlockNoise` refills (`draw_into`).
+- `Episodes`: the whole state of E episodes, every array with a leading episode axis: poses,
+  targets, the readings, wheels, wander, the policies' state and the metric sums.
+
+On Warp's CPU device, `array.numpy()` is a view of the same memory: the host reads results
+and writes poses (from MuJoCo) without copies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from museum_mj.control.learner import LearningTrace
+from museum_mj.engine._warp import wp
+from museum_mj.engine.apf import APFKnots, apf_knots
+from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.drive import DriveLaw, drive_law
+from museum_mj.engine.learner import LearnerRule, learner_rule
+from museum_mj.engine.policies import AllAdjustRule, all_adjust_rule
+from museum_mj.engine.world import TargetWalk, target_walk
+from museum_mj.engine.world_arrays import BLOCK, draw_block
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.seeding import EpisodeStreams
+
+F64 = wp.float64
+
+
+@wp.struct
+class Constants:
+    """What every step reads but never changes. Shapes: R robots, W walls, A actions."""
+
+    knots: APFKnots
+    law: DriveLaw
+    walk: TargetWalk
+    adjust: AllAdjustRule
+    learn: LearnerRule
+    turn_probability: F64
+    strength: F64  # the wander vector's scale
+    dt: F64  # s, the control step
+    sensing_range: F64  # m
+    wheel_radius: wp.array(dtype=F64)  # (R,) m
+    axle_length: wp.array(dtype=F64)  # (R,) m
+    chassis_radius: wp.array(dtype=F64)  # (R,) m
+    max_wheel_speed: wp.array(dtype=F64)  # (R,) rad/s
+    walls: wp.array2d(dtype=F64)  # (W, 4) segments x0, y0, x1, y1, m
+    actions: wp.array(dtype=F64)  # (A,) the learner's weights
+    target_start: wp.array3d(dtype=F64)  # (E, M, 3) the targets' start uniforms
+
+
+@wp.struct
+class Draws:
+    """One block of each episode's numbers, index k = step % BLOCK."""
+
+    target_noise: wp.array3d(dtype=F64)  # (E, BLOCK, M) standard normal
+    wander_u: wp.array4d(dtype=F64)  # (E, BLOCK, R, 2) uniform
+    learner_u: wp.array4d(dtype=F64)  # (E, BLOCK, R, A) uniform, (E, 1, 1, 1) unless learning
+
+
+@wp.struct
+class Episodes:
+    """The state of E episodes (`museum_mj.engine.step`'s docstring gives the order)."""
+
+    poses: wp.array3d(dtype=F64)  # (E, R, 3) x, y [m], yaw [rad]
+    target_pos: wp.array3d(dtype=F64)  # (E, M, 2) m
+    target_heading: wp.array2d(dtype=F64)  # (E, M) rad
+    target_xy: wp.array4d(dtype=F64)  # (E, R, M, 2) readings as `engine.sensing.sense_robot`
+    target_seen: wp.array3d(dtype=wp.bool)
+    robot_xy: wp.array4d(dtype=F64)  # (E, R, R, 2)
+    robot_seen: wp.array3d(dtype=wp.bool)
+    wall_xy: wp.array4d(dtype=F64)  # (E, R, W, 2)
+    wall_seen: wp.array3d(dtype=wp.bool)
+    wheels: wp.array3d(dtype=F64)  # (E, R, 2) rad/s, saturated after the act
+    push: wp.array3d(dtype=F64)  # (E, R, 2) m, the twin's separation scratch
+    wander_heading: wp.array2d(dtype=F64)  # (E, R) rad
+    wander_vec: wp.array3d(dtype=F64)  # (E, R, 2)
+    weights: wp.array2d(dtype=F64)  # (E, R) the weights in force
+    attraction: wp.array3d(dtype=F64)  # (E, R, M) the weights handed to the APF
+    was_crowded: wp.array3d(dtype=wp.bool)  # all-adjust (`engine.policies`)
+    target_weights: wp.array3d(dtype=F64)
+    q: wp.array4d(dtype=F64)  # the learner (`engine.learner`): (E, R, S * S, A) values
+    visits: wp.array3d(dtype=wp.int64)
+    action: wp.array2d(dtype=wp.int32)
+    state: wp.array3d(dtype=wp.int32)
+    unchanged: wp.array2d(dtype=wp.int32)
+    steps: wp.array(dtype=wp.int32)
+    terms: wp.array3d(dtype=F64)
+    counts: wp.array2d(dtype=wp.int64)
+    window_counts: wp.array3d(dtype=wp.int64)
+    window_values: wp.array3d(dtype=F64)
+    observers: wp.array2d(dtype=wp.int32)  # (E, M) robots observing each target
+    waste_steps: wp.array(dtype=wp.int64)  # (E,) the metric sums
+    targets_observed_sum: wp.array(dtype=F64)
+    free_robots_sum: wp.array(dtype=F64)
+    unneeded_robots_sum: wp.array(dtype=F64)
+
+
+def _array(values: np.ndarray, dtype: type = F64) -> wp.array:
+    return wp.array(np.ascontiguousarray(values), dtype=dtype, device=DEVICE)
+
+
+def _zeros(shape: tuple[int, ...], dtype: type = F64) -> wp.array:
+    return wp.zeros(shape, dtype=dtype, device=DEVICE)
+
+
+def constants(sc: Scenario, walls: np.ndarray, target_start: np.ndarray) -> Constants:
+    """`Constants` of a scenario with walls (W, 4) m and start uniforms (E, M, 3)."""
+    c = Constants()
+    c.knots = apf_knots(sc.apf, sc.sensing_range)
+    c.law = drive_law(sc.drive)
+    c.walk = target_walk(sc)
+    c.adjust = all_adjust_rule(sc.all_adjust)
+    c.learn = learner_rule(sc.learning, LearningTrace.WINDOW)
+    c.turn_probability = float(sc.wander.turn_probability)
+    c.strength = float(sc.wander.strength)
+    c.dt = float(sc.control_dt)
+    c.sensing_range = float(sc.sensing_range)
+    for key in ("wheel_radius", "axle_length", "chassis_radius", "max_wheel_speed"):
+        setattr(c, key, _array(sc.robot_values(key)))
+    c.walls = _array(walls)
+    c.actions = _array(np.asarray(sc.learning.actions, dtype=float))
+    c.target_start = _array(target_start)
+    return c
+
+
+def draws(sc: Scenario, n_episodes: int, learning: bool) -> Draws:
+    """Room for one block of draws of n_episodes episodes."""
+    d = Draws()
+    n_actions = len(sc.learning.actions)
+    d.target_noise = _zeros((n_episodes, BLOCK, sc.n_targets))
+    d.wander_u = _zeros((n_episodes, BLOCK, sc.n_robots, 2))
+    d.learner_u = _zeros(
+        (n_episodes, BLOCK, sc.n_robots, n_actions) if learning else (n_episodes, 1, 1, 1)
+    )
+    return d
+
+
+def draw_into(d: Draws, sc: Scenario, streams: Sequence[EpisodeStreams], learning: bool) -> None:
+    """The next block of every episode's numbers, in the reference's order per stream."""
+    d.target_noise.numpy()[:] = draw_block([s.targets for s in streams], (sc.n_targets,),
+                                           normal=True)  # fmt: skip
+    d.wander_u.numpy()[:] = draw_block([s.wander for s in streams], (sc.n_robots, 2))
+    if learning:
+        d.learner_u.numpy()[:] = draw_block([s.learner for s in streams],
+                                            (sc.n_robots, len(sc.learning.actions)))  # fmt: skip
+
+
+def episodes(sc: Scenario, n_episodes: int, n_walls: int, steps: int, learning: bool) -> Episodes:
+    """`Episodes` of n_episodes, zero or at their start values; the learner's tables only
+    when learning (else one cell each)."""
+    e, r, m, w = n_episodes, sc.n_robots, sc.n_targets, n_walls
+    p = sc.learning
+    size, n_actions = p.max_count + 1, len(p.actions)
+    cells = (e, r, size * size) if learning else (e, r, 1)
+    windows = max(steps // LearningTrace.WINDOW, 1)
+    s = Episodes()
+    shapes = {
+        "poses": (e, r, 3), "target_pos": (e, m, 2), "target_heading": (e, m),
+        "target_xy": (e, r, m, 2), "robot_xy": (e, r, r, 2), "wall_xy": (e, r, w, 2),
+        "wheels": (e, r, 2), "push": (e, r, 2), "wander_heading": (e, r),
+        "wander_vec": (e, r, 2), "attraction": (e, r, m), "terms": (e, r, 3),
+        "window_values": (e, windows, n_actions), "targets_observed_sum": (e,),
+        "free_robots_sum": (e,), "unneeded_robots_sum": (e,),
+    }  # fmt: skip
+    for key, shape in shapes.items():
+        setattr(s, key, _zeros(shape))
+    for key, shape in {"target_seen": (e, r, m), "robot_seen": (e, r, r),
+                       "wall_seen": (e, r, w), "was_crowded": (e, r, m)}.items():  # fmt: skip
+        setattr(s, key, _zeros(shape, wp.bool))
+    for key, shape in {"action": (e, r), "state": (e, r, 2), "unchanged": (e, r),
+                       "steps": (e,), "observers": (e, m)}.items():  # fmt: skip
+        setattr(s, key, _zeros(shape, wp.int32))
+    longs = {"visits": cells, "counts": (e, n_actions), "waste_steps": (e,),
+             "window_counts": (e, windows, n_actions)}  # fmt: skip
+    for key, shape in longs.items():
+        setattr(s, key, _zeros(shape, wp.int64))
+    s.weights = _array(np.ones((e, r)))
+    s.target_weights = _array(np.ones((e, r, m)))
+    s.q = _array(np.full((*cells, n_actions), float(p.initial_value)))
+    return s
+
+
+def as_numpy(s: Episodes) -> dict[str, np.ndarray]:
+    """Copies of every state array by name (for the tests)."""
+    return {key: getattr(s, key).numpy().copy() for key in Episodes.vars}
