@@ -3,9 +3,8 @@ engine in every row, in the resume key and in the report's cells; rows written b
 compiled engine read as reference rows.
 
 Everything runs in this process (`main(argv)`), on the kinematic backend, 20-step episodes.
-"compiled" is asked for only where the compiled engine runs today (the twin by name, no
-per-step hooks: the sweep); `run` records a trace and steps a progress bar, so it is tried on
-"reference" only.
+Both engines run on the twin; `run` records a trace and steps a progress bar, so its
+"compiled" case needs the compiled engine's per-step hooks.
 """
 
 from __future__ import annotations
@@ -104,11 +103,12 @@ def test_unknown_engine_flag_exits_2(tmp_path, capsys, cli):
     assert not (tmp_path / "results.jsonl").exists() and not (tmp_path / "out").exists()
 
 
-def test_run_records_the_engine_it_was_asked_for(tmp_path, capsys):
-    assert run_main([*RUN, "--mode", "apf", "--engine", "reference", "--out", str(tmp_path)]) == 0
+@pytest.mark.parametrize("engine", ENGINES)
+def test_run_records_the_engine_it_was_asked_for(tmp_path, capsys, engine):
+    assert run_main([*RUN, "--mode", "learning", "--engine", engine, "--out", str(tmp_path)]) == 0
     printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    (row,) = store.read_jsonl(tmp_path / "results.jsonl")
-    assert printed["engine"] == row["engine"] == "reference"
+    (row,) = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert printed["engine"] == row["engine"] == engine
 
 
 def test_plugin_policy_with_compiled_engine_is_refused_everywhere(tmp_path, capsys):
