@@ -1,9 +1,12 @@
-"""The compiled engine (issue 14): the step of the built-in path in NVIDIA Warp.
+"""The compiled engine (issue 14): the controllers of the built-in path in NVIDIA Warp.
 
-Under construction: nothing here is used by `museum_mj.episode.run_episodes` yet, which still
-runs the NumPy pipeline. So far the engine holds the building blocks for one robot of one
-episode, as `@wp.func`s that a per-episode kernel (one thread per episode, looping over its
-robots and over a block of control steps) will call, in float64 on Warp's CPU device:
+`museum_mj.episode.run_episodes(..., engine="compiled")`, the default for the paper's three
+modes, runs here: sensing, the APF vector, wander, the drive law, the three weight policies,
+the reward terms, the metric sums, the targets' walk and the kinematic twin, one Warp thread
+per episode, in float64 on Warp's CPU device, bit for bit equal to the NumPy reference
+(`engine="reference"`, which stays as the path of plug-in policies). On MuJoCo only
+`mj_step` (through `mujoco.batch`) runs outside it. The building blocks are `@wp.func`s for
+one robot or one episode:
 
 - `geometry`: glibc's `hypot`, the rotation into the robot frame, the nearest point of a wall
   segment (walls are an array of segments (W, 4), so rooms and obstacles need only segments);
@@ -24,10 +27,11 @@ robots and over a block of control steps) will call, in float64 on Warp's CPU de
   `museum_mj.sim.backends.kinematic` and `museum_mj.metrics`; `world_kernels` (one thread
   per episode over a block of steps) and `world_arrays` (NumPy wrappers and the pre-draws)
   for the tests.
-- `step`, `twin_episodes`: the kinematic twin's whole control step as one kernel (one thread
-  per episode, a block of steps, the three built-in modes), and `run_twin_episodes`, which
-  draws on the host from the episodes' streams, launches it per 512-step block and returns
-  `museum_mj.episode.EpisodeResult`s equal to `run_episodes`'s with the kinematic backend.
+- `state`: the batch's state, its constants and one block of pre-drawn numbers as three Warp
+  structs; `step`: a control step as `act`, physics and `observe`, in three kernels (the
+  twin's whole step per block of steps, or act and observe around MuJoCo on the host);
+  `episodes`: the driver behind `run_episodes`, which draws on the host from the episodes'
+  streams and returns `museum_mj.episode.EpisodeResult`s equal to the reference's.
 
 Importing any of them initialises Warp once, printing nothing (`_warp`).
 
