@@ -6,12 +6,16 @@ otherwise slope * (d - left knot) + left value with slope = (right - left value)
 left knot); the last value at and beyond the last knot, the first below the first. Each
 object pulls (or pushes) along its unit direction, magnitude / max(d, 1e-9) times its
 reading, and each part sums its objects in slot order from zero.
+
+A robot or wall beyond its repulsion's reach adds a zero of either sign to a sum that starts
+at +0 and so never is -0: leaving it out changes nothing, and where the square of its
+reading alone shows it is beyond (`engine.geometry.beyond`) its `hypot` is not computed.
 """
 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
-from museum_mj.engine.geometry import hypot
+from museum_mj.engine.geometry import beyond, hypot
 from museum_mj.sim.params import APFParams
 
 
@@ -127,6 +131,8 @@ def apf_robot(
         if robot_seen[e, r, j]:
             x = robot_xy[e, r, j, 0]
             y = robot_xy[e, r, j, 1]
+            if beyond(x, y, k.robot_reach):
+                continue
             d = hypot(x, y)
             robots += along(x, y, d, -repulsion(d, k.robot_full, k.robot_reach, k.robot_gain))
     walls = wp.vec2d(wp.float64(0.0), wp.float64(0.0))
@@ -134,6 +140,8 @@ def apf_robot(
         if wall_seen[e, r, w]:
             x = wall_xy[e, r, w, 0]
             y = wall_xy[e, r, w, 1]
+            if beyond(x, y, k.wall_reach):
+                continue
             d = hypot(x, y)
             walls += along(x, y, d, -repulsion(d, k.wall_full, k.wall_reach, k.wall_gain))
     return attraction, robots, walls

@@ -22,7 +22,7 @@ visits (E, R, S * S).
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
-from museum_mj.engine.geometry import hypot
+from museum_mj.engine.geometry import within
 from museum_mj.sim.params import LearningParams
 
 
@@ -66,9 +66,9 @@ def near_robot(
     robot_seen: wp.array3d(dtype=wp.bool),
     nearby: wp.float64,
 ) -> wp.bool:
-    """Robot r senses another robot within `nearby` m."""
+    """Robot r senses another robot within `nearby` m (its reading's `hypot` <= nearby)."""
     for j in range(robot_seen.shape[2]):
-        if robot_seen[e, r, j] and hypot(robot_xy[e, r, j, 0], robot_xy[e, r, j, 1]) <= nearby:
+        if robot_seen[e, r, j] and within(robot_xy[e, r, j, 0], robot_xy[e, r, j, 1], nearby):
             return True
     return False
 

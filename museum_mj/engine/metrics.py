@@ -3,15 +3,72 @@
 From which robot observes which target (the readings' `target_seen`): a waste step (some
 target observed by two or more robots), the targets observed, the free robots (observing
 nothing) and the unneeded robots, R minus the size of a smallest set of robots that still
-observes every observed target. The cover is exact: every robot subset is tried, as
-bitmasks (R <= `museum_mj.sim.scenario.MAX_ROBOTS` = 10, 1024 subsets), smallest first
-found by skipping subsets no smaller than the best so far. All counts are integers, so the
-sums agree with the reference exactly.
+observes every observed target. All of it comes from one pass over target_seen that forms
+each target's observers as a bitmask (R <= `museum_mj.sim.scenario.MAX_ROBOTS` = 10).
+
+The cover is exact, without trying all 2^R subsets: no observed target needs 0; one robot
+suffices when the observers of all observed targets share a robot (their AND); otherwise
+a smallest cover lies among the subsets of the robots that observe anything (a robot that
+observes nothing can be left out of any cover), which are tried as submasks of that union,
+skipping those no smaller than the best so far. All counts are integers, so the sums agree
+with the reference exactly.
 """
 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
+
+
+@wp.func
+def _observer_masks(
+    e: wp.int32, target_seen: wp.array3d(dtype=wp.bool), observers: wp.array2d(dtype=wp.int32)
+) -> wp.vec4i:
+    """Write each target's observing robots as a bitmask into observers (E, M); returns
+    (union of the masks, AND of the non-empty masks (-1 if none), targets observed, targets
+    observed by two or more robots)."""
+    union = wp.int32(0)
+    common = wp.int32(-1)
+    observed = wp.int32(0)
+    shared = wp.int32(0)
+    for m in range(target_seen.shape[2]):
+        mask = wp.int32(0)
+        for r in range(target_seen.shape[1]):
+            if target_seen[e, r, m]:
+                mask = mask | (wp.int32(1) << wp.int32(r))
+        observers[e, m] = mask
+        if mask != 0:
+            union = union | mask
+            common = common & mask
+            observed += 1
+            if (mask & (mask - 1)) != 0:  # two or more bits
+                shared += 1
+    return wp.vec4i(union, common, observed, shared)
+
+
+@wp.func
+def _cover_size(
+    e: wp.int32, observers: wp.array2d(dtype=wp.int32), union: wp.int32, common: wp.int32
+) -> wp.int32:
+    """Size of a smallest cover of episode e's observed targets from `_observer_masks`."""
+    if union == 0:
+        return 0
+    if common != 0:
+        return 1
+    best = wp.bit_count(union)  # all robots that observe anything: a cover
+    subset = (union - 1) & union
+    while subset != 0 and best > 2:  # 1 is ruled out above, so 2 cannot be beaten
+        size = wp.bit_count(subset)
+        if size >= 2 and size < best:
+            complete = wp.bool(True)
+            for m in range(observers.shape[1]):
+                if complete:
+                    mask = observers[e, m]
+                    if mask != 0 and (mask & subset) == 0:
+                        complete = False
+            if complete:
+                best = size
+        subset = (subset - 1) & union
+    return best
 
 
 @wp.func
@@ -21,25 +78,8 @@ def minimum_cover(
     """Size of a smallest set of episode e's robots that observes every observed target (0
     when none is observed), from target_seen (E, R, M); `observers` (E, M) is scratch that
     holds each target's observing robots as a bitmask."""
-    n_robots = target_seen.shape[1]
-    n_targets = target_seen.shape[2]
-    for m in range(n_targets):
-        mask = wp.int32(0)
-        for r in range(n_robots):
-            if target_seen[e, r, m]:
-                mask = mask | (wp.int32(1) << wp.int32(r))
-        observers[e, m] = mask
-    best = wp.int32(n_robots)  # every robot together observes every observed target
-    for subset in range(wp.int32(1) << wp.int32(n_robots)):
-        size = wp.bit_count(wp.int32(subset))
-        if size < best:
-            complete = wp.bool(True)
-            for m in range(n_targets):
-                if observers[e, m] != 0 and (observers[e, m] & wp.int32(subset)) == 0:
-                    complete = False
-            if complete:
-                best = size
-    return best
+    masks = _observer_masks(e, target_seen, observers)
+    return _cover_size(e, observers, masks[0], masks[1])
 
 
 @wp.func
@@ -56,28 +96,13 @@ def record_metrics(
     free robots and unneeded robots, from target_seen (E, R, M); `observers` as in
     `minimum_cover`."""
     n_robots = target_seen.shape[1]
-    n_targets = target_seen.shape[2]
-    observed = wp.int32(0)
+    masks = _observer_masks(e, target_seen, observers)
     waste = wp.int64(0)
-    for m in range(n_targets):
-        count = wp.int32(0)
-        for r in range(n_robots):
-            if target_seen[e, r, m]:
-                count += 1
-        if count >= 1:
-            observed += 1
-        if count >= 2:
-            waste = wp.int64(1)
-    free = wp.int32(0)
-    for r in range(n_robots):
-        busy = wp.bool(False)
-        for m in range(n_targets):
-            if target_seen[e, r, m]:
-                busy = True
-        if not busy:
-            free += 1
+    if masks[3] > 0:
+        waste = wp.int64(1)
+    free = n_robots - wp.bit_count(masks[0])
     waste_steps[e] = waste_steps[e] + waste
-    targets_observed_sum[e] = targets_observed_sum[e] + wp.float64(observed)
+    targets_observed_sum[e] = targets_observed_sum[e] + wp.float64(masks[2])
     free_robots_sum[e] = free_robots_sum[e] + wp.float64(free)
-    unneeded = n_robots - minimum_cover(e, target_seen, observers)
+    unneeded = n_robots - _cover_size(e, observers, masks[0], masks[1])
     unneeded_robots_sum[e] = unneeded_robots_sum[e] + wp.float64(unneeded)

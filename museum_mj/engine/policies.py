@@ -18,7 +18,7 @@ target_xy (E, R, M, 2) m and target_seen (E, R, M), robot_xy (E, R, R, 2) m and 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
-from museum_mj.engine.geometry import hypot
+from museum_mj.engine.geometry import hypot, within
 from museum_mj.sim.params import AllAdjustParams
 
 RULE_PER_ENCOUNTER, RULE_PER_STEP = 0, 1
@@ -69,15 +69,15 @@ def crowded_on(
     robot_seen: wp.array3d(dtype=wp.bool),
     distance: wp.float64,
 ) -> wp.bool:
-    """Robot r senses target m and another robot it senses within `distance` m of it."""
+    """Robot r senses target m and another robot it senses within `distance` m of it (the
+    `hypot` of the gap between their readings <= distance)."""
     if not target_seen[e, r, m]:
         return False
     for j in range(robot_seen.shape[2]):
-        if robot_seen[e, r, j]:
-            gap = hypot(robot_xy[e, r, j, 0] - target_xy[e, r, m, 0],
-                        robot_xy[e, r, j, 1] - target_xy[e, r, m, 1])  # fmt: skip
-            if gap <= distance:
-                return True
+        gap_x = robot_xy[e, r, j, 0] - target_xy[e, r, m, 0]
+        gap_y = robot_xy[e, r, j, 1] - target_xy[e, r, m, 1]
+        if robot_seen[e, r, j] and within(gap_x, gap_y, distance):
+            return True
     return False
 
 

@@ -2,19 +2,15 @@
 
 Each object's offset is formed in the world frame (target - robot, other - robot, nearest
 wall point - robot), its range from that offset with glibc's `hypot` (so |a - b| == |b - a|
-and seeing is mutual, the boundary included), then one rotation gives the robot frame
-(x forward, y left). Unseen objects read as zero; a robot never senses itself.
+and seeing is mutual, the boundary included; `hypot` is computed only near the boundary, see
+`engine.geometry.within`), then one rotation gives the robot frame (x forward, y left).
+Unseen objects read as zero; a robot never senses itself.
 """
 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
-from museum_mj.engine.geometry import hypot, nearest_on_segment, rotate_into
-
-# hypot decides what is seen within this relative band around the range squared; formed in
-# Python, since arithmetic on literals inside a Warp function is float32
-_BELOW = 1.0 - 1e-9
-_ABOVE = 1.0 + 1e-9
+from museum_mj.engine.geometry import nearest_on_segment, rotate_into, within
 
 
 @wp.func
@@ -23,16 +19,8 @@ def read_offset(
 ) -> tuple[wp.bool, wp.float64, wp.float64]:
     """(seen, forward [m], left [m]) of a world offset (dx, dy) [m] from a robot whose yaw has
     cosine c and sine s: seen within `sensing_range` m, boundary included; zero if unseen.
-
-    `hypot` decides only near the boundary: dx^2 + dy^2 and hypot are both within 2 ulp of the
-    true square and length, so outside a relative band of 1e-9 around the range squared the
-    square alone decides as hypot would, at a fraction of its cost.
-    """
-    square = dx * dx + dy * dy
-    reach = sensing_range * sensing_range
-    seen = square < reach * wp.float64(_BELOW)
-    if not seen and square <= reach * wp.float64(_ABOVE):
-        seen = hypot(dx, dy) <= sensing_range
+    `hypot` decides only near the boundary (`engine.geometry.within`)."""
+    seen = within(dx, dy, sensing_range)
     if seen:
         lx, ly = rotate_into(dx, dy, c, s)
         return True, lx, ly
