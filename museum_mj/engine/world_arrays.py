@@ -32,12 +32,27 @@ def draw_block(
     shape: tuple[int, ...],
     block: int = BLOCK,
     normal: bool = False,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """(E, block, *shape) the next block of each episode's numbers, uniform in [0, 1) or
-    standard normal, exactly as one refill of `BlockNoise(generators, shape, block)`."""
-    draw = [g.standard_normal((block, *shape)) if normal else g.random((block, *shape))
-            for g in generators]  # fmt: skip
-    return np.stack(draw) if draw else np.empty((0, block, *shape))
+    standard normal, exactly as one refill of `BlockNoise(generators, shape, block)`.
+
+    Each episode's numbers are drawn straight into its row (a generator fills `out=` in the
+    order it would fill a new array), into `out` if given: a C-contiguous float64 array of
+    that shape, such as the `numpy()` view of a Warp array on the CPU, which is returned.
+    """
+    size = (len(generators), block, *shape)
+    if out is None:
+        out = np.empty(size)
+    elif out.shape != size or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out: need a C-contiguous float64 array of shape {size}, got "
+                         f"{out.dtype} {out.shape}")  # fmt: skip
+    for g, row in zip(generators, out, strict=True):
+        if normal:
+            g.standard_normal(out=row)
+        else:
+            g.random(out=row)
+    return out
 
 
 def pre_draw(
