@@ -1,97 +1,142 @@
-"""The benchmark runs in its quick mode and reports every figure (its speed is not tested)."""
+"""The benchmark at tiny sizes reports every figure, consistently (its speed is not tested)."""
 
 import json
 import math
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from museum_mj.engine import episodes as compiled_episodes
-from museum_mj.lab import bench_twin
+from museum_mj.episode import ENGINES
+from museum_mj.lab import bench, bench_twin
+from museum_mj.lab import grid as grids
 from museum_mj.lab.bench import paper_grid_minutes
+from museum_mj.lab.bench_mujoco import mujoco_engines
 from museum_mj.sim.scenario import Scenario
 
-REQUIRED = {
-    "raw_physics_steps_per_s",
-    "thread_scaling",
-    "pipeline_to_raw_physics_ratio",
-    "kinematic_episode_steps_per_s",
-    "render_fps",
-    "paper_grid_minutes_mujoco",
-    "paper_grid_minutes_kinematic",
-    "machine",
-    "compiled_twin",
-}
-TWIN = {
-    "mode",
-    "batch_episodes",
-    "steps",
-    "repeats",
-    "results_equal",
-    "episode_steps_per_s",
-    "paper_grid_minutes_one_process",
-    "first_call_s",
-    "kernel_cache_dir",
-    "kernel_cache_filled",
-    "cold_first_call_s",
-}
+TOP = {"quick", "repeats", "machine", "engines", "results_equal", "twin", "mujoco",
+       "paper_grid", "compile", "team_scaling", "render_fps"}  # fmt: skip
+TINY = bench.Sizes(batch=2, repeats=2, twin_work=8, mujoco_steps=3, team_robots=(2, 3),
+                   team_work=6, render_frames=2, workers=2)  # fmt: skip
+SWEEP_BATCH = 3  # a sweep batch other than the bench's own: both are measured
 
 
 def positive(x):
     return isinstance(x, float) and math.isfinite(x) and x > 0
 
 
-def test_quick_bench_json_is_complete(tmp_path):
+@pytest.fixture
+def tiny(monkeypatch):
+    monkeypatch.setattr(bench, "QUICK", TINY)
+    monkeypatch.setattr(grids, "BATCH_EPISODES", SWEEP_BATCH)
+
+
+def report_of(capsys, argv):
+    assert bench.main(argv) == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def check_rates(r, engines):
+    assert all(positive(r[e]) for e in engines)
+    if len(engines) == 2:
+        assert r["ratio"] == pytest.approx(r["compiled"] / r["reference"])
+    else:
+        assert "ratio" not in r
+
+
+def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     path = tmp_path / "results" / "bench.json"
-    out = subprocess.run(
-        [sys.executable, "-m", "museum_mj.bench", "--quick", "--json", "--out", str(path)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=True,
-    )
-    report = json.loads(out.stdout.strip().splitlines()[-1])
+    report = report_of(capsys, ["--quick", "--json", "--out", str(path)])
     assert json.loads(path.read_text()) == report  # --out: the same report, as a file
     assert list(path.parent.iterdir()) == [path]
-    assert report.keys() >= REQUIRED
-    raw = report["raw_physics_steps_per_s"]
-    assert raw["1_thread"] > 0 and raw["2_threads"] > 0
-    for key in REQUIRED - {"machine", "raw_physics_steps_per_s", "compiled_twin"}:
-        assert positive(report[key]), key
+    assert report.keys() == TOP
+    assert report["engines"] == list(ENGINES) and report["results_equal"] is True
     assert report["machine"]["cores"] >= 1 and report["machine"]["mujoco"]
-    twin = report["compiled_twin"]
-    assert twin.keys() == TWIN
-    assert twin["results_equal"] is True and twin["mode"] == "learning"
-    assert twin["batch_episodes"] == report["batch_episodes"]
-    rates = twin["episode_steps_per_s"]
-    assert rates.keys() == {"1t2r", "3t3r"}
-    for r in rates.values():
-        assert all(positive(r[k]) for k in ("reference", "compiled", "ratio"))
-        assert r["ratio"] == pytest.approx(r["compiled"] / r["reference"])
-    for engine, minutes in twin["paper_grid_minutes_one_process"].items():
-        assert minutes == pytest.approx(
-            paper_grid_minutes(rates["3t3r"][engine], rates["1t2r"][engine])
-        )
-    assert positive(twin["first_call_s"]) and isinstance(twin["kernel_cache_filled"], bool)
-    assert twin["cold_first_call_s"] is None  # only with --cold-compile
-    text = "\n".join(bench_twin.format_section(twin))
-    assert text.startswith("compiled twin (issue 14, not yet the default)")
-    assert "3t3r" in text and "1t2r" in text
+    twin = report["twin"]
+    assert twin["batches"] == [TINY.batch, SWEEP_BATCH] and twin["mode"] == "learning"
+    for by_batch in twin["episode_steps_per_s"].values():
+        assert by_batch.keys() == {"2", "3"}
+        for batch, r in by_batch.items():
+            assert r["steps"] == TINY.twin_work // int(batch)
+            check_rates(r, ENGINES)
+    mj = report["mujoco"]
+    assert mj["batch_episodes"] == TINY.batch and mj["threads"] == 2
+    for r in mj["episode_steps_per_s"].values():
+        check_rates(r, ENGINES)
+    replay = mj["replay"]
+    assert replay["same_trajectory"] is True  # the replay retraces the pipeline's motion
+    raw = replay["control_steps_per_s"]
+    assert positive(raw["1_thread"]) and positive(raw["2_threads"])
+    assert replay["thread_scaling"] == pytest.approx(raw["2_threads"] / raw["1_thread"])
+    for e, ratio in mj["pipeline_to_replay_ratio"].items():
+        assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / raw["2_threads"])
+    grid = report["paper_grid"]
+    assert grid["kinematic_batch_episodes"] == SWEEP_BATCH and grid["kinematic_workers"] == 2
+    sweep, mj_rates = grid["kinematic_sweep_episode_steps_per_s"], mj["episode_steps_per_s"]
+    for e in ENGINES:
+        assert grid["kinematic_minutes"][e] == pytest.approx(
+            paper_grid_minutes(sweep["3t3r"][e], sweep["1t2r"][e]))  # fmt: skip
+        assert grid["mujoco_minutes"][e] == pytest.approx(
+            paper_grid_minutes(mj_rates["3t3r"][e], mj_rates["1t2r"][e]))  # fmt: skip
+    c = report["compile"]
+    assert positive(c["first_call_s"]) and isinstance(c["kernel_cache_filled"], bool)
+    assert c["cold_first_call_s"] is None  # only with --cold-compile
+    team = report["team_scaling"]
+    assert team["robots"] == [2, 3] and team["steps"] == TINY.team_work // TINY.batch
+    rates, us = np.array(team["episode_steps_per_s"]), np.array(team["us_per_episode_step"])
+    assert np.all(rates > 0) and np.allclose(rates * us, 1e6)
+    assert team["exponent"] == pytest.approx(np.polyfit(np.log([2, 3]), np.log(us), 1)[0])
+    assert positive(report["render_fps"]) or report["render_fps"] is None
+    text = bench.format_report(report)
+    for line in ("results equal on every configuration timed", "3t3r  batch     3",
+                 "same trajectory as the pipeline: yes", "pipeline / replay: compiled",
+                 "kinematic (2 sweep workers, batch of 3)", "R  3:", "issue 16"):  # fmt: skip
+        assert line in text, line
 
 
-def test_a_compiled_twin_that_differs_is_not_timed(monkeypatch):
+def test_one_engine_alone_has_no_ratios(tiny, capsys):
+    report = report_of(capsys, ["--quick", "--json", "--engine", "reference"])
+    assert report["engines"] == ["reference"] and report["results_equal"] is None
+    for r in report["twin"]["episode_steps_per_s"]["3t3r"].values():
+        check_rates(r, ["reference"])
+    assert report["mujoco"]["pipeline_to_replay_ratio"].keys() == {"reference"}
+    assert report["team_scaling"] is None  # the team-size section measures the compiled engine
+    assert "team size" not in bench.format_report(report)
+
+
+def differing(only_on=None):
+    """A compiled engine whose results are those of the wrong episodes (on `only_on`)."""
     real = compiled_episodes.run_compiled_episodes
+
+    def run(sc, mode, backend, *args):
+        results = real(sc, mode, backend, *args)
+        name = backend if isinstance(backend, str) else backend.name
+        return results[::-1] if only_on in (None, name) else results
+
+    return run
+
+
+def test_engines_that_differ_exit_1_in_one_line_and_nothing_is_timed(tiny, monkeypatch, capsys):
     timed = []
-    monkeypatch.setattr(
-        compiled_episodes, "run_compiled_episodes", lambda sc, mode, backend, seeds, steps: real(
-            sc, mode, backend, seeds, steps)[::-1]  # the results of the wrong episodes
-    )  # fmt: skip
-    monkeypatch.setattr(bench_twin, "alternate", lambda *a: timed.append(a))
-    with pytest.raises(bench_twin.TwinMismatch, match="1t2r learning"):
-        bench_twin.compiled_twin(2, 5, 1, paper_grid_minutes)
+    monkeypatch.setattr(compiled_episodes, "run_compiled_episodes", differing())
+    monkeypatch.setattr(bench_twin, "alternate_times", lambda *a: timed.append(a))
+    assert bench.main(["--quick", "--json"]) == 1
+    out, err = capsys.readouterr()
+    assert out == "" and timed == []
+    assert err.splitlines() == [
+        "museum_mj.bench: error: the compiled engine's results differ from the reference's on "
+        "1t2r learning, kinematic, batch of 2: no speed is reported"
+    ]
+
+
+def test_engines_that_differ_on_mujoco_are_not_timed(monkeypatch):
+    timed = []
+    monkeypatch.setattr(compiled_episodes, "run_compiled_episodes", differing("mujoco"))
+    monkeypatch.setattr("museum_mj.lab.bench_mujoco.alternate_times", lambda *a: timed.append(a))
+    with pytest.raises(bench_twin.EngineMismatch, match="1t2r learning, mujoco, batch of 2"):
+        mujoco_engines(ENGINES, 2, 3, 1)
     assert timed == []
 
 

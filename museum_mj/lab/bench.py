@@ -1,20 +1,26 @@
-"""python -m museum_mj.bench [--json] [--quick] [--out FILE]: this machine's throughput, in one run.
+"""python -m museum_mj.bench [--json] [--quick] [--cold-compile] [--engine E] [--out FILE]:
+this machine's throughput, in one run, on both engines (`museum_mj.episode.ENGINES`).
 
-Measures, for the 3 targets + 3 robots model with the scenario's substeps:
-- raw batched physics (mujoco.batch.Batch, constant controls, no controller) on 1 and 2 threads;
-- the full pipeline (sensing, learner, APF, drive law, metrics) in learning mode on mujoco,
-  in control steps/s, and its ratio to raw physics on the same batch and threads;
-- the kinematic backend's full pipeline in episode-steps/s;
-- step + render + encode frames/s at 640x480 (`measure_fps`);
-- the estimated wall time of the paper's grid (12 configurations x 100 episodes x 20000 steps)
-  on each backend, from the measured rates of both scenarios;
-- the compiled twin (issue 14, `museum_mj.lab.bench_twin`) beside `run_episodes` kinematic,
-  its results checked equal first, and its step kernel's first-call time (--cold-compile:
-  also with an empty kernel cache, in a subprocess).
---engine compiled|reference: the engine of the pipelines' `run_episodes` (default: each mode's
-own, `museum_mj.episode.resolve_engine`); the compiled-twin section runs both.
-Timings on a shared machine are noisy: compare the ratios of one run. With --out FILE the
-report is also written, as JSON, to FILE (a temporary file, then a rename).
+Every figure is for learning mode (the paper's costliest), in episode-steps/s (one control
+step of one episode); each configuration's engines are first checked to give equal results
+on the very episodes then timed (a difference: one line, exit 1), then timed alternately.
+- twin: 1t2r and 3t3r on the kinematic twin, one process, at batch 100 and at the sweep's
+  batch (`museum_mj.lab.grid.BATCH_EPISODES`), compiled beside reference
+  (`museum_mj.lab.bench_twin`);
+- mujoco: both scenarios at batch 100 on 2 threads, and the 3t3r pipeline against a replay of
+  its own recorded commands with no controller, physics only (pipeline / replay; the replay's
+  thread scaling from 1 to 2 threads; `museum_mj.lab.bench_mujoco`);
+- paper grid: the estimated wall time of the paper's grid (12 configurations x 100 episodes x
+  20000 steps) per backend and engine, from the rates of both scenarios: on the twin with
+  the sweep's worker processes at its batch, on mujoco from one process's rates;
+- compile: the engine kernels' first call in this process, cached or compiled now
+  (--cold-compile: also with an empty kernel cache, in a subprocess, ~10 s);
+- team size: the compiled twin with R robots and R targets, R = 2, 4, .. 10, and the log-log
+  slope of the cost against R;
+- step + render + encode frames/s at 640x480 (`measure_fps`).
+--engine E measures E alone (no equality check, no ratios; the team-size section needs the
+compiled engine). Timings on a shared machine are noisy: compare the ratios of one run. With
+--out FILE the report is also written, as JSON, to FILE (a temporary file, then a rename).
 """
 
 from __future__ import annotations
@@ -26,16 +32,27 @@ import platform
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from museum_mj.atomic import write_atomic
-from museum_mj.episode import ENGINES, resolve_engine
-from museum_mj.lab.bench_twin import compiled_twin, format_section
+from museum_mj.episode import ENGINES
+from museum_mj.lab import grid as grids
+from museum_mj.lab.bench_mujoco import format_mujoco, mujoco_engines
+from museum_mj.lab.bench_twin import (
+    SCENARIOS,
+    compile_times,
+    format_compile,
+    format_scaling,
+    format_twin,
+    team_scaling,
+    twin_engines,
+)
 from museum_mj.lab.cli import EXIT_STATUS, Parser, check_output_file, cli_main, writing
-from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
 
 PAPER_EPISODES = 100
 PAPER_STEPS = 20000
@@ -62,22 +79,6 @@ def machine() -> dict[str, Any]:
     }
 
 
-def raw_physics(sc: Scenario, nsim: int, nthread: int, control_steps: int) -> float:
-    """Physics steps/s of a batch under constant controls, no Python in the loop."""
-    import mujoco.batch
-
-    from museum_mj.sim.world import compile_world
-
-    model, _ = compile_world(sc)
-    batch = mujoco.batch.Batch(model, nsim, nthread)
-    batch.bind("ctrl")[:] = 0.5 * sc.robots[0].max_wheel_speed
-    batch.step(nstep=sc.substeps)
-    start = time.perf_counter()
-    for _ in range(control_steps):
-        batch.step(nstep=sc.substeps)
-    return nsim * control_steps * sc.substeps / (time.perf_counter() - start)
-
-
 def pipeline(
     sc: Scenario, backend: str, nsim: int, control_steps: int, engine: str | None = None
 ) -> float:
@@ -95,32 +96,23 @@ def pipeline(
     return nsim * control_steps / (time.perf_counter() - start)
 
 
-def parallel_pipeline(
-    sc: Scenario,
-    backend: str,
-    nsim: int,
-    control_steps: int,
-    workers: int,
-    engine: str | None = None,
-) -> float:
-    """Summed episode-steps/s of `workers` processes each running `pipeline` at once, as the
-    kinematic sweep does (numpy in one process uses one core)."""
+def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, workers: int
+                ) -> list[float]:  # fmt: skip
+    """For each (scenario, engine) of `jobs`, the summed episode-steps/s of `workers`
+    processes each running `pipeline` on the kinematic twin at once, as the sweep does (one
+    process per core); one pool of spawned processes serves every job."""
     if workers == 1:
-        return pipeline(sc, backend, nsim, control_steps, engine)
+        return [pipeline(sc, "kinematic", batch, steps, e) for sc, e in jobs]
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        rates = pool.map(
-            pipeline,
-            [sc] * workers,
-            [backend] * workers,
-            [nsim] * workers,
-            [control_steps] * workers,
-            [engine] * workers,
-        )
-        return float(sum(rates))
+        return [
+            float(sum(pool.map(pipeline, [sc] * workers, ["kinematic"] * workers,
+                               [batch] * workers, [steps] * workers, [e] * workers)))
+            for sc, e in jobs
+        ]  # fmt: skip
 
 
 def measure_fps(
@@ -212,77 +204,96 @@ def paper_grid_minutes(rate_3t3r: float, rate_1t2r: float) -> float:
     return per_scenario * (1 / rate_3t3r + 1 / rate_1t2r) / 60
 
 
-def _median_of(repeats: int, measure: Any) -> float:
-    return float(np.median([measure() for _ in range(repeats)]))
+@dataclass(frozen=True)
+class Sizes:
+    """How much the bench runs: episodes per batch (besides the sweep's `BATCH_EPISODES`),
+    timed rounds, episode-steps per timed twin run, control steps per mujoco run, the team
+    sizes, episode-steps per team-size run, frames, and the twin sweep's worker processes."""
+
+    batch: int
+    repeats: int
+    twin_work: int
+    mujoco_steps: int
+    team_robots: tuple[int, ...]
+    team_work: int
+    render_frames: int
+    workers: int
+
+
+WORKERS = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
+TEAMS = tuple(range(2, MAX_ROBOTS + 1, 2))
+FULL = Sizes(PAPER_EPISODES, 3, 200_000, 500, TEAMS, 100_000, 300, WORKERS)
+QUICK = Sizes(PAPER_EPISODES, 1, 2_000, 20, TEAMS, 2_000, 30, WORKERS)  # runs, not speed
 
 
 def run_bench(quick: bool, cold_compile: bool = False, engine: str | None = None) -> dict[str, Any]:
-    """Every figure of the module docstring; `engine` runs the pipelines (None: the default)."""
-    sc = Scenario.preset("3t3r")
-    small = Scenario.preset("1t2r")
-    nsim = 16 if quick else PAPER_EPISODES
-    steps = 20 if quick else 1000
-    repeats = 1 if quick else 3
-    twin = compiled_twin(nsim, steps * 2, repeats, paper_grid_minutes, cold=cold_compile)
-    # interleaved repeats, medians: the machine is shared and its load drifts
-    one, two, ratio, mj = [], [], [], []
-    for _ in range(repeats):
-        one.append(raw_physics(sc, nsim, 1, steps // 2))
-        two.append(raw_physics(sc, nsim, 2, steps))
-        mj.append(pipeline(sc, "mujoco", nsim, steps, engine))
-        ratio.append(mj[-1] / (two[-1] / sc.substeps))
-    one, two, mj_rate = float(np.median(one)), float(np.median(two)), float(np.median(mj))
-    mj_rate_small = _median_of(repeats, lambda: pipeline(small, "mujoco", nsim, steps, engine))
-    kin_rate = _median_of(repeats, lambda: pipeline(sc, "kinematic", nsim, steps * 2, engine))
-    workers = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
-    kin_sweep = parallel_pipeline(sc, "kinematic", nsim, steps * 2, workers, engine)
-    kin_sweep_small = parallel_pipeline(small, "kinematic", nsim, steps * 2, workers, engine)
-    raw_control = two / sc.substeps
+    """Every figure of the module docstring, on both engines or on `engine` alone.
+
+    Raises:
+        EngineMismatch: the engines' results differ on a configuration (nothing is timed).
+    """
+    size = QUICK if quick else FULL
+    engines = ENGINES if engine is None else (engine,)
+    compiled = compile_times(cold_compile)  # first: nothing else has loaded the kernels yet
+    sweep_batch = grids.BATCH_EPISODES  # read now: the sweep's batch may change
+    batches = sorted({size.batch, sweep_batch})
+    twin = twin_engines(engines, batches, size.twin_work, size.repeats)
+    mj = mujoco_engines(engines, size.batch, size.mujoco_steps, size.repeats)
+    steps = max(1, size.twin_work // sweep_batch)
+    jobs = [(Scenario.preset(n), e) for n in SCENARIOS for e in engines]
+    swept = iter(sweep_rates(jobs, sweep_batch, steps, size.workers))
+    sweep = {n: {e: next(swept) for e in engines} for n in SCENARIOS}
+    mj_rates = mj["episode_steps_per_s"]
+    team = None
+    if "compiled" in engines:
+        team = team_scaling(size.team_robots, size.batch, size.team_work, size.repeats)
     return {
         "quick": quick,
-        "repeats": repeats,
+        "repeats": size.repeats,
         "machine": machine(),
-        "model": "3t3r",
-        "batch_episodes": nsim,
-        "substeps": sc.substeps,
-        "physics_dt_s": sc.physics_dt,
-        "control_dt_s": sc.control_dt,
-        "raw_physics_steps_per_s": {"1_thread": one, "2_threads": two},
-        "thread_scaling": two / one,
-        "pipeline_engine": resolve_engine("learning", engine),
-        "pipeline_control_steps_per_s": mj_rate,
-        "raw_physics_control_steps_per_s": raw_control,
-        "pipeline_to_raw_physics_ratio": float(np.median(ratio)),
-        "kinematic_episode_steps_per_s": kin_rate,
-        "kinematic_sweep_episode_steps_per_s": kin_sweep,
-        "kinematic_sweep_workers": workers,
-        "render_fps": render_fps(sc, 30 if quick else 300),
-        "paper_grid_minutes_mujoco": paper_grid_minutes(mj_rate, mj_rate_small),
-        "paper_grid_minutes_kinematic": paper_grid_minutes(kin_sweep, kin_sweep_small),
-        "compiled_twin": twin,
+        "engines": list(engines),
+        "results_equal": True if len(engines) == 2 else None,
+        "twin": twin,
+        "mujoco": mj,
+        "paper_grid": {
+            "kinematic_minutes": {e: paper_grid_minutes(sweep["3t3r"][e], sweep["1t2r"][e])
+                                  for e in engines},  # fmt: skip
+            "mujoco_minutes": {e: paper_grid_minutes(mj_rates["3t3r"][e], mj_rates["1t2r"][e])
+                               for e in engines},  # fmt: skip
+            "kinematic_workers": size.workers,
+            "kinematic_batch_episodes": sweep_batch,
+            "kinematic_sweep_episode_steps_per_s": sweep,
+            "mujoco_batch_episodes": size.batch,
+        },
+        "compile": compiled,
+        "team_scaling": team,
+        "render_fps": render_fps(Scenario.preset("3t3r"), size.render_frames),
     }
 
 
 def format_report(r: dict[str, Any]) -> str:
-    raw = r["raw_physics_steps_per_s"]
     fps = "unavailable" if r["render_fps"] is None else f"{r['render_fps']:.0f} frames/s"
+    g = r["paper_grid"]
+    equal = ("results equal on every configuration timed" if r["results_equal"]
+             else "one engine, nothing compared")  # fmt: skip
+    where = {"kinematic": f"{g['kinematic_workers']} sweep workers, batch of "
+                          f"{g['kinematic_batch_episodes']}",
+             "mujoco": f"one process, batch of {g['mujoco_batch_episodes']}"}  # fmt: skip
+    grid = [f"  {backend} ({where[backend]}): "
+            + ", ".join(f"{e} {m:.2f} min" for e, m in g[f"{backend}_minutes"].items())
+            for backend in where]  # fmt: skip
+    m = r["machine"]
     return "\n".join(
         [
-            f"machine: {r['machine']['cpu']}, {r['machine']['cores']} cores, "
-            f"mujoco {r['machine']['mujoco']}",
-            f"3t3r, batch of {r['batch_episodes']}, {r['substeps']} substeps of "
-            f"{r['physics_dt_s'] * 1000:.0f} ms",
-            f"raw physics      {raw['1_thread']:9.0f} steps/s on 1 thread, "
-            f"{raw['2_threads']:9.0f} on 2 ({r['thread_scaling']:.2f}x)",
-            f"full pipeline    {r['pipeline_control_steps_per_s']:9.0f} control steps/s "
-            f"= {r['pipeline_to_raw_physics_ratio']:.2f} x raw physics (median of paired runs)",
-            f"kinematic        {r['kinematic_episode_steps_per_s']:9.0f} episode-steps/s "
-            "in one process, "
-            f"{r['kinematic_sweep_episode_steps_per_s']:.0f} in {r['kinematic_sweep_workers']}",
+            f"machine: {m['cpu']}, {m['cores']} cores, mujoco {m['mujoco']}",
+            f"engines: {', '.join(r['engines'])}: {equal}",
+            *format_twin(r["twin"]),
+            *format_mujoco(r["mujoco"]),
+            "paper grid (2400 episodes x 20000 steps), estimated:",
+            *grid,
+            format_compile(r["compile"]),
+            *([] if r["team_scaling"] is None else format_scaling(r["team_scaling"])),
             f"render + encode  {fps} at 640x480",
-            f"paper grid       {r['paper_grid_minutes_mujoco']:.1f} min on mujoco, "
-            f"{r['paper_grid_minutes_kinematic']:.1f} min on kinematic",
-            *format_section(r["compiled_twin"]),
         ]
     )
 
@@ -299,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--cold-compile",
         action="store_true",
-        help="also time the step kernel's first call with an empty Warp kernel cache (~10 s)",
+        help="also time the engine's first call with an empty Warp kernel cache (~10 s)",
     )
     p.add_argument(
         "--out", type=Path, default=None, metavar="FILE", help="also write the report as JSON"
@@ -308,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--engine",
         choices=ENGINES,
         default=None,
-        help="engine of the pipelines (default: compiled for the paper's modes)",
+        help="measure this engine alone (default: both, side by side, checked equal)",
     )
     return p
 

@@ -1,11 +1,16 @@
-"""The bench's compiled-twin section (issue 14): `run_compiled_episodes` beside `run_episodes`.
+"""The bench's engine sections (issue 14): both engines side by side, cost against team size,
+compile time.
 
-`compiled_twin` checks that the compiled twin's results equal the reference's on the very
-episodes it then times, times both alternately (reference, compiled, reference, ...) in this
-process, and reports medians and their ratio, the paper-grid estimate from the one-process
-rates, and the step kernel's first call in this process, with whether Warp's kernel cache
-already held it. A cold first call (an empty kernel cache) is measured only when asked, in a
-subprocess pointed at a temporary cache (`WARP_CACHE_PATH`), since it compiles the C++ anew.
+- `side_by_side`: one configuration's run on each engine; the first, untimed run of each
+  (also the warm-up) must give the same results on both (`same_results`), else
+  `EngineMismatch` (one line, exit 1 through `museum_mj.lab.cli`) and nothing is timed; then
+  the runs are timed alternately (compiled, reference, compiled, ...) in this process.
+- `twin_engines`: 1t2r and 3t3r learning on the kinematic twin at each batch size asked for
+  (the bench: 100 and the sweep's `BATCH_EPISODES`), episode-steps/s of one process.
+- `team_scaling`: the compiled twin with R robots and R targets, R up to `MAX_ROBOTS`: cost
+  per episode-step and the log-log slope of cost against R (all-pairs sensing: near 2).
+- `first_call`, `cold_first_call`: the engine kernels' first call, with Warp's kernel cache as
+  it is and (in a subprocess pointed at an empty cache, `WARP_CACHE_PATH`) cold.
 """
 
 from __future__ import annotations
@@ -15,14 +20,19 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-from museum_mj.sim.scenario import Scenario
+from museum_mj.lab.cli import RunFailed
+from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
 
-STEP_MODULE = "wp_museum_mj.engine.step_"  # the step kernel's entries in Warp's kernel cache
+# Warp's kernel-cache entries of museum_mj.engine.step: the act, observe and step kernels live
+# there, and it is the only engine module a run compiles (the others hold functions it inlines)
+STEP_MODULE = "wp_museum_mj.engine.step_"
+SCENARIOS = ("1t2r", "3t3r")
 
 PROBE = """
 import json, os, sys, time
@@ -36,9 +46,11 @@ run_compiled_episodes(Scenario.preset(sys.argv[1]), sys.argv[2], "kinematic", [0
 print(json.dumps({"seconds": time.perf_counter() - t0, "cache": cache, "entries": before}))
 """
 
+Run = Callable[[], Any]
 
-class TwinMismatch(RuntimeError):
-    """The compiled twin's results differ from the reference's: its speed is not reported."""
+
+class EngineMismatch(RunFailed):
+    """The engines' results differ on the episodes about to be timed: no speed is reported."""
 
 
 def same_results(got: list, want: list) -> bool:
@@ -56,12 +68,113 @@ def same_results(got: list, want: list) -> bool:
     )
 
 
+def check_equal(results: dict[str, list], what: str) -> None:
+    """EngineMismatch naming `what` (the configuration) unless the compiled and reference
+    results are equal; nothing to check with one engine."""
+    if {"compiled", "reference"} <= results.keys() and not same_results(
+        results["compiled"], results["reference"]
+    ):
+        raise EngineMismatch(
+            f"the compiled engine's results differ from the reference's on {what}: "
+            "no speed is reported"
+        )
+
+
+def alternate_times(runs: dict[str, Run], repeats: int) -> dict[str, list[float]]:
+    """Wall time, s, of each run in each of `repeats` rounds, run in the dict's order."""
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def side_by_side(runs: dict[str, Run], repeats: int, what: str) -> dict[str, list[float]]:
+    """`alternate_times` of each engine's run, after `check_equal` on a first, untimed run."""
+    check_equal({engine: run() for engine, run in runs.items()}, what)
+    return alternate_times(runs, repeats)
+
+
+def rates(times: dict[str, list[float]], work: int) -> dict[str, float]:
+    """{engine: `work` (episode-steps per run) / median time, episode-steps/s}, and "ratio"
+    (compiled / reference of those rates) when both engines ran."""
+    out = {k: work / float(np.median(v)) for k, v in times.items()}
+    if {"compiled", "reference"} <= times.keys():
+        out["ratio"] = out["compiled"] / out["reference"]
+    return out
+
+
+def twin_engines(
+    engines: Sequence[str], batches: Sequence[int], work: int, repeats: int,
+    mode: str = "learning",
+) -> dict[str, Any]:  # fmt: skip
+    """Both scenarios on the kinematic twin, each engine, each batch size.
+
+    Args:
+        engines: from `museum_mj.episode.ENGINES`; batches: episodes per batch;
+        work: episode-steps per timed run (steps = work // batch); repeats: rounds.
+    Returns: {"mode", "batches", "episode_steps_per_s": {scenario: {str(batch): {"steps",
+        each engine's rate (episode-steps/s of one process), "ratio"}}}}.
+    Raises:
+        EngineMismatch: the engines' results differ on a configuration.
+    """
+    from museum_mj.episode import run_episodes
+
+    out: dict[str, dict[str, Any]] = {}
+    for name in SCENARIOS:
+        sc, out[name] = Scenario.preset(name), {}
+        for batch in batches:
+            seeds, steps = list(range(batch)), max(1, work // batch)
+            runs = {e: partial(run_episodes, sc, mode, "kinematic", seeds, steps, engine=e)
+                    for e in engines}  # fmt: skip
+            times = side_by_side(runs, repeats, f"{name} {mode}, kinematic, batch of {batch}")
+            out[name][str(batch)] = {"steps": steps, **rates(times, batch * steps)}
+    return {"mode": mode, "batches": list(batches), "episode_steps_per_s": out}
+
+
+def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> dict[str, Any]:
+    """The compiled twin, learning, R robots and R targets for each R in `robots`.
+
+    Returns: {"robots", "batch_episodes", "steps", "episode_steps_per_s" and
+        "us_per_episode_step" (one per R, one process), "exponent" (slope of log cost
+        against log R, None for fewer than 2 sizes), "max_robots", "note"}.
+    """
+    from museum_mj.episode import run_episodes
+
+    seeds, steps = list(range(batch)), max(1, work // batch)
+    runs = {}
+    for r in robots:
+        sc = Scenario.custom(r, r)
+        run_episodes(sc, "learning", "kinematic", seeds, 1, engine="compiled")  # warm-up
+        runs[str(r)] = partial(run_episodes, sc, "learning", "kinematic", seeds, steps,
+                               engine="compiled")  # fmt: skip
+    seconds = [float(np.median(t)) for t in alternate_times(runs, repeats).values()]
+    us = [1e6 * s / (batch * steps) for s in seconds]
+    slope = float(np.polyfit(np.log(robots), np.log(us), 1)[0]) if len(robots) > 1 else None
+    return {
+        "engine": "compiled",
+        "mode": "learning",
+        "robots": list(robots),
+        "batch_episodes": batch,
+        "steps": steps,
+        "episode_steps_per_s": [1e6 / u for u in us],
+        "us_per_episode_step": us,
+        "exponent": slope,
+        "max_robots": MAX_ROBOTS,
+        "note": f"as many targets as robots; 12 and 24 robots come with issue 16 (teams of any "
+        f"size): the exact minimum-cover metric is a bitmask over at most {MAX_ROBOTS} robots",
+    }
+
+
 def first_call(scenario: str = "3t3r", mode: str = "learning") -> dict[str, Any]:
-    """The step kernel's first call in this process (one episode, one step), imports excluded.
+    """The engine kernels' first call in this process (one episode, one step), imports
+    excluded.
 
     Returns {"seconds": wall time of the call, s; "kernel_cache_dir": Warp's cache;
-    "kernel_cache_filled": True when the call compiled nothing (no new step-kernel entry in
-    the cache), False when it generated and compiled the kernel}.
+    "kernel_cache_filled": True when the call compiled nothing (no new step-module entry in
+    the cache), False when it generated and compiled the kernels}.
     """
     from museum_mj.engine._warp import wp
     from museum_mj.engine.episodes import run_compiled_episodes
@@ -79,7 +192,7 @@ def cold_first_call(
     scenario: str = "3t3r", mode: str = "learning", cache: str | None = None
 ) -> dict[str, Any]:
     """The first call in a new process whose Warp kernel cache is `cache` (default: a new,
-    empty temporary directory, so Warp compiles the kernel: the cold figure).
+    empty temporary directory, so Warp compiles the kernels: the cold figure).
 
     Returns {"seconds": the call, s, imports excluded; "kernel_cache_dir": the cache the
     subprocess used; "kernel_cache_empty": whether it held nothing before the call}.
@@ -103,83 +216,44 @@ def cold_first_call(
     }
 
 
-def alternate(runs: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
-    """Median wall time, s, of each run, timed in `repeats` rounds in the dict's order."""
-    times: dict[str, list[float]] = {k: [] for k in runs}
-    for _ in range(repeats):
-        for name, run in runs.items():
-            t0 = time.perf_counter()
-            run()
-            times[name].append(time.perf_counter() - t0)
-    return {k: float(np.median(v)) for k, v in times.items()}
-
-
-def compiled_twin(
-    nsim: int,
-    steps: int,
-    repeats: int,
-    grid_minutes: Callable[[float, float], float],
-    cold: bool = False,
-    mode: str = "learning",
-) -> dict[str, Any]:
-    """The compiled twin beside the reference, for 1t2r and 3t3r in `mode`.
-
-    Args:
-        nsim: episodes per batch; steps: control steps per timed run; repeats: rounds.
-        grid_minutes: the bench's paper-grid estimate, minutes, from the (3t3r, 1t2r) rates.
-        cold: also measure the first call with an empty kernel cache (a subprocess, ~10 s).
-    Returns: the "compiled_twin" section of the bench's JSON (rates in episode-steps/s of
-        one process).
-    Raises:
-        TwinMismatch: a compiled result differs from the reference's on these episodes.
-    """
-    from museum_mj.engine.episodes import run_compiled_episodes
-    from museum_mj.episode import run_episodes
-
-    first = first_call("3t3r", mode)  # before anything else here loads the step kernel
-    seeds = list(range(nsim))
-    rates: dict[str, dict[str, float]] = {}
-    for name in ("1t2r", "3t3r"):
-        sc = Scenario.preset(name)
-        runs = {
-            "reference": lambda sc=sc: run_episodes(
-                sc, mode, "kinematic", seeds, steps, engine="reference"
-            ),
-            "compiled": lambda sc=sc: run_compiled_episodes(sc, mode, "kinematic", seeds, steps),
-        }
-        if not same_results(runs["compiled"](), runs["reference"]()):
-            raise TwinMismatch(f"compiled twin differs from the reference on {name} {mode}")
-        seconds = alternate(runs, repeats)
-        rate = {k: nsim * steps / s for k, s in seconds.items()}
-        rates[name] = {**rate, "ratio": rate["compiled"] / rate["reference"]}
+def compile_times(cold: bool) -> dict[str, Any]:
+    """The bench's "compile" section: `first_call` (call it before anything else in the
+    process loads the kernels) and, if `cold`, `cold_first_call`'s seconds (~10 s)."""
+    first = first_call()
     return {
-        "mode": mode,
-        "batch_episodes": nsim,
-        "steps": steps,
-        "repeats": repeats,
-        "results_equal": True,
-        "episode_steps_per_s": rates,
-        "paper_grid_minutes_one_process": {
-            k: grid_minutes(rates["3t3r"][k], rates["1t2r"][k]) for k in ("reference", "compiled")
-        },
         "first_call_s": first["seconds"],
         "kernel_cache_dir": first["kernel_cache_dir"],
         "kernel_cache_filled": first["kernel_cache_filled"],
-        "cold_first_call_s": cold_first_call("3t3r", mode)["seconds"] if cold else None,
+        "cold_first_call_s": cold_first_call()["seconds"] if cold else None,
     }
 
 
-def format_section(t: dict[str, Any]) -> list[str]:
-    """The text report's lines for the section `compiled_twin` returned."""
-    cached = "cached kernel" if t["kernel_cache_filled"] else "compiled now"
-    cold = "" if t["cold_first_call_s"] is None else f", cold {t['cold_first_call_s']:.1f} s"
-    grid = t["paper_grid_minutes_one_process"]
-    lines = [f"compiled twin (issue 14, not yet the default), {t['mode']}, batch of "
-             f"{t['batch_episodes']}, results equal to the reference's"]  # fmt: skip
-    for name, r in t["episode_steps_per_s"].items():
-        lines.append(f"  {name}  {r['compiled']:10.0f} episode-steps/s in one process, "
-                     f"reference {r['reference']:.0f} ({r['ratio']:.1f}x)")  # fmt: skip
-    lines.append(f"  paper grid {grid['compiled']:.2f} min in one process, reference "
-                 f"{grid['reference']:.1f} min")  # fmt: skip
-    lines.append(f"  first call {t['first_call_s']:.2f} s ({cached}){cold}")
+def _vs(r: dict[str, float]) -> str:
+    engines = [e for e in ("compiled", "reference") if e in r]
+    text = ", ".join(f"{e} {r[e]:10.0f}" for e in engines)
+    return text + (f" ({r['ratio']:.1f}x)" if "ratio" in r else "")
+
+
+def format_twin(t: dict[str, Any]) -> list[str]:
+    lines = [f"twin (kinematic), {t['mode']}, episode-steps/s of one process:"]
+    for name, by_batch in t["episode_steps_per_s"].items():
+        lines += [f"  {name}  batch {b:>5}: {_vs(r)}" for b, r in by_batch.items()]
+    return lines
+
+
+def format_compile(c: dict[str, Any]) -> str:
+    cached = "cached kernels" if c["kernel_cache_filled"] else "compiled now"
+    cold = "" if c["cold_first_call_s"] is None else f", cold {c['cold_first_call_s']:.1f} s"
+    return f"compile: engine's first call {c['first_call_s']:.2f} s ({cached}){cold}"
+
+
+def format_scaling(s: dict[str, Any]) -> list[str]:
+    lines = [f"team size: compiled twin, learning, batch of {s['batch_episodes']}, "
+             "R robots and R targets:"]  # fmt: skip
+    for r, rate, us in zip(s["robots"], s["episode_steps_per_s"], s["us_per_episode_step"],
+                           strict=True):  # fmt: skip
+        lines.append(f"  R {r:2}: {rate:10.0f} episode-steps/s, {us:7.3f} us per episode-step")
+    if s["exponent"] is not None:
+        lines.append(f"  cost ~ R^{s['exponent']:.2f} (log-log fit)")
+    lines.append(f"  {s['note']}")
     return lines

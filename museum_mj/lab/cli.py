@@ -5,7 +5,8 @@ decided here once (`cli_main`), with exactly one line on standard error for ever
 and no traceback:
   0  done;
   1  the simulation diverged, a weight policy failed (PolicyError), the executor or a worker
-     process failed (ExecutorFailed), the output folder vanished during a sweep, or an output
+     process failed (ExecutorFailed), the output folder vanished during a sweep, a check of
+     the run failed (RunFailed: the bench's two engines gave different results), or an output
      could not be written (disk full, I/O error; the line names the file and the reason): the
      command line was right but the run failed; also a bug of museum_mj ("internal error",
      the traceback with MUSEUM_MJ_TRACEBACK=1);
@@ -58,6 +59,11 @@ class ExecutorFailed(Exception):
     """The executor itself failed (Ray could not start, a worker died); one line, exit 1."""
 
 
+class RunFailed(Exception):
+    """A check of the run failed, e.g. the bench's engines disagree: not a bug of the
+    command line, not a result either; one line, exit 1."""
+
+
 class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors raise UsageError (one line) instead of printing usage."""
 
@@ -90,8 +96,8 @@ def cli_main(name: str, body: Callable[[], int], stopped: Callable[[], str] | No
             episodes are kept ("; finished episodes are kept in ...").
     Returns:
         body's code, or 2 (UsageError, ConfigError), 1 (OutputError, OSError,
-        SimulationDiverged, PolicyError, ExecutorFailed), 130 (KeyboardInterrupt), 143
-        (Terminated). `--help` still exits 0 through SystemExit. Any other exception is a
+        SimulationDiverged, PolicyError, ExecutorFailed, RunFailed), 130 (KeyboardInterrupt),
+        143 (Terminated). `--help` still exits 0 through SystemExit. Any other exception is a
         bug of museum_mj: one line "internal error" and 1 (the traceback with the
         environment variable MUSEUM_MJ_TRACEBACK=1).
     """
@@ -102,7 +108,7 @@ def cli_main(name: str, body: Callable[[], int], stopped: Callable[[], str] | No
     except (UsageError, ConfigError) as err:
         _say(f"{name}: error: {err}")
         return 2
-    except (OutputError, ExecutorFailed) as err:
+    except (OutputError, ExecutorFailed, RunFailed) as err:
         _say(f"{name}: error: {err}")
         return 1
     except OSError as err:  # a write no `writing` block named: name the file the error gives

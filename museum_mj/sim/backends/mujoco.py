@@ -69,11 +69,24 @@ class MujocoBackend(BatchBackend):
         self._mocap[:, self.index.target_mocap, :2] = self._target_positions
         self._mocap[:, self.index.target_mocap, 2] = 0.0
 
+    def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
+        """Write one control step's commands into MuJoCo, as every step does before its
+        physics: wheel speeds (E, R, 2) rad/s, already saturated, into the motors' ctrl and
+        target positions (E, M, 2) m into their mocap bodies. Changes nothing else (the bench
+        replays a pipeline's recorded commands with it and `step_physics`)."""
+        self._ctrl[:, self.index.wheel_ctrl] = wheel_speeds
+        self._mocap[:, self.index.target_mocap, :2] = target_positions
+        self._mocap[:, self.index.target_mocap, 2] = 0.0
+
+    def step_physics(self) -> None:
+        """`scenario.substeps` physics steps of every episode and nothing else: no checks, no
+        step count (raises `mujoco.batch.SimulationError`)."""
+        self._batch.step(nstep=self.scenario.substeps)
+
     def _advance(self) -> None:
-        self._ctrl[:, self.index.wheel_ctrl] = self.wheel_speeds
-        self._write_targets()
+        self.write_commands(self.wheel_speeds, self._target_positions)
         try:
-            self._batch.step(nstep=self.scenario.substeps)
+            self.step_physics()
         except mujoco.batch.SimulationError as err:
             raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
         self._check_warnings()

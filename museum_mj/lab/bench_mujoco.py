@@ -1,0 +1,130 @@
+"""The bench's MuJoCo section: each engine's learning pipeline on `mujoco.batch`, and raw
+physics measured on the pipeline's own motion.
+
+Raw batched physics under made-up controls (say, every wheel at half speed) makes other
+contacts than the robots' own motion, so its rate is no fair denominator. Here the 3t3r
+pipeline runs once recording every step's wheel speeds and target positions (`on_step`);
+the replay then steps a fresh `MujocoBackend` of the same seeds (the same start state) with
+those commands and no controller: per control step `write_commands` and `step_physics`
+only. The replay ends on the pipeline's very poses (reported as "same_trajectory"), so
+pipeline / replay is what the controllers, checks and bookkeeping cost on top of MuJoCo, on
+the same batch size and threads. Thread scaling is the replay's, on 1 and 2 threads.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from museum_mj.episode import StepView
+from museum_mj.lab.bench_twin import SCENARIOS, _vs, alternate_times, check_equal, rates
+from museum_mj.sim.scenario import Scenario
+
+THREADS = 2  # the pipeline's and the replay's; the replay also runs on 1 for the scaling
+
+
+class Recorder:
+    """An `on_step` observer keeping each step's commands and the last step's poses."""
+
+    def __init__(self, sc: Scenario, n_episodes: int, steps: int):
+        self.wheels = np.empty((steps, n_episodes, sc.n_robots, 2))
+        self.targets = np.empty((steps, n_episodes, sc.n_targets, 2))
+        self.poses: np.ndarray | None = None
+
+    def __call__(self, view: StepView) -> None:
+        self.wheels[view.step] = view.wheel_speeds
+        self.targets[view.step] = view.target_positions
+        self.poses = view.robot_poses
+
+
+def replay(sim: Any, rec: Recorder, steps: int) -> float:
+    """Wall time, s, of `steps` control steps of `sim` (a `MujocoBackend`, reset here to its
+    seeds' start) under the recorded commands, physics only."""
+    sim.reset()
+    t0 = time.perf_counter()
+    for k in range(steps):
+        sim.write_commands(rec.wheels[k], rec.targets[k])
+        sim.step_physics()
+    return time.perf_counter() - t0
+
+
+def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int) -> dict[str, Any]:
+    """Both scenarios in learning mode on mujoco, each engine, and the 3t3r replay.
+
+    Args:
+        engines: from `museum_mj.episode.ENGINES`; batch: episodes; steps: control steps per
+            run (the 1-thread replay runs half); repeats: rounds, timed alternately.
+    Returns: the "mujoco" section of the bench's JSON: rates in episode-steps/s of one
+        process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads,
+        "thread_scaling", "same_trajectory"} and "pipeline_to_replay_ratio" per engine.
+    Raises:
+        EngineMismatch: the engines' results differ on a scenario.
+    """
+    from museum_mj.episode import run_episodes
+    from museum_mj.sim.backends.mujoco import MujocoBackend
+
+    seeds, half = list(range(batch)), max(1, steps // 2)
+    rated: dict[str, dict[str, float]] = {}
+    for name in SCENARIOS:
+        sc = Scenario.preset(name)
+        sim = MujocoBackend(sc, seeds, THREADS)
+        runs = {e: partial(run_episodes, sc, "learning", sim, seeds, steps, engine=e)
+                for e in engines}  # fmt: skip
+        rec = Recorder(sc, batch, steps)
+        first = {e: run_episodes(sc, "learning", sim, seeds, steps, engine=e,
+                                 on_step=rec if k == 0 else None)
+                 for k, e in enumerate(engines)}  # fmt: skip
+        check_equal(first, f"{name} learning, mujoco, batch of {batch}")
+        if name != "3t3r":
+            rated[name] = rates(alternate_times(runs, repeats), batch * steps)
+            continue
+        one, two = MujocoBackend(sc, seeds, 1), MujocoBackend(sc, seeds, THREADS)
+        replay(two, rec, steps)  # the warm-up, and the check that it retraces the pipeline
+        same = rec.poses is not None and np.array_equal(two.robot_poses(), rec.poses)
+        replays = {"2": partial(replay, two, rec, steps), "1": partial(replay, one, rec, half)}
+        times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
+        for _ in range(repeats):  # rounds: the replays (timed by `replay`), then the pipelines
+            for k, timed in replays.items():
+                times[k].append(timed())
+            for k, t in alternate_times(runs, 1).items():
+                times[k] += t
+        raw = {"1_thread": batch * half / float(np.median(times.pop("1"))),
+               "2_threads": batch * steps / float(np.median(times.pop("2")))}  # fmt: skip
+        rated[name] = rates(times, batch * steps)
+    sc = Scenario.preset("3t3r")
+    return {
+        "mode": "learning",
+        "batch_episodes": batch,
+        "steps": steps,
+        "threads": THREADS,
+        "substeps": sc.substeps,
+        "physics_dt_s": sc.physics_dt,
+        "control_dt_s": sc.control_dt,
+        "episode_steps_per_s": rated,
+        "replay": {
+            "scenario": "3t3r",
+            "control_steps_per_s": raw,
+            "thread_scaling": raw["2_threads"] / raw["1_thread"],
+            "same_trajectory": bool(same),
+        },
+        "pipeline_to_replay_ratio": {e: rated["3t3r"][e] / raw["2_threads"] for e in engines},
+    }
+
+
+def format_mujoco(m: dict[str, Any]) -> list[str]:
+    """The text report's lines for `mujoco_engines`' section."""
+    raw, ratio = m["replay"]["control_steps_per_s"], m["pipeline_to_replay_ratio"]
+    same = "yes" if m["replay"]["same_trajectory"] else "NO: the ratio is not a fair one"
+    lines = [f"mujoco, {m['mode']}, batch of {m['batch_episodes']} on {m['threads']} threads, "
+             f"{m['substeps']} substeps of {m['physics_dt_s'] * 1000:.0f} ms, episode-steps/s:"]
+    lines += [f"  {name}  {_vs(r)}" for name, r in m["episode_steps_per_s"].items()]
+    lines.append(f"  3t3r replay of the pipeline's own commands, physics only: "
+                 f"{raw['2_threads']:.0f} control steps/s on 2 threads,")
+    lines.append(f"    {raw['1_thread']:.0f} on 1 ({m['replay']['thread_scaling']:.2f}x); "
+                 f"same trajectory as the pipeline: {same}")
+    lines.append("  pipeline / replay: " + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items()))
+    return lines  # fmt: skip
