@@ -14,7 +14,7 @@ from museum_mj.engine.sensing import sense_robot
 
 # No fused multiply-add: NumPy rounds every product and sum, and so must the engine to agree
 # in the last bit (CUDA fuses by default; every module holding engine kernels sets this)
-wp.set_module_options({"fuse_fp": False})
+wp.set_module_options({"fuse_fp": False, "enable_backward": False})  # no adjoints
 
 
 @wp.kernel

@@ -11,7 +11,7 @@ from museum_mj.engine.learner import LearnerRule, learner_episode
 from museum_mj.engine.policies import AllAdjustRule, all_adjust_episode, fixed_weights
 
 # No fused multiply-add: NumPy rounds every product and sum (see `museum_mj.engine.kernels`)
-wp.set_module_options({"fuse_fp": False})
+wp.set_module_options({"fuse_fp": False, "enable_backward": False})  # no adjoints
 
 
 @wp.kernel

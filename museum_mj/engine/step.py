@@ -33,8 +33,9 @@ from museum_mj.engine.state import Constants, Draws, Episodes
 from museum_mj.engine.twin import saturate, twin_step
 from museum_mj.engine.world import targets_reset, targets_step, wander_turned, wander_vector
 
-# No fused multiply-add, as in every module holding engine kernels (see engine.kernels)
-wp.set_module_options({"fuse_fp": False})
+# No fused multiply-add, as in every module holding engine kernels (see engine.kernels); no
+# adjoint code (nothing here is differentiated), which shortens the kernels' compile time
+wp.set_module_options({"fuse_fp": False, "enable_backward": False})
 
 MODE_APF = wp.constant(0)
 MODE_ALL_ADJUST = wp.constant(1)

@@ -16,7 +16,7 @@ from museum_mj.engine.world import (
 )
 
 # No fused multiply-add, as in every module holding engine kernels (see engine.kernels)
-wp.set_module_options({"fuse_fp": False})
+wp.set_module_options({"fuse_fp": False, "enable_backward": False})  # no adjoints
 
 
 @wp.kernel
