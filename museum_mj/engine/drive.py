@@ -1,5 +1,6 @@
 """The drive law of one robot, as `museum_mj.control.drive.drive` with
-`museum_mj.sim.diffdrive.body_to_wheels` and `saturate`, operation for operation."""
+`museum_mj.sim.diffdrive.body_to_wheels` and `saturate`, operation for operation; a division
+whose result is known exactly without it (a share or a scale of 1) is left out."""
 
 from __future__ import annotations
 
@@ -47,11 +48,26 @@ def drive_robot(
     yaw_rate = zero
     if magnitude >= law.min_force:
         v_max = wheel_radius * max_wheel_speed
-        share = wp.min(magnitude / law.force_saturation, one)
+        share = one
+        if not (magnitude >= law.force_saturation):  # else magnitude / saturation >= 1
+            share = wp.min(magnitude / law.force_saturation, one)
         v = v_max * share * wp.max(wp.cos(phi), zero)
         yaw_rate = law.turn_gain * phi
     half = yaw_rate * axle_length / wp.float64(2.0)
     left = (v - half) / wheel_radius
     right = (v + half) / wheel_radius
-    scale = wp.max(wp.max(wp.abs(left), wp.abs(right)) / max_wheel_speed, one)
+    return saturated(left, right, max_wheel_speed)
+
+
+@wp.func
+def saturated(
+    left: wp.float64, right: wp.float64, max_wheel_speed: wp.float64
+) -> tuple[wp.float64, wp.float64]:
+    """(left, right) [rad/s] scaled by max(max(|left|, |right|) / max_wheel_speed, 1), as
+    `sim.diffdrive.saturate`. Within the maximum the scale is exactly 1 (x / m <= 1 for
+    x <= m) and x / 1 is x, so the divisions are left out there."""
+    peak = wp.max(wp.abs(left), wp.abs(right))
+    if peak <= max_wheel_speed:
+        return left, right
+    scale = wp.max(peak / max_wheel_speed, wp.float64(1.0))
     return left / scale, right / scale

@@ -3,7 +3,10 @@
 Every robot drives the exact circular arc of its wheel speeds over the control step, then
 each pair closer than the sum of their chassis radii is pushed apart along the line of
 centres, each by half the overlap (all pushes from the positions after the arc), then every
-centre is clamped at least one chassis radius inside the walls. Before all that the wheel
+centre is clamped at least one chassis radius inside the walls. A pair whose squared distance
+is clearly above the square of the sum of their radii (`engine.geometry.beyond`'s band) does
+not overlap, and its push, a zero of either sign added to a sum that starts at +0 and so
+never is -0, is left out with its square root and divisions. Before all that the wheel
 speeds are saturated as `BatchBackend.set_wheel_speeds` saturates what it is sent.
 
 The clamp reads the wall segments (W, 4) but keeps every robot inside their bounding box
@@ -17,6 +20,8 @@ say.
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
+from museum_mj.engine.drive import saturated
+from museum_mj.engine.geometry import _ABOVE
 from museum_mj.engine.world import _MIN_DIST, _STRAIGHT, wheels_to_body, wrap_angle
 
 
@@ -50,10 +55,9 @@ def saturate(
     """Scale episode e's (left, right) wheel speeds (E, R, 2) rad/s in place so neither
     exceeds the robot's max_wheel_speed (R,) rad/s, as `sim.diffdrive.saturate`."""
     for r in range(wheels.shape[1]):
-        peak = wp.max(wp.abs(wheels[e, r, 0]), wp.abs(wheels[e, r, 1]))
-        scale = wp.max(peak / max_wheel_speed[r], wp.float64(1.0))
-        wheels[e, r, 0] = wheels[e, r, 0] / scale
-        wheels[e, r, 1] = wheels[e, r, 1] / scale
+        left, right = saturated(wheels[e, r, 0], wheels[e, r, 1], max_wheel_speed[r])
+        wheels[e, r, 0] = left
+        wheels[e, r, 1] = right
 
 
 @wp.func
@@ -105,11 +109,15 @@ def twin_step(
         sx = zero
         sy = zero
         for j in range(n):
-            if j != i:  # the reference's diagonal adds an exact zero
-                dx = poses[e, i, 0] - poses[e, j, 0]
-                dy = poses[e, i, 1] - poses[e, j, 1]
-                dist = wp.sqrt(dx * dx + dy * dy)  # np.linalg.norm's order
-                overlap = wp.max(chassis_radius[i] + chassis_radius[j] - dist, zero)
+            if j == i:  # the reference's diagonal adds an exact zero
+                continue
+            dx = poses[e, i, 0] - poses[e, j, 0]
+            dy = poses[e, i, 1] - poses[e, j, 1]
+            square = dx * dx + dy * dy
+            contact = chassis_radius[i] + chassis_radius[j]
+            if square <= contact * contact * wp.float64(_ABOVE):  # else no overlap (docstring)
+                dist = wp.sqrt(square)  # np.linalg.norm's order
+                overlap = wp.max(contact - dist, zero)
                 guard = wp.max(dist, wp.float64(_MIN_DIST))
                 sx = sx + half * overlap * (dx / guard)
                 sy = sy + half * overlap * (dy / guard)

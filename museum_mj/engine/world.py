@@ -54,7 +54,9 @@ def target_walk(sc: Scenario) -> TargetWalk:
 def wrap_angle(a: wp.float64) -> wp.float64:
     """(a + pi) % (2 pi) - pi [rad] with NumPy's floored `%` (the sign of the divisor)."""
     two_pi = wp.float64(_TWO_PI)
-    m = wp.mod(a + wp.float64(_PI), two_pi)
+    m = a + wp.float64(_PI)
+    if not (wp.abs(m) < two_pi):  # fmod is exact and returns m itself when |m| < 2 pi
+        m = wp.mod(m, two_pi)
     if m != wp.float64(0.0):
         if m < wp.float64(0.0):
             m = m + two_pi
