@@ -18,9 +18,10 @@ from museum_mj.sim.scenario import Scenario
 
 TOP = {"quick", "repeats", "machine", "engines", "results_equal", "twin", "mujoco",
        "paper_grid", "compile", "team_scaling", "render_fps"}  # fmt: skip
-TINY = bench.Sizes(batch=2, repeats=2, twin_work=8, mujoco_steps=3, team_robots=(2, 3),
+TINY = bench.Sizes(batch=2, repeats=1, twin_work=8, mujoco_steps=3, team_robots=(2, 3),
                    team_work=6, render_frames=2, workers=2)  # fmt: skip
 SWEEP_BATCH = 3  # a sweep batch other than the bench's own: both are measured
+# one round: each ratio (the median of the rounds' ratios) is then exactly that of the medians
 
 
 def positive(x):
@@ -140,6 +141,14 @@ def test_engines_that_differ_on_mujoco_are_not_timed(monkeypatch):
     assert timed == []
 
 
+def test_ratios_are_medians_of_paired_rounds():
+    """A round where the machine was slow for one engine moves the ratio less than it moves
+    that engine's median; both rates stay work / median time."""
+    r = bench_twin.rates({"compiled": [1.0, 2.0, 3.0], "reference": [30.0, 10.0, 20.0]}, 6)
+    assert r["compiled"] == 3.0 and r["reference"] == 0.3
+    assert r["ratio"] == pytest.approx(20 / 3)  # rounds: 30, 5, 6.67; the medians' ratio: 10
+
+
 def test_first_call_reports_the_kernel_cache_it_used(tmp_path):
     """The probe runs against the cache it is given: here a copy of this process's filled
     cache (Warp keeps one folder per version under it), since an empty one compiles ~10 s."""
@@ -150,8 +159,9 @@ def test_first_call_reports_the_kernel_cache_it_used(tmp_path):
     assert here["kernel_cache_filled"]
     filled = Path(here["kernel_cache_dir"])
     shutil.copytree(filled, tmp_path / filled.name)
-    probe = bench_twin.cold_first_call("1t2r", "apf", cache=str(tmp_path))
+    copied = sorted(e.name for e in (tmp_path / filled.name).iterdir())  # others may add to
+    probe = bench_twin.cold_first_call("1t2r", "apf", cache=str(tmp_path))  # the shared one
     used = Path(probe["kernel_cache_dir"])
     assert used == tmp_path / filled.name and not probe["kernel_cache_empty"]
     assert positive(probe["seconds"])
-    assert sorted(e.name for e in used.iterdir()) == sorted(e.name for e in filled.iterdir())
+    assert sorted(e.name for e in used.iterdir()) == copied  # the probe compiled nothing

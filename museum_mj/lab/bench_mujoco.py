@@ -21,7 +21,14 @@ from typing import Any
 import numpy as np
 
 from museum_mj.episode import StepView
-from museum_mj.lab.bench_twin import SCENARIOS, _vs, alternate_times, check_equal, rates
+from museum_mj.lab.bench_twin import (
+    SCENARIOS,
+    _vs,
+    alternate_times,
+    check_equal,
+    paired_ratio,
+    rates,
+)
 from museum_mj.sim.scenario import Scenario
 
 THREADS = 2  # the pipeline's and the replay's; the replay also runs on 1 for the scaling
@@ -60,7 +67,8 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             run (the 1-thread replay runs half); repeats: rounds, timed alternately.
     Returns: the "mujoco" section of the bench's JSON: rates in episode-steps/s of one
         process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads,
-        "thread_scaling", "same_trajectory"} and "pipeline_to_replay_ratio" per engine.
+        "thread_scaling", "same_trajectory"} and "pipeline_to_replay_ratio" per engine (the
+        ratios are medians of each round's ratio, `paired_ratio`).
     Raises:
         EngineMismatch: the engines' results differ on a scenario.
     """
@@ -92,9 +100,12 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
                 times[k].append(timed())
             for k, t in alternate_times(runs, 1).items():
                 times[k] += t
-        raw = {"1_thread": batch * half / float(np.median(times.pop("1"))),
-               "2_threads": batch * steps / float(np.median(times.pop("2")))}  # fmt: skip
+        replay_times, one_thread = times.pop("2"), times.pop("1")
+        raw = {"1_thread": batch * half / float(np.median(one_thread)),
+               "2_threads": batch * steps / float(np.median(replay_times))}  # fmt: skip
+        scaling = steps / half * paired_ratio(one_thread, replay_times)
         rated[name] = rates(times, batch * steps)
+        ratio = {e: paired_ratio(replay_times, times[e]) for e in engines}
     sc = Scenario.preset("3t3r")
     return {
         "mode": "learning",
@@ -108,10 +119,10 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         "replay": {
             "scenario": "3t3r",
             "control_steps_per_s": raw,
-            "thread_scaling": raw["2_threads"] / raw["1_thread"],
+            "thread_scaling": scaling,
             "same_trajectory": bool(same),
         },
-        "pipeline_to_replay_ratio": {e: rated["3t3r"][e] / raw["2_threads"] for e in engines},
+        "pipeline_to_replay_ratio": ratio,
     }
 
 

@@ -99,11 +99,18 @@ def side_by_side(runs: dict[str, Run], repeats: int, what: str) -> dict[str, lis
 
 def rates(times: dict[str, list[float]], work: int) -> dict[str, float]:
     """{engine: `work` (episode-steps per run) / median time, episode-steps/s}, and "ratio"
-    (compiled / reference of those rates) when both engines ran."""
+    (compiled / reference) when both engines ran: the median of each round's ratio, which the
+    machine's drifting load moves less than the ratio of the medians (the same in one round)."""
     out = {k: work / float(np.median(v)) for k, v in times.items()}
     if {"compiled", "reference"} <= times.keys():
-        out["ratio"] = out["compiled"] / out["reference"]
+        out["ratio"] = paired_ratio(times["reference"], times["compiled"])
     return out
+
+
+def paired_ratio(numerator_times: Sequence[float], denominator_times: Sequence[float]) -> float:
+    """The median over rounds of numerator time / denominator time: the rate of the second
+    run over the first's, for the same work, paired within each round."""
+    return float(np.median(np.divide(numerator_times, denominator_times)))
 
 
 def twin_engines(
