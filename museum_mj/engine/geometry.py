@@ -53,21 +53,28 @@ def _hypot_kernel(ax: wp.float64, ay: wp.float64) -> wp.float64:
 
 
 @wp.func
-def hypot(x: wp.float64, y: wp.float64) -> wp.float64:
-    """sqrt(x^2 + y^2) exactly as glibc's `hypot` (NumPy's `np.hypot`), for finite x, y."""
-    ax = wp.max(wp.abs(x), wp.abs(y))
-    ay = wp.min(wp.abs(x), wp.abs(y))
+def _hypot_scaled(ax: wp.float64, ay: wp.float64) -> wp.float64:
+    """`hypot` of ax >= ay >= 0 where a square could overflow or lose the smaller leg to
+    underflow (glibc scales them by 2^-600 or 2^600 first)."""
     eps = wp.float64(_EPS)
     scale = wp.float64(_SCALE)
     if ax > wp.float64(_LARGE):
         if ay <= ax * eps:
             return ax + ay
         return _hypot_kernel(ax * scale, ay * scale) / scale
-    if ay < wp.float64(_TINY):
-        if ax >= ay / eps:
-            return ax + ay
-        return _hypot_kernel(ax / scale, ay / scale) * scale
-    if ay <= ax * eps:
+    if ax >= ay / eps:
+        return ax + ay
+    return _hypot_kernel(ax / scale, ay / scale) * scale
+
+
+@wp.func
+def hypot(x: wp.float64, y: wp.float64) -> wp.float64:
+    """sqrt(x^2 + y^2) exactly as glibc's `hypot` (NumPy's `np.hypot`), for finite x, y."""
+    ax = wp.max(wp.abs(x), wp.abs(y))
+    ay = wp.min(wp.abs(x), wp.abs(y))
+    if ax > wp.float64(_LARGE) or ay < wp.float64(_TINY):
+        return _hypot_scaled(ax, ay)
+    if ay <= ax * wp.float64(_EPS):
         return ax + ay
     return _hypot_kernel(ax, ay)
 

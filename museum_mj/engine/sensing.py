@@ -64,11 +64,12 @@ def sense_robot(
         if seen:
             n_seen += 1
     for j in range(poses.shape[1]):
-        seen, lx, ly = read_offset(poses[e, j, 0] - x, poses[e, j, 1] - y, c, s, sensing_range)
-        if j == r:
-            seen = False
-            lx = wp.float64(0.0)
-            ly = wp.float64(0.0)
+        seen = wp.bool(False)
+        lx = wp.float64(0.0)
+        ly = wp.float64(0.0)
+        if j != r:
+            seen, lx, ly = read_offset(poses[e, j, 0] - x, poses[e, j, 1] - y, c, s,
+                                       sensing_range)  # fmt: skip
         robot_seen[e, r, j] = seen
         robot_xy[e, r, j, 0] = lx
         robot_xy[e, r, j, 1] = ly
