@@ -60,7 +60,7 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     for by_batch in twin["episode_steps_per_s"].values():
         assert by_batch.keys() == {"2", "3"}
         for batch, r in by_batch.items():
-            assert r["steps"] == TINY.twin_work // int(batch)
+            assert r["steps"] == bench_twin.run_steps(TINY.twin_work, int(batch))
             check_rates(r, ENGINES)
     mj = report["mujoco"]
     assert mj["batch_episodes"] == TINY.batch and mj["threads"] == 2
@@ -85,10 +85,12 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     assert positive(c["first_call_s"]) and isinstance(c["kernel_cache_filled"], bool)
     assert c["cold_first_call_s"] is None  # only with --cold-compile
     team = report["team_scaling"]
-    assert team["robots"] == [2, 3] and team["steps"] == TINY.team_work // TINY.batch
+    assert team["robots"] == [2, 3]
+    assert team["steps"] == bench_twin.run_steps(TINY.team_work, TINY.batch)
     rates, us = np.array(team["episode_steps_per_s"]), np.array(team["us_per_episode_step"])
     assert np.all(rates > 0) and np.allclose(rates * us, 1e6)
     assert team["exponent"] == pytest.approx(np.polyfit(np.log([2, 3]), np.log(us), 1)[0])
+    assert team["step_exponents"] == [pytest.approx(team["exponent"])]  # two sizes: one slope
     assert positive(report["render_fps"]) or report["render_fps"] is None
     text = bench.format_report(report)
     for line in ("results equal on every configuration timed", "3t3r  batch     3",
@@ -139,6 +141,13 @@ def test_engines_that_differ_on_mujoco_are_not_timed(monkeypatch):
     with pytest.raises(bench_twin.EngineMismatch, match="1t2r learning, mujoco, batch of 2"):
         mujoco_engines(ENGINES, 2, 3, 1)
     assert timed == []
+
+
+def test_timed_runs_are_whole_blocks_of_draws():
+    block = bench_twin.BLOCK
+    assert [bench_twin.run_steps(w, 100) for w in (300, 100 * block, 230 * block)] == [
+        3, block, 2 * block]  # fmt: skip
+    assert bench_twin.run_steps(100 * block, 400) == block  # a quarter block: one whole block
 
 
 def test_ratios_are_medians_of_paired_rounds():

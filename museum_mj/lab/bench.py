@@ -49,6 +49,7 @@ from museum_mj.lab.bench_twin import (
     format_compile,
     format_scaling,
     format_twin,
+    run_steps,
     team_scaling,
     twin_engines,
 )
@@ -125,8 +126,9 @@ def paper_grid_minutes(rate_3t3r: float, rate_1t2r: float) -> float:
 @dataclass(frozen=True)
 class Sizes:
     """How much the bench runs: episodes per batch (besides the sweep's `BATCH_EPISODES`),
-    timed rounds, episode-steps per timed twin run, control steps per mujoco run, the team
-    sizes, episode-steps per team-size run, frames, and the twin sweep's worker processes."""
+    timed rounds, about the episode-steps per timed twin run (`bench_twin.run_steps`),
+    control steps per mujoco run, the team sizes, about the episode-steps per team-size run,
+    frames, and the twin sweep's worker processes."""
 
     batch: int
     repeats: int
@@ -157,7 +159,7 @@ def run_bench(quick: bool, cold_compile: bool = False, engine: str | None = None
     batches = sorted({size.batch, sweep_batch})
     twin = twin_engines(engines, batches, size.twin_work, size.repeats)
     mj = mujoco_engines(engines, size.batch, size.mujoco_steps, size.repeats)
-    steps = max(1, size.twin_work // sweep_batch)
+    steps = run_steps(size.twin_work, sweep_batch)
     jobs = [(Scenario.preset(n), e) for n in SCENARIOS for e in engines]
     swept = iter(sweep_rates(jobs, sweep_batch, steps, size.workers))
     sweep = {n: {e: next(swept) for e in engines} for n in SCENARIOS}

@@ -15,6 +15,7 @@ compile time.
 
 from __future__ import annotations
 
+import inspect
 import os
 import subprocess
 import sys
@@ -28,11 +29,13 @@ import numpy as np
 
 from museum_mj.lab.cli import RunFailed
 from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
+from museum_mj.sim.seeding import BlockNoise
 
 # Warp's kernel-cache entries of museum_mj.engine.step: the act, observe and step kernels live
 # there, and it is the only engine module a run compiles (the others hold functions it inlines)
 STEP_MODULE = "wp_museum_mj.engine.step_"
 SCENARIOS = ("1t2r", "3t3r")
+BLOCK = inspect.signature(BlockNoise).parameters["block"].default  # steps per draw, both engines
 
 PROBE = """
 import json, os, sys, time
@@ -51,6 +54,15 @@ Run = Callable[[], Any]
 
 class EngineMismatch(RunFailed):
     """The engines' results differ on the episodes about to be timed: no speed is reported."""
+
+
+def run_steps(work: int, batch: int) -> int:
+    """Control steps of a timed run of about `work` episode-steps at `batch` episodes: whole
+    blocks of `BLOCK` steps once that is a quarter block or more, since both engines draw
+    their numbers a whole block at a time (a 20000-step episode draws 39 blocks), so a part
+    block would charge them draws they do not use."""
+    steps = max(1, work // batch)
+    return steps if steps < BLOCK // 4 else BLOCK * max(1, round(steps / BLOCK))
 
 
 def same_results(got: list, want: list) -> bool:
@@ -121,7 +133,7 @@ def twin_engines(
 
     Args:
         engines: from `museum_mj.episode.ENGINES`; batches: episodes per batch;
-        work: episode-steps per timed run (steps = work // batch); repeats: rounds.
+        work: about the episode-steps per timed run (`run_steps`); repeats: rounds.
     Returns: {"mode", "batches", "episode_steps_per_s": {scenario: {str(batch): {"steps",
         each engine's rate (episode-steps/s of one process), "ratio"}}}}.
     Raises:
@@ -133,7 +145,7 @@ def twin_engines(
     for name in SCENARIOS:
         sc, out[name] = Scenario.preset(name), {}
         for batch in batches:
-            seeds, steps = list(range(batch)), max(1, work // batch)
+            seeds, steps = list(range(batch)), run_steps(work, batch)
             runs = {e: partial(run_episodes, sc, mode, "kinematic", seeds, steps, engine=e)
                     for e in engines}  # fmt: skip
             times = side_by_side(runs, repeats, f"{name} {mode}, kinematic, batch of {batch}")
@@ -145,12 +157,13 @@ def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> 
     """The compiled twin, learning, R robots and R targets for each R in `robots`.
 
     Returns: {"robots", "batch_episodes", "steps", "episode_steps_per_s" and
-        "us_per_episode_step" (one per R, one process), "exponent" (slope of log cost
-        against log R, None for fewer than 2 sizes), "max_robots", "note"}.
+        "us_per_episode_step" (one per R, one process), "exponent" (the fitted slope of log
+        cost against log R, None for fewer than 2 sizes), "step_exponents" (the slope from
+        each size to the next: where the cost bends), "max_robots", "note"}.
     """
     from museum_mj.episode import run_episodes
 
-    seeds, steps = list(range(batch)), max(1, work // batch)
+    seeds, steps = list(range(batch)), run_steps(work, batch)
     runs = {}
     for r in robots:
         sc = Scenario.custom(r, r)
@@ -160,6 +173,7 @@ def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> 
     seconds = [float(np.median(t)) for t in alternate_times(runs, repeats).values()]
     us = [1e6 * s / (batch * steps) for s in seconds]
     slope = float(np.polyfit(np.log(robots), np.log(us), 1)[0]) if len(robots) > 1 else None
+    local = np.diff(np.log(us)) / np.diff(np.log(robots))
     return {
         "engine": "compiled",
         "mode": "learning",
@@ -169,6 +183,7 @@ def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> 
         "episode_steps_per_s": [1e6 / u for u in us],
         "us_per_episode_step": us,
         "exponent": slope,
+        "step_exponents": [float(x) for x in local],
         "max_robots": MAX_ROBOTS,
         "note": f"as many targets as robots; 12 and 24 robots come with issue 16 (teams of any "
         f"size): the exact minimum-cover metric is a bitmask over at most {MAX_ROBOTS} robots",
@@ -261,6 +276,8 @@ def format_scaling(s: dict[str, Any]) -> list[str]:
                            strict=True):  # fmt: skip
         lines.append(f"  R {r:2}: {rate:10.0f} episode-steps/s, {us:7.3f} us per episode-step")
     if s["exponent"] is not None:
-        lines.append(f"  cost ~ R^{s['exponent']:.2f} (log-log fit)")
+        steps = ", ".join(f"{x:.2f}" for x in s["step_exponents"])
+        lines.append(f"  cost ~ R^{s['exponent']:.2f} (log-log fit; from one size to the next "
+                     f"{steps})")  # fmt: skip
     lines.append(f"  {s['note']}")
     return lines
