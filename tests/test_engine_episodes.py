@@ -171,8 +171,9 @@ def test_a_batch_passed_in_is_reset_and_stepped() -> None:
 def test_the_default_engine_is_compiled_for_the_paper_modes_only() -> None:
     sc = Scenario.preset("1t2r")
     assert run_episodes(sc, "apf", "kinematic", [0], 5)[0].engine == "compiled"
-    plug_in = run_episodes(sc, "tests.policies_for_tests:HalfWeight", "kinematic", [0], 5)
-    assert plug_in[0].engine == "reference"
+    for backend in ("kinematic", "mujoco"):  # a plug-in policy runs the NumPy controllers
+        plug_in = run_episodes(sc, "tests.policies_for_tests:HalfWeight", backend, [0], 5)
+        assert (plug_in[0].engine, plug_in[0].backend) == ("reference", backend)
     with pytest.raises(ConfigError, match="^engine: the compiled engine runs only"):
         run_episodes(sc, "tests.policies_for_tests:HalfWeight", "kinematic", [0], 5,
                      engine="compiled")  # fmt: skip
