@@ -143,6 +143,24 @@ def test_engines_that_differ_on_mujoco_are_not_timed(monkeypatch):
     assert timed == []
 
 
+def test_the_sweep_rate_runs_the_twin_as_the_sweep_does(monkeypatch):
+    """By name: the compiled engine steps the twin in its kernel only then (a batch object is
+    stepped on the host, per step)."""
+    import museum_mj.episode
+
+    real, seen = museum_mj.episode.run_episodes, []
+
+    def spy(sc, mode, backend, *args, **kw):
+        seen.append(backend if isinstance(backend, str) else type(backend).__name__)
+        return real(sc, mode, backend, *args, **kw)
+
+    monkeypatch.setattr(museum_mj.episode, "run_episodes", spy)
+    jobs = [(Scenario.preset("1t2r"), e) for e in ENGINES]
+    assert all(positive(r) for r in bench.sweep_rates(jobs, 2, 3, workers=1))
+    assert bench.pipeline(Scenario.preset("1t2r"), "mujoco", 2, 3, "compiled") > 0
+    assert seen == ["kinematic"] * 4 + ["MujocoBackend"] * 2  # warm-up and timed run each
+
+
 def test_timed_runs_are_whole_blocks_of_draws():
     block = bench_twin.BLOCK
     assert [bench_twin.run_steps(w, 100) for w in (300, 100 * block, 230 * block)] == [

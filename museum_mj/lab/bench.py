@@ -85,12 +85,15 @@ def pipeline(
     sc: Scenario, backend: str, nsim: int, control_steps: int, engine: str | None = None
 ) -> float:
     """Episode control steps/s of the full learning pipeline on a batch of nsim episodes, on
-    `engine` (None: the default, `museum_mj.episode.resolve_engine`)."""
+    `engine` (None: the default, `museum_mj.episode.resolve_engine`), run as the sweep runs
+    it (`museum_mj.lab.tasks.run_task`): the twin by name, so that the compiled engine steps
+    it in its kernel (a batch object would be stepped on the host), mujoco as a batch built
+    before the timing."""
     from museum_mj.episode import run_episodes
     from museum_mj.sim.backends import make_batch
 
     seeds = list(range(nsim))
-    sim = make_batch(sc, backend, seeds)
+    sim = backend if backend == "kinematic" else make_batch(sc, backend, seeds)
     warm_up = min(50, control_steps)
     run_episodes(sc, "learning", sim, seeds, steps=warm_up, engine=engine)
     start = time.perf_counter()
