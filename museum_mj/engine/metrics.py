@@ -7,11 +7,11 @@ observes every observed target. All of it comes from one pass over target_seen t
 each target's observers as a bitmask (R <= `museum_mj.sim.scenario.MAX_ROBOTS` = 10).
 
 The cover is exact, without trying all 2^R subsets: no observed target needs 0; one robot
-suffices when the observers of all observed targets share a robot (their AND); otherwise
-a smallest cover lies among the subsets of the robots that observe anything (a robot that
-observes nothing can be left out of any cover), which are tried as submasks of that union,
-skipping those no smaller than the best so far. All counts are integers, so the sums agree
-with the reference exactly.
+suffices when the observers of all observed targets share a robot (their AND); otherwise a
+smallest cover lies among the subsets of the robots that observe anything (a robot that
+observes nothing can be left out of any cover), tried size by size from 2, so the first that
+covers is a smallest, and all of those robots together are a cover. All counts are integers,
+so the sums agree with the reference exactly.
 """
 
 from __future__ import annotations
@@ -46,29 +46,41 @@ def _observer_masks(
 
 
 @wp.func
+def _covers(e: wp.int32, observers: wp.array2d(dtype=wp.int32), subset: wp.int32) -> wp.bool:
+    """The robots in `subset` (a bitmask) observe every observed target of episode e."""
+    for m in range(observers.shape[1]):
+        mask = observers[e, m]
+        if mask != 0 and (mask & subset) == 0:
+            return False
+    return True
+
+
+@wp.func
 def _cover_size(
-    e: wp.int32, observers: wp.array2d(dtype=wp.int32), union: wp.int32, common: wp.int32
+    e: wp.int32,
+    observers: wp.array2d(dtype=wp.int32),
+    n_robots: wp.int32,
+    union: wp.int32,
+    common: wp.int32,
 ) -> wp.int32:
-    """Size of a smallest cover of episode e's observed targets from `_observer_masks`."""
+    """Size of a smallest cover of episode e's observed targets from `_observer_masks`:
+    subsets of the union tried size by size from 2 (Gosper's next subset of as many bits),
+    the first that covers being a smallest; the union itself covers."""
     if union == 0:
         return 0
     if common != 0:
         return 1
-    best = wp.bit_count(union)  # all robots that observe anything: a cover
-    subset = (union - 1) & union
-    while subset != 0 and best > 2:  # 1 is ruled out above, so 2 cannot be beaten
-        size = wp.bit_count(subset)
-        if size >= 2 and size < best:
-            complete = wp.bool(True)
-            for m in range(observers.shape[1]):
-                if complete:
-                    mask = observers[e, m]
-                    if mask != 0 and (mask & subset) == 0:
-                        complete = False
-            if complete:
-                best = size
-        subset = (subset - 1) & union
-    return best
+    top = wp.bit_count(union)
+    limit = wp.int32(1) << n_robots
+    for size in range(2, top):
+        subset = (wp.int32(1) << wp.int32(size)) - 1
+        while subset < limit:
+            if (subset & union) == subset and _covers(e, observers, subset):
+                return size
+            low = subset & (-subset)
+            ripple = subset + low
+            subset = (((ripple ^ subset) >> 2) / low) | ripple
+    return top
 
 
 @wp.func
@@ -79,7 +91,7 @@ def minimum_cover(
     when none is observed), from target_seen (E, R, M); `observers` (E, M) is scratch that
     holds each target's observing robots as a bitmask."""
     masks = _observer_masks(e, target_seen, observers)
-    return _cover_size(e, observers, masks[0], masks[1])
+    return _cover_size(e, observers, target_seen.shape[1], masks[0], masks[1])
 
 
 @wp.func
@@ -104,5 +116,5 @@ def record_metrics(
     waste_steps[e] = waste_steps[e] + waste
     targets_observed_sum[e] = targets_observed_sum[e] + wp.float64(masks[2])
     free_robots_sum[e] = free_robots_sum[e] + wp.float64(free)
-    unneeded = n_robots - _cover_size(e, observers, masks[0], masks[1])
+    unneeded = n_robots - _cover_size(e, observers, n_robots, masks[0], masks[1])
     unneeded_robots_sum[e] = unneeded_robots_sum[e] + wp.float64(unneeded)
