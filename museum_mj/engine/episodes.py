@@ -11,9 +11,12 @@ Two ways to run (`museum_mj.engine.step`):
 - the kinematic twin by name, without per-step hooks: one `step_kernel` launch per block of
   steps, nothing else on the host;
 - any backend (MuJoCo, or a batch passed in), or the twin with `record_trace` or `on_step`:
-  per step `act_kernel`, then the backend's physics with those wheels and targets
-  (`BatchBackend.step_with`), then `observe_kernel` on its poses. Launches are recorded once
-  and replayed, and on Warp's CPU device the host reads and writes the state in place.
+  per step `act_kernel`, then the backend's physics with those wheels and targets, then
+  `observe_kernel` on its poses. On MuJoCo the kernels write the commands into MuJoCo's
+  ctrl and mocap and read the poses from its qpos, in place (`engine.state.Link`,
+  `MujocoBackend.step_written`); other backends go through `BatchBackend.step_with` and
+  `robot_poses`. Launches are recorded once and replayed, and on Warp's CPU device the host
+  reads and writes the engine's state in place.
 
 The results are the reference's `EpisodeResult`s, built by the same code from the metric
 sums and, for the learner, its values, visits and (1, 1) trace.
@@ -36,6 +39,7 @@ from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.episode import EpisodeResult, StepView, episode_result
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.sim.backends import BatchBackend, make_batch
+from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.limits import check_memory
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import episode_streams
@@ -139,11 +143,13 @@ def _run_stepwise(
     the host between act and observe; the (steps, E, R) weight trace if asked for."""
     n = len(streams)
     launch = {"dim": n, "device": DEVICE, "record_cmd": True}
+    linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
+    link = st.link(sim.bound_arrays() if linked else None)
     if sim is None:
         act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, c, d, s], **launch)
     else:
-        act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, c, d, s], **launch)
-        observe = wp.launch(kernel.observe_kernel, inputs=[c, s], **launch)
+        act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, linked, c, d, s, link], **launch)
+        observe = wp.launch(kernel.observe_kernel, inputs=[linked, c, s, link], **launch)
     views = {key: getattr(s, key).numpy() for key in
              ("poses", "target_pos", "weights", "target_seen", "wheels")}  # fmt: skip
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
@@ -155,7 +161,10 @@ def _run_stepwise(
         act.launch()
         if trace is not None:
             trace[t] = views["weights"]
-        if sim is not None:
+        if linked:
+            sim.step_written(views["wheels"].copy(), views["target_pos"].copy())
+            observe.launch()
+        elif sim is not None:
             sim.step_with(views["wheels"].copy(), views["target_pos"].copy())
             views["poses"][:] = sim.robot_poses()
             observe.launch()

@@ -6,6 +6,9 @@
   its own streams exactly as the reference's `BlockNoise` refills (`draw_into`).
 - `Episodes`: the whole state of E episodes, every array with a leading episode axis: poses,
   targets, the readings, wheels, wander, the policies' state and the metric sums.
+- `Link`: where the physics lives when it is not the twin: MuJoCo's own qpos, ctrl and
+  mocap arrays, seen in place (`link`), so the kernels read the robots' poses and write the
+  wheel and target commands with no copies on the host.
 
 On Warp's CPU device, `array.numpy()` is a view of the same memory: the host reads results
 and writes poses (from MuJoCo) without copies.
@@ -99,6 +102,34 @@ class Episodes:
     targets_observed_sum: wp.array(dtype=F64)
     free_robots_sum: wp.array(dtype=F64)
     unneeded_robots_sum: wp.array(dtype=F64)
+
+
+@wp.struct
+class Link:
+    """MuJoCo's bound arrays of a batch (strided views of its data, never copied) and the
+    addresses of each robot's and target's entries in them."""
+
+    qpos: wp.array2d(dtype=F64)  # (E, nq)
+    ctrl: wp.array2d(dtype=F64)  # (E, nu)
+    mocap: wp.array3d(dtype=F64)  # (E, nmocap, 3) m
+    root_qpos: wp.array(dtype=wp.int32)  # (R,) first qpos address of each free joint
+    wheel_ctrl: wp.array2d(dtype=wp.int32)  # (R, 2) left, right motor
+    target_mocap: wp.array(dtype=wp.int32)  # (M,)
+
+
+def link(bound: dict[str, np.ndarray] | None) -> Link:
+    """The `Link` of a backend's `bound_arrays()` ("qpos", "ctrl", "mocap", "root_qpos",
+    "wheel_ctrl", "target_mocap"); with None an empty one, which the kernels never touch."""
+    k = Link()
+    for key, dims in (("qpos", 2), ("ctrl", 2), ("mocap", 3)):
+        a = None if bound is None else bound[key]
+        empty = np.zeros((0,) * dims)
+        setattr(k, key, wp.array(empty if a is None else a, dtype=F64, device=DEVICE,
+                                 copy=a is None))  # fmt: skip
+    for key, dims in (("root_qpos", 1), ("wheel_ctrl", 2), ("target_mocap", 1)):
+        a = np.zeros((0,) * dims) if bound is None else bound[key]
+        setattr(k, key, _array(np.asarray(a, dtype=np.int32), wp.int32))
+    return k
 
 
 def _array(values: np.ndarray, dtype: type = F64) -> wp.array:

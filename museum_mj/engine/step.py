@@ -29,7 +29,7 @@ from museum_mj.engine.learner import learner_episode
 from museum_mj.engine.metrics import record_metrics
 from museum_mj.engine.policies import all_adjust_episode, fixed_weights
 from museum_mj.engine.sensing import sense_robot
-from museum_mj.engine.state import Constants, Draws, Episodes
+from museum_mj.engine.state import Constants, Draws, Episodes, Link
 from museum_mj.engine.twin import saturate, twin_step
 from museum_mj.engine.world import targets_reset, targets_step, wander_turned, wander_vector
 
@@ -115,15 +115,47 @@ def step_kernel(
 
 
 @wp.kernel
-def act_kernel(mode: wp.int32, t: wp.int32, k: wp.int32, c: Constants, d: Draws, s: Episodes):
-    """Step t's act of episode e = tid (numbers at index k), before physics on the host."""
+def act_kernel(
+    mode: wp.int32, t: wp.int32, k: wp.int32, linked: wp.bool, c: Constants, d: Draws,
+    s: Episodes, link: Link,
+):  # fmt: skip
+    """Step t's act of episode e = tid (numbers at index k), before physics on the host;
+    `linked`: also write the wheels and targets into MuJoCo's ctrl and mocap."""
     e = wp.tid()
     if t == 0:
         start_episode(e, c, s)
     act_episode(e, mode, k, c, d, s)
+    if linked:
+        for r in range(s.wheels.shape[1]):
+            link.ctrl[e, link.wheel_ctrl[r, 0]] = s.wheels[e, r, 0]
+            link.ctrl[e, link.wheel_ctrl[r, 1]] = s.wheels[e, r, 1]
+        for m in range(s.target_pos.shape[1]):
+            link.mocap[e, link.target_mocap[m], 0] = s.target_pos[e, m, 0]
+            link.mocap[e, link.target_mocap[m], 1] = s.target_pos[e, m, 1]
+            link.mocap[e, link.target_mocap[m], 2] = wp.float64(0.0)
+
+
+@wp.func
+def free_joint_pose(e: wp.int32, r: wp.int32, link: Link, poses: wp.array3d(dtype=wp.float64)):
+    """Robot r's planar pose from its free joint's qpos, as `sim.diffdrive.free_joint_to_pose`:
+    x, y and the quaternion's yaw."""
+    a = link.root_qpos[r]
+    w = link.qpos[e, a + 3]
+    qx = link.qpos[e, a + 4]
+    qy = link.qpos[e, a + 5]
+    qz = link.qpos[e, a + 6]
+    two = wp.float64(2.0)
+    poses[e, r, 0] = link.qpos[e, a]
+    poses[e, r, 1] = link.qpos[e, a + 1]
+    poses[e, r, 2] = wp.atan2(two * (w * qz + qx * qy), wp.float64(1.0) - two * (qy * qy + qz * qz))
 
 
 @wp.kernel
-def observe_kernel(c: Constants, s: Episodes):
-    """The readings and metric sums of episode e = tid after physics on the host."""
-    observe_episode(wp.tid(), c, s)
+def observe_kernel(linked: wp.bool, c: Constants, s: Episodes, link: Link):
+    """The readings and metric sums of episode e = tid after physics on the host; `linked`:
+    first the poses from MuJoCo's qpos (else the host wrote them)."""
+    e = wp.tid()
+    if linked:
+        for r in range(s.poses.shape[1]):
+            free_joint_pose(e, r, link, s.poses)
+    observe_episode(e, c, s)

@@ -85,12 +85,34 @@ class MujocoBackend(BatchBackend):
 
     def _advance(self) -> None:
         self.write_commands(self.wheel_speeds, self._target_positions)
+        self._checked_physics()
+
+    def _checked_physics(self) -> None:
         try:
             self.step_physics()
         except mujoco.batch.SimulationError as err:
             raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
         self._check_warnings()
         self._check_state()
+
+    def bound_arrays(self) -> dict[str, np.ndarray]:
+        """MuJoCo's arrays of this batch, in place (views, never copies): "qpos" (E, nq),
+        "ctrl" (E, nu), "mocap" (E, nmocap, 3), and the addresses in them: "root_qpos" (R,)
+        each robot's free joint, "wheel_ctrl" (R, 2) its motors, "target_mocap" (M,). The
+        compiled engine reads and writes them directly (`step_written`)."""
+        ix = self.index
+        return {"qpos": self._qpos, "ctrl": self._ctrl, "mocap": self._mocap,
+                "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
+                "target_mocap": ix.target_mocap}  # fmt: skip
+
+    def step_written(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
+        """`step_with` for commands the caller has already written into `bound_arrays()`:
+        physics, the checks and the step count. wheel_speeds (E, R, 2) rad/s and target
+        positions (E, M, 2) m are what it wrote, kept as the batch's state."""
+        self.wheel_speeds = wheel_speeds
+        self._target_positions = target_positions
+        self._checked_physics()
+        self.step_count += 1
 
     def _where(self, episode: int) -> str:
         """'episode e (seed s) at control step k, t = ... s' for the step just taken."""
