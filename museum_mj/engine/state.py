@@ -174,12 +174,12 @@ def draws(sc: Scenario, n_episodes: int, learning: bool) -> Draws:
 
 def draw_into(d: Draws, sc: Scenario, streams: Sequence[EpisodeStreams], learning: bool) -> None:
     """The next block of every episode's numbers, in the reference's order per stream."""
-    d.target_noise.numpy()[:] = draw_block([s.targets for s in streams], (sc.n_targets,),
-                                           normal=True)  # fmt: skip
-    d.wander_u.numpy()[:] = draw_block([s.wander for s in streams], (sc.n_robots, 2))
+    draw_block([s.targets for s in streams], (sc.n_targets,), normal=True,
+               out=d.target_noise.numpy())  # fmt: skip
+    draw_block([s.wander for s in streams], (sc.n_robots, 2), out=d.wander_u.numpy())
     if learning:
-        d.learner_u.numpy()[:] = draw_block([s.learner for s in streams],
-                                            (sc.n_robots, len(sc.learning.actions)))  # fmt: skip
+        draw_block([s.learner for s in streams], (sc.n_robots, len(sc.learning.actions)),
+                   out=d.learner_u.numpy())  # fmt: skip
 
 
 def episodes(sc: Scenario, n_episodes: int, n_walls: int, steps: int, learning: bool) -> Episodes:

@@ -42,7 +42,7 @@ MODE_ALL_ADJUST = wp.constant(1)
 MODE_LEARNING = wp.constant(2)
 
 
-@wp.func
+@wp.func(inline=True)  # Warp hands structs by value: inlined, no copy per call
 def observe_episode(e: wp.int32, c: Constants, s: Episodes):
     """The readings of every robot of episode e (`engine.sensing.sense_robot`) and the
     metric sums of the step (`engine.metrics.record_metrics`)."""
@@ -53,7 +53,7 @@ def observe_episode(e: wp.int32, c: Constants, s: Episodes):
                    s.free_robots_sum, s.unneeded_robots_sum)  # fmt: skip
 
 
-@wp.func
+@wp.func(inline=True)
 def start_episode(e: wp.int32, c: Constants, s: Episodes):
     """The targets at their start and the first readings, as at the backend's reset."""
     targets_reset(e, c.target_start, c.walk.bound, s.target_pos, s.target_heading)
@@ -62,7 +62,7 @@ def start_episode(e: wp.int32, c: Constants, s: Episodes):
                     s.target_seen, s.robot_xy, s.robot_seen, s.wall_xy, s.wall_seen)  # fmt: skip
 
 
-@wp.func
+@wp.func(inline=True)
 def act_episode(e: wp.int32, mode: wp.int32, k: wp.int32, c: Constants, d: Draws, s: Episodes):
     """Step 1 of the module docstring for episode e, with the block's numbers at index k."""
     if mode == MODE_APF:
@@ -135,7 +135,7 @@ def act_kernel(
             link.mocap[e, link.target_mocap[m], 2] = wp.float64(0.0)
 
 
-@wp.func
+@wp.func(inline=True)
 def free_joint_pose(e: wp.int32, r: wp.int32, link: Link, poses: wp.array3d(dtype=wp.float64)):
     """Robot r's planar pose from its free joint's qpos, as `sim.diffdrive.free_joint_to_pose`:
     x, y and the quaternion's yaw."""
