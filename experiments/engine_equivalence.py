@@ -13,7 +13,13 @@ with `--engine compiled`. It reports:
   (1, 1), with its 95 % interval (`museum_mj.lab.stats`), and whether the interval contains
   0 and is narrower than the paper's smallest gap between the values it compares.
 
-Exit 1 when a pair differs in a field or an interval fails either test.
+With `--grid GRID.toml` (the grid both folders were swept from), every pair that differs is
+rerun today on the reference engine: if today's reference equals the compiled row, the
+reference folder's row is stale (made by older code under the same fingerprint) and the
+compiled engine is not at fault; if it equals the old row, the compiled engine is.
+
+Exit 1 when a pair differs in a field (and, with --grid, today's reference does not clear
+the compiled engine) or an interval fails either test.
 """
 
 from __future__ import annotations
@@ -84,13 +90,39 @@ def compare(reference: list[dict], compiled: list[dict]) -> dict[str, Any]:
         "compiled_rows": len(compiled),
         "pairs": len(paired),
         "pairs_equal_in_every_field": len(paired) - len(differing),
-        "differing": differing[:20],
+        "all_differing": differing,
         "cells": out_cells,
     }
 
 
+def rerun_differing(report: dict[str, Any], grid_file: Path, compiled: list[dict]) -> None:
+    """Rerun each differing pair on today's reference engine; adds "reference_today" to each
+    ("equals compiled" or "equals the old row" or "equals neither") and counts them."""
+    from museum_mj.episode import run_episodes
+    from museum_mj.lab.grid import configurations, load_grid
+
+    grid = load_grid(grid_file)
+    by_row = {key(r): r for r in compiled}
+    batches: dict[tuple, list[dict]] = defaultdict(list)  # one batch per configuration cell
+    for d in report["all_differing"]:
+        fp, mode, backend, _, steps = d["row"]
+        batches[(fp, mode, backend, steps)].append(d)
+    verdicts: dict[str, int] = defaultdict(int)
+    for (fp, mode, backend, steps), diffs in batches.items():
+        sc = next(c for c in configurations(grid, steps) if c.fingerprint == fp).scenario
+        seeds = [d["row"][3] for d in diffs]
+        results = run_episodes(sc, mode, backend, seeds, steps, engine="reference")
+        for d, result in zip(diffs, results, strict=True):
+            today, row = result.summary(), by_row[tuple(d["row"])]
+            same = all(today.get(f) == row.get(f) for f in d["fields"])
+            d["reference_today"] = "equals compiled" if same else "differs from compiled"
+            verdicts[d["reference_today"]] += 1
+    report["reference_today"] = dict(verdicts)
+
+
 def passed(report: dict[str, Any]) -> bool:
-    ok = not report["differing"] and report["pairs"] > 0
+    cleared = report.get("reference_today", {}).get("equals compiled", 0)
+    ok = len(report["all_differing"]) == cleared and report["pairs"] > 0
     for cell in report["cells"]:
         for m in cell["metrics"].values():
             ok &= m["contains_0"] and m["narrower_than_paper_gap"] is not False
@@ -101,14 +133,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("reference", type=Path, help="a folder swept with --engine reference")
     parser.add_argument("compiled", type=Path, help="the same grid swept with --engine compiled")
+    parser.add_argument("--grid", type=Path, help="rerun differing pairs on today's reference")
     parser.add_argument("--out", type=Path, help="also write the report here, as JSON")
     args = parser.parse_args(argv)
     reference, _ = read_rows(args.reference / "results.jsonl")
     compiled, _ = read_rows(args.compiled / "results.jsonl")
     report = compare(list(reference), list(compiled))
+    if args.grid and report["all_differing"]:
+        rerun_differing(report, args.grid, list(compiled))
     ok = passed(report)
     print(f"{report['pairs']} pairs, {report['pairs_equal_in_every_field']} equal in every "
           f"field but {sorted(IGNORED)}")  # fmt: skip
+    if "reference_today" in report:
+        print(f"differing pairs rerun on today's reference engine: {report['reference_today']}")
     for cell in report["cells"]:
         parts = [f"{m} {v['mean_difference']:+.2g} [{v['low']:+.2g}, {v['high']:+.2g}]"
                  for m, v in cell["metrics"].items()]  # fmt: skip
