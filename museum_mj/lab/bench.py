@@ -179,10 +179,12 @@ def run_bench(quick: bool, cold_compile: bool = False, engine: str | None = None
         "twin": twin,
         "mujoco": mj,
         "paper_grid": {
-            "kinematic_minutes": {e: paper_grid_minutes(sweep["3t3r"][e], sweep["1t2r"][e])
-                                  for e in engines},  # fmt: skip
-            "mujoco_minutes": {e: paper_grid_minutes(mj_rates["3t3r"][e], mj_rates["1t2r"][e])
-                               for e in engines},  # fmt: skip
+            "kinematic_minutes": {
+                e: paper_grid_minutes(sweep["3t3r"][e], sweep["1t2r"][e]) for e in engines
+            },  # fmt: skip
+            "mujoco_minutes": {
+                e: paper_grid_minutes(mj_rates["3t3r"][e], mj_rates["1t2r"][e]) for e in engines
+            },  # fmt: skip
             "kinematic_workers": size.workers,
             "kinematic_batch_episodes": sweep_batch,
             "kinematic_sweep_episode_steps_per_s": sweep,

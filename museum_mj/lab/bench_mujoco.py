@@ -130,12 +130,18 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
     """The text report's lines for `mujoco_engines`' section."""
     raw, ratio = m["replay"]["control_steps_per_s"], m["pipeline_to_replay_ratio"]
     same = "yes" if m["replay"]["same_trajectory"] else "NO: the ratio is not a fair one"
-    lines = [f"mujoco, {m['mode']}, batch of {m['batch_episodes']} on {m['threads']} threads, "
-             f"{m['substeps']} substeps of {m['physics_dt_s'] * 1000:.0f} ms, episode-steps/s:"]
+    lines = [
+        f"mujoco, {m['mode']}, batch of {m['batch_episodes']} on {m['threads']} threads, "
+        f"{m['substeps']} substeps of {m['physics_dt_s'] * 1000:.0f} ms, episode-steps/s:"
+    ]
     lines += [f"  {name}  {_vs(r)}" for name, r in m["episode_steps_per_s"].items()]
-    lines.append(f"  3t3r replay of the pipeline's own commands, physics only: "
-                 f"{raw['2_threads']:.0f} control steps/s on 2 threads,")
-    lines.append(f"    {raw['1_thread']:.0f} on 1 ({m['replay']['thread_scaling']:.2f}x); "
-                 f"same trajectory as the pipeline: {same}")
+    lines.append(
+        f"  3t3r replay of the pipeline's own commands, physics only: "
+        f"{raw['2_threads']:.0f} control steps/s on 2 threads,"
+    )
+    lines.append(
+        f"    {raw['1_thread']:.0f} on 1 ({m['replay']['thread_scaling']:.2f}x); "
+        f"same trajectory as the pipeline: {same}"
+    )
     lines.append("  pipeline / replay: " + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items()))
     return lines  # fmt: skip
