@@ -36,8 +36,8 @@ from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
 from museum_mj.engine.geometry import square_walls
 from museum_mj.engine.world_arrays import BLOCK
-from museum_mj.episode import EpisodeResult, StepView, episode_result
 from museum_mj.metrics import EpisodeMetrics
+from museum_mj.outcome import EpisodeResult, StepView, episode_result
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.limits import check_memory
