@@ -145,7 +145,9 @@ class Sizes:
 
 WORKERS = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
 TEAMS = tuple(range(2, MAX_ROBOTS + 1, 2))
-FULL = Sizes(PAPER_EPISODES, 3, 200_000, 500, TEAMS, 100_000, 300, WORKERS)
+# mujoco runs of 3 draw blocks: a run's fixed costs (streams, start, the learner's report) are
+# ~10 % of a 500-step run's time, ~3 % of these, ~0.3 % of a sweep's 20000-step episodes
+FULL = Sizes(PAPER_EPISODES, 3, 200_000, 1536, TEAMS, 100_000, 300, WORKERS)
 QUICK = Sizes(PAPER_EPISODES, 1, 2_000, 20, TEAMS, 2_000, 30, WORKERS)  # runs, not speed
 
 
