@@ -13,6 +13,7 @@ from museum_mj.lab.hazards import (
     cell_hazards,
     exponential_rate,
     group_encounters,
+    hazard_rows,
     kaplan_meier,
     km_median,
     mixed_equal_ratio,
@@ -126,6 +127,11 @@ def test_cell_hazards_from_rows():
     assert (h.n, h.events, h.exposure) == (2, 1, 400.0)
     assert h.rate.estimate == pytest.approx(2.5)  # 1 separation in 400 steps, per 1000
     assert out[(1.0, 1.0)].median.estimate == 50.0
+    rows = hazard_rows(out)
+    assert [(r["w1"], r["w2"], r["events"], r["censored"]) for r in rows] == [
+        (0.5, 1.5, 1, 1), (1.0, 1.0, 1, 0)]
+    assert rows[0]["hazard_per_1000"] == pytest.approx(2.5)
+    assert rows[0]["median_steps"] == 100.0  # S(100) = 1/2: the median is where S <= 1/2
 
 
 @pytest.mark.parametrize(("call", "message"), [
@@ -140,6 +146,8 @@ def test_cell_hazards_from_rows():
     (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [True])}), "needs mixed"),
     (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [False]), (0.5, 1.0): ([5], [True])}),
      "needs separations"),
+    (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [True]), (0.5, 1.0): ([5], [True])},
+                               "bootstrap", n_boot=10), "n_boot must be"),
 ])
 def test_bad_input_is_a_one_line_value_error(call, message):
     with pytest.raises(ValueError, match=message) as info:

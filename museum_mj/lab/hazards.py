@@ -101,9 +101,8 @@ def exponential_rate(
 def kaplan_meier(times: Sequence[float], observed: Sequence[bool]) -> tuple:
     """(event times, S(t) just after each, lower, upper of the 95 % log(-log) Greenwood band)."""
     t, o = checked(times, observed)
-    event_times = np.unique(t[o])
-    at_risk = (t[None, :] >= event_times[:, None]).sum(axis=1)
-    deaths = (t[o][None, :] == event_times[:, None]).sum(axis=1)
+    event_times, deaths = np.unique(t[o], return_counts=True)
+    at_risk = len(t) - np.searchsorted(np.sort(t), event_times, side="left")
     survival = np.cumprod(1 - deaths / at_risk)
     with np.errstate(divide="ignore", invalid="ignore"):
         greenwood = np.cumsum(deaths / (at_risk * (at_risk - deaths)))
@@ -164,6 +163,19 @@ def cell_hazards(
     return out
 
 
+def hazard_rows(hazards: Mapping[Cell, CellHazard]) -> list[dict]:
+    """One summary.csv row per cell: weights, counts, exposure (joint steps), the hazard per
+    1000 joint steps and the Kaplan-Meier median (joint steps; inf beyond the cap)."""
+    return [
+        {"w1": h.cell[0], "w2": h.cell[1], "n": h.n, "events": h.events,
+         "censored": h.n - h.events, "exposure_steps": h.exposure,
+         "hazard_per_1000": h.rate.estimate, "hazard_low": h.rate.low,
+         "hazard_high": h.rate.high, "median_steps": h.median.estimate,
+         "median_low": h.median.low, "median_high": h.median.high}
+        for h in hazards.values()
+    ]
+
+
 def _split(cells: Mapping[Cell, object]) -> tuple[list[Cell], list[Cell]]:
     mixed = [c for c in cells if c[0] != c[1]]
     equal = [c for c in cells if c[0] == c[1]]
@@ -203,11 +215,17 @@ def mixed_equal_ratio(
         return Interval(ratio, ratio * math.exp(-half), ratio * math.exp(half), n)
     if method != "bootstrap":
         raise ValueError(f"method must be 'delta' or 'bootstrap', got {method!r}")
+    if n_boot < 100:
+        raise ValueError(f"n_boot must be >= 100 for a 95 % percentile interval, got {n_boot}")
     rng = np.random.default_rng(seed)
     boot = {}
     for c, (t, o) in data.items():
-        pick = rng.integers(0, len(t), size=(n_boot, len(t)))
-        boot[c] = o[pick].sum(axis=1) / t[pick].sum(axis=1)
+        chunk = max(1, 2_000_000 // len(t))  # resamplings at a time: memory stays ~16 MB
+        parts = []
+        for start in range(0, n_boot, chunk):
+            pick = rng.integers(0, len(t), size=(min(chunk, n_boot - start), len(t)))
+            parts.append(o[pick].sum(axis=1) / t[pick].sum(axis=1))
+        boot[c] = np.concatenate(parts)
     top = np.mean([boot[c] for c in mixed], axis=0)
     bottom = np.mean([boot[c] for c in equal], axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
