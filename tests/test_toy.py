@@ -10,7 +10,7 @@ import pytest
 
 from museum_mj.control.learner import ConcurrentLearner
 from museum_mj.lab.stats import rate_difference, wilson
-from museum_mj.lab.toy import predict, state_11_rewards
+from museum_mj.lab.toy import main, predict, state_11_rewards
 from museum_mj.sim.params import LearningParams
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.sensing import Readings
@@ -73,12 +73,25 @@ def test_seeds():
         ({"steps": 2.5}, "steps"),
         ({"gap_steps": 0.5}, "gap_steps"),
         ({"low_leaves": 1.5}, "low_leaves"),
+        ({"params": LearningParams(credit="current")}, "params.credit"),
     ],
 )
 def test_bad_input(kwargs, match):
     args = {"hazard_per_1000": hazard(1, 1), "episodes": 10, "steps": 100, "seed": 0}
     with pytest.raises(ValueError, match=match):
         predict(**{**args, **kwargs})
+
+
+def test_command_line(capsys):
+    assert main(["--hazard", "3,0", "--episodes", "200", "--steps", "5000", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["hazard_per_1000"] == hazard(3, 0).tolist() and out["draw_rate"]["n"] > 150
+    assert main(["--hazard", ",".join("012345678"), "--episodes", "20", "--steps", "300"]) == 0
+    assert capsys.readouterr().out.startswith("draws ")
+    for bad in (["--hazard", "3"], ["--hazard", "3,x"], ["--hazard", "3,0", "--low-leaves", "2"]):
+        assert main(bad) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "museum_mj.lab.toy: error:" in err, err
 
 
 def _readings(together: np.ndarray, has_target: np.ndarray) -> Readings:
@@ -125,12 +138,15 @@ def learner_story(h: np.ndarray, episodes: int, steps: int, gap: float, seed: in
     return sum(draws), len(draws)
 
 
-@pytest.mark.parametrize(("mixed", "equal"), [(0.0, 0.0), (5.0, 0.0)])
+@pytest.mark.parametrize(("mixed", "equal"), [(0.0, 0.0), (5.0, 0.0), (10.0, 5.0)])
 def test_the_toy_tells_the_learners_story(mixed, equal):
+    """The real learner, fed step by step the readings of the toy's story, learns the draw
+    rate the toy predicts (their difference's Newcombe interval holds 0) and leaves as many
+    pairs undecided (ties and pairs that never met)."""
     h = hazard(mixed, equal)
-    draws, decided = learner_story(h, episodes=400, steps=4000, gap=100.0, seed=4)
-    toy = predict(h, episodes=4000, steps=4000, seed=5, gap_steps=100.0)
+    draws, decided = learner_story(h, episodes=300, steps=3000, gap=100.0, seed=4)
+    toy = predict(h, episodes=4000, steps=3000, seed=5, gap_steps=100.0)
     diff = rate_difference(draws, decided, toy.difference_counts["0.0"], toy.draw_rate.n)
     assert diff.low <= 0 <= diff.high, (draws, decided, toy.draw_rate.text(3))
-    undecided = 1 - decided / 400
+    undecided = 1 - decided / 300
     assert abs(undecided - toy.undecided_fraction) < 0.08, (undecided, toy.undecided_fraction)

@@ -25,6 +25,7 @@ or a gap at a time), vectorised over episodes, with one seeded generator.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -49,7 +50,7 @@ class ToyPrediction:
         separations_per_1000: separations per 1000 joint steps spent in (1, 1).
         together_fraction: fraction of all joint steps spent in (1, 1).
         inputs: the arguments that made it (hazard matrix per 1000 joint steps, episodes,
-            steps, seed, gap_steps, leaver_loses_target, low_leaves).
+            steps, seed, gap_steps, leaver_loses_target, low_leaves, the learner's params).
     """
 
     draw_rate: Interval
@@ -158,6 +159,8 @@ def predict(
             raise ValueError(f"{name}: need an integer >= 1, got {value!r}")
     if not math.isfinite(gap_steps) or gap_steps < 1:
         raise ValueError(f"gap_steps: need a finite number >= 1, got {gap_steps!r}")
+    if p.credit != "previous":
+        raise ValueError(f"params.credit: the toy models credit 'previous' only, got {p.credit!r}")
     for name, value in (("leaver_loses_target", leaver_loses_target), ("low_leaves", low_leaves)):
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"{name}: need a probability in [0, 1], got {value!r}")
@@ -232,5 +235,67 @@ def predict(
             "gap_steps": gap_steps,
             "leaver_loses_target": leaver_loses_target,
             "low_leaves": low_leaves,
+            "params": dataclasses.asdict(p),
         },
     )
+
+
+def _hazard_arg(text: str) -> np.ndarray:
+    """--hazard MIXED,EQUAL (off-diagonal, diagonal) or the nine entries row by row."""
+    try:
+        h = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        h = np.array([])
+    if h.size == 2:
+        return np.where(np.eye(3, dtype=bool), h[1], h[0])
+    if h.size != 9:
+        raise ValueError(f"--hazard {text!r}: need MIXED,EQUAL or 9 numbers, comma-separated")
+    return h.reshape(3, 3)
+
+
+_OPTIONS = (  # predict's arguments: name, type, default, help with the unit
+    ("episodes", int, 4000, "pairs simulated"),
+    ("steps", int, 20000, "joint control steps per episode"),
+    ("seed", int, 0, "seed of the generator"),
+    ("gap_steps", float, 1000.0, "mean joint steps apart before each encounter"),
+    ("leaver_loses_target", float, 0.5, "probability the leaver also loses the target"),
+    ("low_leaves", float, 0.5, "probability the lower of two unequal weights leaves"),
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m museum_mj.lab.toy --hazard MIXED,EQUAL [...]`: the prediction in one line,
+    or as JSON with --json; exit codes as `museum_mj.lab.cli` (2 for bad input)."""
+    from museum_mj.lab.cli import EXIT_STATUS, Parser, UsageError, cli_main
+
+    def body() -> int:
+        p = Parser(prog="python -m museum_mj.lab.toy", epilog=EXIT_STATUS)
+        p.add_argument(
+            "--hazard",
+            required=True,
+            help="per 1000 joint steps: MIXED,EQUAL or the 9 entries of the matrix, row by row",
+        )
+        for name, kind, default, text in _OPTIONS:
+            flag = "--" + name.replace("_", "-")
+            p.add_argument(flag, type=kind, default=default, help=f"{text} (default {default})")
+        p.add_argument("--json", action="store_true", help="print the prediction as JSON")
+        a = p.parse_args(argv)
+        try:
+            r = predict(_hazard_arg(a.hazard), **{o[0]: getattr(a, o[0]) for o in _OPTIONS})
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+        shares = ", ".join(f"|d| {k}: {v:.1%}" for k, v in r.difference_fractions.items())
+        print(
+            json.dumps(r.to_json())
+            if a.json
+            else f"draws {r.draw_rate.text(3)} of {r.draw_rate.n} decided; {shares}; undecided "
+            f"{r.undecided_fraction:.1%}; {r.separations_per_1000:.2f} separations per 1000 "
+            "steps together"
+        )
+        return 0
+
+    return cli_main("museum_mj.lab.toy", body)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
