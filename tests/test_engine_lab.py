@@ -207,8 +207,9 @@ def test_rows_without_engine_read_and_report_as_reference_rows(tmp_path):
 
 
 def test_committed_rows_read_as_reference():
-    path = REPO / "experiments" / "results" / "paper" / "results.jsonl"
-    assert '"engine"' not in path.read_text()  # written before the compiled engine
+    # 0.1's paper grid, kept as it was: written long before the compiled engine
+    path = REPO / "experiments" / "results" / "paper_0_1" / "results.jsonl"
+    assert '"engine"' not in path.read_text()
     rows, _ = store.read_rows(path)
     assert {r["engine"] for r in rows} == {"reference"}
 

@@ -4,14 +4,14 @@ Three kinematic rows of different modes and configurations (a fixed choice) are 
 the command the report prints,
 
     python -m museum_mj.run --mode M --scenario S --group G --backend kinematic
-        --steps 20000 --seed N --engine reference --json --out DIR
+        --engine E --steps 20000 --seed N --json --out DIR
 
-and must match the committed row exactly; and so must the same command with `--engine compiled`
-(the committed rows were made by the reference engine, before the compiled one). Their
-fingerprint must also be that of today's preset: when it is not, the defaults changed since the
-results were committed and the paper grid must be rerun (`python -m museum_mj.sweep
-experiments/paper.toml`). A missing results file fails; it never skips. About 10 s per
-reference rerun on one core, 2 s compiled.
+and must match the committed row exactly, on `--engine reference` and on `--engine compiled`
+(the rows were made by the compiled engine; the reference engine must still give them, bit
+for bit). Their fingerprint must also be that of today's preset: when it is not, the
+defaults changed since the results were committed and the paper grid must be rerun (`python
+-m museum_mj.sweep experiments/paper.toml`). A missing results file fails; it never skips.
+About 10 s per reference rerun on one core, 2 s compiled.
 """
 
 from __future__ import annotations
@@ -85,7 +85,6 @@ def test_committed_rows_have_todays_fingerprint(scenario, group, mode, seed):
 @pytest.mark.parametrize(("scenario", "group", "mode", "seed"), CHOSEN)
 def test_rerun_reproduces_the_committed_row(scenario, group, mode, seed, engine, tmp_path):
     row = committed(scenario, group, mode, seed)
-    assert row["engine"] == "reference"  # read so: the rows predate the engine key
     command = (
         f"--mode {mode} --scenario {scenario} --group {group} --backend kinematic "
         f"--steps {STEPS} --seed {seed} --engine {engine} --json --out {tmp_path / 'out'}"
