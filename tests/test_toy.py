@@ -23,9 +23,9 @@ def hazard(mixed: float, equal: float) -> np.ndarray:
 
 
 def test_rewards_are_the_learners():
-    assert state_11_rewards(LearningParams()) == pytest.approx((-0.005, 2.005, 1.5))
+    assert state_11_rewards(LearningParams()) == pytest.approx((-0.005, 2.005, 1.5, -0.51))
     p = LearningParams(reward_state_change_robots=3.0, reward_near_robot=-0.02)
-    assert state_11_rewards(p) == pytest.approx((-0.015, 3.005, 2.5))
+    assert state_11_rewards(p) == pytest.approx((-0.015, 3.005, 2.5, -0.52))
 
 
 def test_no_separation_gives_two_independent_picks():
@@ -45,6 +45,14 @@ def test_only_mixed_pairs_separating_leaves_almost_no_draws():
     # both mixed kinds, |difference| 0.5 and 1.0, stay: two pairs of weights differ by 0.5
     # and one by 1.0
     assert r.difference_fractions["0.5"] > r.difference_fractions["1.0"] > 0.2
+
+
+def test_exits_losing_only_the_target_reward_no_mixed_pair():
+    """The leaver of a (1, 1) -> (1, 0) exit earns -0.51 and the stayer nothing: the mixed
+    pairs' faster exits no longer make roles."""
+    mutual = predict(hazard(3, 0), 1000, 20000, seed=2).draw_rate
+    only = predict(hazard(3, 0), 1000, 20000, seed=2, target_only=1.0).draw_rate
+    assert mutual.high < 0.05 and only.low > 0.25, (mutual.text(3), only.text(3))
 
 
 def test_raising_the_mixed_to_equal_ratio_lowers_draws():
@@ -73,6 +81,7 @@ def test_seeds():
         ({"steps": 2.5}, "steps"),
         ({"gap_steps": 0.5}, "gap_steps"),
         ({"low_leaves": 1.5}, "low_leaves"),
+        ({"target_only": -0.1}, "target_only"),
         ({"params": LearningParams(credit="current")}, "params.credit"),
     ],
 )

@@ -1,25 +1,23 @@
 """A toy model of the learner in state (1, 1): draws and |difference| from separation hazards.
 
 Two robots share one target (state (1, 1): one other robot sensed, one target sensed). Each
-holds an action (an attraction weight) chosen by the learner's own rule (the (1, 1) values
-plus uniform noise of half-width `exploration`, the highest wins), reselected on entering
-(1, 1) and after every `reselect_steps` steps in it. Each joint step the action in force
-earns the learner's per-step reward in (1, 1); during any step the pair separates with
-probability hazard[i, j] / 1000, i and j the indices of robot 0's and robot 1's weights in
-`actions`. At a separation both robots lose each other: the stayer keeps the target (state
-(0, 1)), the leaver keeps it too or also loses it (state (0, 0)), and each one's action in
-(1, 1) earns the learner's reward for that change of state. The pair meets again after a gap
-(geometric, mean `gap_steps`), enters (1, 1) and both reselect. The rewards are those of
-`museum_mj.control.learner.reward_terms` on those transitions (default parameters: -0.005 per
-step in (1, 1), +2.005 for the stayer, +1.5 for a leaver that lost the target): nothing in
-them tells a robot whether it left or was left, so role differentiation can come only from
-the hazards. Everything outside (1, 1) is left out: it never changes the (1, 1) values.
+holds an action (a weight) chosen by the learner's rule (the (1, 1) values plus uniform noise
+of half-width `exploration`, the highest wins) on entering (1, 1) and after every
+`reselect_steps` steps in it, and earns the learner's per-step reward there. During a step the
+pair separates with probability hazard[i, j] / 1000 (i, j: robot 0's and robot 1's weight
+indices in `actions`). A separation is the robots losing each other: the stayer keeps the
+target (-> (0, 1)), the leaver keeps it or also loses it (-> (0, 0)); or, with probability
+`target_only`, the leaver losing only the target (-> (1, 0)) while the stayer stays. Each
+action earns the learner's reward for its robot's change of state (`reward_terms`; defaults:
+-0.005 a step together, +2.005 to the stayer, +1.5 to a leaver that lost the target, -0.51 to
+one that lost only the target). The pair meets again after a gap (geometric, mean
+`gap_steps`) and both reselect. What happens outside (1, 1) never changes its values.
 
-The final read-out is the learner's (`preferred_weights`): each robot's highest (1, 1) value,
+The read-out is the learner's (`preferred_weights`): each robot's highest (1, 1) value,
 undecided when (1, 1) was never visited or the highest value is shared. Values are kept as
 counts of each reward and summed in one order, so equal histories give bit-equal values, as
-the learner's step-by-step sums do. The simulation runs event by event (a reselection block
-or a gap at a time), vectorised over episodes, with one seeded generator.
+the learner's step-by-step sums do. It runs event by event (a reselection block or a gap at
+a time), vectorised over episodes, with one seeded generator.
 """
 
 from __future__ import annotations
@@ -82,21 +80,18 @@ class ToyPrediction:
 def _readings(robot_seen: bool, target_seen: tuple[bool, bool]) -> Readings:
     """Readings of one episode, two robots, one target: the other robot at distance 0 when
     seen (so it is 'nearby' under any `nearby` radius), the target seen by each as given."""
-    zeros = np.zeros
+    z = np.zeros
     seen = np.array([[[False, robot_seen], [robot_seen, False]]])
+    targets = np.array(target_seen).reshape(1, 2, 1)
     return Readings(
-        target_xy=zeros((1, 2, 1, 2)),
-        target_seen=np.array(target_seen).reshape(1, 2, 1),
-        robot_xy=zeros((1, 2, 2, 2)),
-        robot_seen=seen,
-        wall_xy=zeros((1, 2, 4, 2)),
-        wall_seen=zeros((1, 2, 4), dtype=bool),
+        z((1, 2, 1, 2)), targets, z((1, 2, 2, 2)), seen, z((1, 2, 4, 2)), z((1, 2, 4), bool)
     )
 
 
-def state_11_rewards(p: LearningParams) -> tuple[float, float, float]:
+def state_11_rewards(p: LearningParams) -> tuple[float, float, float, float]:
     """The learner's rewards to the action in force in (1, 1): (per step staying in (1, 1),
-    separation keeping the target -> (0, 1), separation losing it too -> (0, 0))."""
+    separation keeping the target -> (0, 1), separation losing it too -> (0, 0), losing only
+    the target -> (1, 0))."""
     if p.nearby is None:  # any sensed robot is nearby, as the scenario's default resolves it
         p = dataclasses.replace(p, nearby=math.inf)
     together = _readings(True, (True, True))
@@ -108,7 +103,8 @@ def state_11_rewards(p: LearningParams) -> tuple[float, float, float]:
 
     stay = total(together)[0, 0]
     apart = total(_readings(False, (True, False)))[0]  # robot 0 keeps the target, 1 loses it
-    return float(stay), float(apart[0]), float(apart[1])
+    only = total(_readings(True, (True, False)))[0, 1]  # robot 1 loses it, still sees robot 0
+    return float(stay), float(apart[0]), float(apart[1]), float(only)
 
 
 def _geometric(rng: np.random.Generator, p: np.ndarray) -> np.ndarray:
@@ -128,6 +124,7 @@ def predict(
     gap_steps: float = 1000.0,
     leaver_loses_target: float = 0.5,
     low_leaves: float = 0.5,
+    target_only: float = 0.0,
 ) -> ToyPrediction:
     """Simulate the toy model of state (1, 1) and read out the learner's final weights.
 
@@ -143,6 +140,10 @@ def predict(
         leaver_loses_target: probability in [0, 1] that the leaver also loses the target.
         low_leaves: probability in [0, 1] that in a pair of unequal weights the lower weight
             leaves (equal weights: either robot, at random).
+        target_only: probability in [0, 1] that a separation is instead the leaver losing
+            only the target (both still see each other): the leaver's action earns the
+            (1, 1) -> (1, 0) reward, the stayer's an ordinary step; both then wait a gap and
+            reselect (in the learner the stayer keeps its action: an approximation).
     Raises:
         ValueError: one line naming the bad argument.
     """
@@ -161,14 +162,14 @@ def predict(
         raise ValueError(f"gap_steps: need a finite number >= 1, got {gap_steps!r}")
     if p.credit != "previous":
         raise ValueError(f"params.credit: the toy models credit 'previous' only, got {p.credit!r}")
-    for name, value in (("leaver_loses_target", leaver_loses_target), ("low_leaves", low_leaves)):
+    probabilities = {"leaver_loses_target": leaver_loses_target, "low_leaves": low_leaves}
+    for name, value in {**probabilities, "target_only": target_only}.items():
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"{name}: need a probability in [0, 1], got {value!r}")
 
-    r_step, r_keep, r_lose = state_11_rewards(p)
-    rewards = np.array([r_step, r_keep, r_lose])
+    rewards = np.array(state_11_rewards(p))  # by kind: step, keep, lose, target only
     rng = np.random.default_rng(seed)
-    counts = np.zeros((episodes, 2, n_a, 3), dtype=np.int64)  # per reward kind, as above
+    counts = np.zeros((episodes, 2, n_a, 4), dtype=np.int64)  # rewards earned, by kind
     visited = np.zeros(episodes, dtype=bool)
     action = np.zeros((episodes, 2), dtype=np.int64)
     t = _geometric(rng, np.full(episodes, 1.0 / gap_steps))  # the first entry into (1, 1)
@@ -203,8 +204,9 @@ def predict(
         coin = rng.random(sep.size) < 0.5
         leaver = np.where(s0 == s1, coin, np.where(s0 < s1, ~low_first, low_first)).astype(int)
         lost = rng.random(sep.size) < leaver_loses_target
+        only = rng.random(sep.size) < target_only
         for r, a in ((0, s0), (1, s1)):
-            kind = np.where((leaver == r) & lost, 2, 1)
+            kind = np.where(only, np.where(leaver == r, 3, 0), np.where((leaver == r) & lost, 2, 1))
             counts[sep, r, a, kind] += 1
         t[idx] += np.where(apart, split, block)
         gaps = _geometric(rng, np.full(sep.size, 1.0 / gap_steps))
@@ -235,6 +237,7 @@ def predict(
             "gap_steps": gap_steps,
             "leaver_loses_target": leaver_loses_target,
             "low_leaves": low_leaves,
+            "target_only": target_only,
             "params": dataclasses.asdict(p),
         },
     )
@@ -260,6 +263,7 @@ _OPTIONS = (  # predict's arguments: name, type, default, help with the unit
     ("gap_steps", float, 1000.0, "mean joint steps apart before each encounter"),
     ("leaver_loses_target", float, 0.5, "probability the leaver also loses the target"),
     ("low_leaves", float, 0.5, "probability the lower of two unequal weights leaves"),
+    ("target_only", float, 0.0, "probability a separation is the leaver losing only the target"),
 )
 
 
