@@ -93,8 +93,11 @@ def test_km_median_interval_covers_the_exponential_median_and_inf_beyond_the_cap
 
 
 def _grid(rng, mixed_rate: float, equal_rate: float, n: int, cap: int) -> dict:
-    return {(a, b): encounters(rng, mixed_rate if a != b else equal_rate, n, cap)
-            for a in WEIGHTS for b in WEIGHTS}
+    return {
+        (a, b): encounters(rng, mixed_rate if a != b else equal_rate, n, cap)
+        for a in WEIGHTS
+        for b in WEIGHTS
+    }
 
 
 def test_ratio_of_two_known_rates_is_recovered():
@@ -129,26 +132,37 @@ def test_cell_hazards_from_rows():
     assert out[(1.0, 1.0)].median.estimate == 50.0
     rows = hazard_rows(out)
     assert [(r["w1"], r["w2"], r["events"], r["censored"]) for r in rows] == [
-        (0.5, 1.5, 1, 1), (1.0, 1.0, 1, 0)]
+        (0.5, 1.5, 1, 1),
+        (1.0, 1.0, 1, 0),
+    ]
     assert rows[0]["hazard_per_1000"] == pytest.approx(2.5)
     assert rows[0]["median_steps"] == 100.0  # S(100) = 1/2: the median is where S <= 1/2
 
 
-@pytest.mark.parametrize(("call", "message"), [
-    (lambda: exponential_rate([10, -1], [True, False]), "times must be >= 0"),
-    (lambda: exponential_rate([], []), "no encounters"),
-    (lambda: exponential_rate([1.0, math.nan], [True, True]), "times must be finite"),
-    (lambda: exponential_rate([1, 2], [True]), "2 times but 1 observed"),
-    (lambda: exponential_rate([0, 0], [False, False]), "total exposure is 0"),
-    (lambda: exponential_rate([1, 2], [True, False], method="wald"), "method must be"),
-    (lambda: cell_hazards({(0.5, 1.0): ([], [])}), r"cell \(0.5, 1.0\): no encounters"),
-    (lambda: cell_hazards({}), "no cells"),
-    (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [True])}), "needs mixed"),
-    (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [False]), (0.5, 1.0): ([5], [True])}),
-     "needs separations"),
-    (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [True]), (0.5, 1.0): ([5], [True])},
-                               "bootstrap", n_boot=10), "n_boot must be"),
-])
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: exponential_rate([10, -1], [True, False]), "times must be >= 0"),
+        (lambda: exponential_rate([], []), "no encounters"),
+        (lambda: exponential_rate([1.0, math.nan], [True, True]), "times must be finite"),
+        (lambda: exponential_rate([1, 2], [True]), "2 times but 1 observed"),
+        (lambda: exponential_rate([0, 0], [False, False]), "total exposure is 0"),
+        (lambda: exponential_rate([1, 2], [True, False], method="wald"), "method must be"),
+        (lambda: cell_hazards({(0.5, 1.0): ([], [])}), r"cell \(0.5, 1.0\): no encounters"),
+        (lambda: cell_hazards({}), "no cells"),
+        (lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [True])}), "needs mixed"),
+        (
+            lambda: mixed_equal_ratio({(1.0, 1.0): ([5], [False]), (0.5, 1.0): ([5], [True])}),
+            "needs separations",
+        ),
+        (
+            lambda: mixed_equal_ratio(
+                {(1.0, 1.0): ([5], [True]), (0.5, 1.0): ([5], [True])}, "bootstrap", n_boot=10
+            ),
+            "n_boot must be",
+        ),
+    ],
+)
 def test_bad_input_is_a_one_line_value_error(call, message):
     with pytest.raises(ValueError, match=message) as info:
         call()

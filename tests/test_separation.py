@@ -73,8 +73,9 @@ def test_from_views_resenses_the_poses():
 
     def view(step, x0, x1):
         poses = np.array([[[x0, 0.0, 0.0], [x1, 0.0, 0.0]]])
-        return StepView(step, 0.1 * step, poses, target, np.ones((1, 2)), np.zeros((1, 1)),
-                        np.zeros((1, 2, 2)))
+        return StepView(
+            step, 0.1 * step, poses, target, np.ones((1, 2)), np.zeros((1, 1)), np.zeros((1, 2, 2))
+        )
 
     # robot 1 drifts away: loses the target at step 2 (0.55 m from it, 0.45 m from robot 0),
     # loses robot 0 at step 3 (0.6 m)
@@ -83,17 +84,31 @@ def test_from_views_resenses_the_poses():
     assert events["robots"].time.tolist() == [3] and events["robots"].leaver.tolist() == [1]
 
 
-@pytest.mark.parametrize(("call", "message"), [
-    (lambda: target_lost(np.ones((3, 1, 3, 1), bool), np.ones((3, 1, 3, 3), bool)), "2 robots"),
-    (lambda: target_lost(np.ones((0, 1, 2, 1), bool), np.ones((0, 1, 2, 2), bool)), "no steps"),
-    (lambda: target_lost(np.ones((2, 1, 2, 1), bool), np.ones((2, 1, 2, 2), bool), target=1),
-     "target 1 out of range"),
-    (lambda: target_lost(np.ones((2, 2, 1), bool), np.ones((2, 1, 2, 2), bool)), "(T, E, R, M)"),
-    (lambda: robots_lost(np.ones((2, 1, 2, 1), bool), np.ones((2, 1, 2, 2), bool),
-                         target_distance=np.ones((2, 1))), "target_distance must be"),
-    (lambda: leaver_rank(np.array([0, 1]), np.ones((3, 2))), "weights must be"),
-    (lambda: from_views([], Scenario.preset("1t2r")), "no steps"),
-])
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: target_lost(np.ones((3, 1, 3, 1), bool), np.ones((3, 1, 3, 3), bool)), "2 robots"),
+        (lambda: target_lost(np.ones((0, 1, 2, 1), bool), np.ones((0, 1, 2, 2), bool)), "no steps"),
+        (
+            lambda: target_lost(np.ones((2, 1, 2, 1), bool), np.ones((2, 1, 2, 2), bool), target=1),
+            "target 1 out of range",
+        ),
+        (
+            lambda: target_lost(np.ones((2, 2, 1), bool), np.ones((2, 1, 2, 2), bool)),
+            "(T, E, R, M)",
+        ),
+        (
+            lambda: robots_lost(
+                np.ones((2, 1, 2, 1), bool),
+                np.ones((2, 1, 2, 2), bool),
+                target_distance=np.ones((2, 1)),
+            ),
+            "target_distance must be",
+        ),
+        (lambda: leaver_rank(np.array([0, 1]), np.ones((3, 2))), "weights must be"),
+        (lambda: from_views([], Scenario.preset("1t2r")), "no steps"),
+    ],
+)
 def test_bad_input_is_a_one_line_value_error(call, message):
     with pytest.raises(ValueError, match=message) as info:
         call()

@@ -123,8 +123,12 @@ def km_median(times: Sequence[float], observed: Sequence[bool]) -> Interval:
         hit = np.flatnonzero(curve <= 0.5 + 1e-9)  # a product of n fractions that is 1/2
         return float(event_times[hit[0]]) if len(hit) else math.inf
 
-    return Interval(first_at_half(survival), first_at_half(low), first_at_half(high),
-                    len(np.asarray(times).reshape(-1)))
+    return Interval(
+        first_at_half(survival),
+        first_at_half(low),
+        first_at_half(high),
+        len(np.asarray(times).reshape(-1)),
+    )
 
 
 @dataclass(frozen=True)
@@ -158,8 +162,14 @@ def cell_hazards(
     out = {}
     for cell, (times, observed) in cells.items():
         t, o = checked(times, observed, what=f"cell {cell}")
-        out[cell] = CellHazard(cell, len(t), int(o.sum()), float(t.sum()),
-                               exponential_rate(t, o, method), km_median(t, o))
+        out[cell] = CellHazard(
+            cell,
+            len(t),
+            int(o.sum()),
+            float(t.sum()),
+            exponential_rate(t, o, method),
+            km_median(t, o),
+        )
     return out
 
 
@@ -167,11 +177,20 @@ def hazard_rows(hazards: Mapping[Cell, CellHazard]) -> list[dict]:
     """One summary.csv row per cell: weights, counts, exposure (joint steps), the hazard per
     1000 joint steps and the Kaplan-Meier median (joint steps; inf beyond the cap)."""
     return [
-        {"w1": h.cell[0], "w2": h.cell[1], "n": h.n, "events": h.events,
-         "censored": h.n - h.events, "exposure_steps": h.exposure,
-         "hazard_per_1000": h.rate.estimate, "hazard_low": h.rate.low,
-         "hazard_high": h.rate.high, "median_steps": h.median.estimate,
-         "median_low": h.median.low, "median_high": h.median.high}
+        {
+            "w1": h.cell[0],
+            "w2": h.cell[1],
+            "n": h.n,
+            "events": h.events,
+            "censored": h.n - h.events,
+            "exposure_steps": h.exposure,
+            "hazard_per_1000": h.rate.estimate,
+            "hazard_low": h.rate.low,
+            "hazard_high": h.rate.high,
+            "median_steps": h.median.estimate,
+            "median_low": h.median.low,
+            "median_high": h.median.high,
+        }
         for h in hazards.values()
     ]
 
@@ -186,7 +205,9 @@ def _split(cells: Mapping[Cell, object]) -> tuple[list[Cell], list[Cell]]:
 
 def mixed_equal_ratio(
     cells: Mapping[Cell, tuple[Sequence[float], Sequence[bool]]],
-    method: str = "delta", seed: int = 0, n_boot: int = 2000,
+    method: str = "delta",
+    seed: int = 0,
+    n_boot: int = 2000,
 ) -> Interval:
     """Mean hazard of the cells w1 != w2 over the mean of the cells w1 == w2, 95 % interval.
 
@@ -208,10 +229,13 @@ def mixed_equal_ratio(
     if method == "delta":
         if m_mix == 0 or m_eq == 0:
             raise ValueError("delta method needs separations in both the mixed and equal cells")
+
         def rel_var(group: list[Cell], mean: float) -> float:
             return sum(events[c] / exposure[c] ** 2 for c in group) / len(group) ** 2 / mean**2
-        half = _scipy.norm.ppf((1 + LEVEL) / 2) * math.sqrt(rel_var(mixed, m_mix)
-                                                             + rel_var(equal, m_eq))
+
+        half = _scipy.norm.ppf((1 + LEVEL) / 2) * math.sqrt(
+            rel_var(mixed, m_mix) + rel_var(equal, m_eq)
+        )
         return Interval(ratio, ratio * math.exp(-half), ratio * math.exp(half), n)
     if method != "bootstrap":
         raise ValueError(f"method must be 'delta' or 'bootstrap', got {method!r}")

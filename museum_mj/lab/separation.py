@@ -51,12 +51,16 @@ def _first(lost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _check(target_seen: np.ndarray, robot_seen: np.ndarray, target: int) -> None:
     if target_seen.ndim != 4 or robot_seen.ndim != 4:
-        raise ValueError(f"target_seen must be (T, E, R, M) and robot_seen (T, E, R, R), got "
-                         f"{target_seen.shape} and {robot_seen.shape}")
+        raise ValueError(
+            f"target_seen must be (T, E, R, M) and robot_seen (T, E, R, R), got "
+            f"{target_seen.shape} and {robot_seen.shape}"
+        )
     steps, episodes, robots, targets = target_seen.shape
     if robots != 2 or robot_seen.shape != (steps, episodes, 2, 2):
-        raise ValueError(f"an encounter has 2 robots: target_seen {target_seen.shape}, "
-                         f"robot_seen {robot_seen.shape}")
+        raise ValueError(
+            f"an encounter has 2 robots: target_seen {target_seen.shape}, "
+            f"robot_seen {robot_seen.shape}"
+        )
     if steps == 0:
         raise ValueError("no steps recorded")
     if not 0 <= target < targets:
@@ -64,7 +68,7 @@ def _check(target_seen: np.ndarray, robot_seen: np.ndarray, target: int) -> None
 
 
 def target_lost(target_seen: np.ndarray, robot_seen: np.ndarray, target: int = 0) -> Separation:
-    """"One robot loses the target" from target_seen (T, E, 2, M), robot_seen (T, E, 2, 2)."""
+    """ "One robot loses the target" from target_seen (T, E, 2, M), robot_seen (T, E, 2, 2)."""
     seen = np.asarray(target_seen, dtype=bool)
     _check(seen, np.asarray(robot_seen), target)
     seen = seen[:, :, :, target]  # (T, E, 2)
@@ -75,10 +79,12 @@ def target_lost(target_seen: np.ndarray, robot_seen: np.ndarray, target: int = 0
 
 
 def robots_lost(
-    target_seen: np.ndarray, robot_seen: np.ndarray, target: int = 0,
+    target_seen: np.ndarray,
+    robot_seen: np.ndarray,
+    target: int = 0,
     target_distance: np.ndarray | None = None,
 ) -> Separation:
-    """"The robots lose each other"; target_distance (T, E, 2) m breaks ties of the leaver."""
+    """ "The robots lose each other"; target_distance (T, E, 2) m breaks ties of the leaver."""
     seen = np.asarray(target_seen, dtype=bool)
     each_other = np.asarray(robot_seen, dtype=bool)
     _check(seen, each_other, target)
@@ -90,8 +96,9 @@ def robots_lost(
         d = np.asarray(target_distance, dtype=float)
         if d.shape != seen.shape[:3]:
             raise ValueError(f"target_distance must be (T, E, 2) = {seen.shape[:3]}, got {d.shape}")
-        far = np.where(d[at, rows, 0] > d[at, rows, 1], 0,
-                       np.where(d[at, rows, 1] > d[at, rows, 0], 1, BOTH))
+        far = np.where(
+            d[at, rows, 0] > d[at, rows, 1], 0, np.where(d[at, rows, 1] > d[at, rows, 0], 1, BOTH)
+        )
         leaver = np.where(leaver == BOTH, far, leaver)
     return Separation(time, observed, np.where(observed, leaver, NONE))
 
@@ -105,11 +112,20 @@ def from_views(views: Sequence, sc: Scenario, target: int = 0) -> dict[str, Sepa
     target_seen = np.stack([r.target_seen for r in readings])
     robot_seen = np.stack([r.robot_seen for r in readings])
     _check(target_seen, robot_seen, target)
-    distance = np.stack([np.hypot(*(v.target_positions[:, None, target, :]
-                                    - v.robot_poses[:, :, :2]).transpose(2, 0, 1))
-                         for v in views])  # (T, E, 2)
-    return {"target": target_lost(target_seen, robot_seen, target),
-            "robots": robots_lost(target_seen, robot_seen, target, distance)}
+    distance = np.stack(
+        [
+            np.hypot(
+                *(v.target_positions[:, None, target, :] - v.robot_poses[:, :, :2]).transpose(
+                    2, 0, 1
+                )
+            )
+            for v in views
+        ]
+    )  # (T, E, 2)
+    return {
+        "target": target_lost(target_seen, robot_seen, target),
+        "robots": robots_lost(target_seen, robot_seen, target, distance),
+    }
 
 
 def leaver_rank(leaver: np.ndarray, weights: np.ndarray) -> np.ndarray:
