@@ -151,12 +151,8 @@ class ConcurrentLearner:
         return self.weights
 
     def preferred_weights(self) -> np.ndarray:
-        """(E, R, S, S) the weight each robot prefers in each state (highest value, no noise);
-        NaN for states never visited or whose highest value is shared by several actions."""
-        values = self.state_action_value
-        best = self.actions[values.argmax(axis=-1)]
-        unique = (values == values.max(axis=-1, keepdims=True)).sum(axis=-1) == 1
-        return np.where((self.visits > 0) & unique, best, np.nan)
+        """(E, R, S, S) the weight each robot prefers in each state (`preferred_weights`)."""
+        return preferred_weights(self.state_action_value, self.visits, self.actions)
 
     def report(self) -> list[dict[str, Any]]:
         """Per episode: each robot's preferred weight in every visited state
@@ -205,11 +201,26 @@ class LearningTrace:
 
     def episode(self, e: int) -> dict[str, Any]:
         """JSON: window length [steps], per-window action counts and mean (1, 1) values."""
+        return self.as_json([c[e] for c in self.counts], [w[e] for w in self.values])
+
+    @classmethod
+    def as_json(cls, counts: Sequence[np.ndarray], values: Sequence[np.ndarray]) -> dict[str, Any]:
+        """One episode's trace from its per-window (A,) action counts and mean (1, 1) values,
+        as `episode` gives it (the compiled engine's windows come here too)."""
         return {
-            "window_steps": self.WINDOW,
-            "action_counts": [c[e].tolist() for c in self.counts],
-            "values": [[round(float(v), 4) for v in w[e]] for w in self.values],
+            "window_steps": cls.WINDOW,
+            "action_counts": [c.tolist() for c in counts],
+            "values": [[round(float(v), 4) for v in w] for w in values],
         }
+
+
+def preferred_weights(values: np.ndarray, visits: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """(..., S, S) the weight preferred in each state from (..., S, S, A) state-action values
+    and (..., S, S) visits: the action of the highest value, no noise; NaN for states never
+    visited or whose highest value is shared by several actions."""
+    best = actions[values.argmax(axis=-1)]
+    unique = (values == values.max(axis=-1, keepdims=True)).sum(axis=-1) == 1
+    return np.where((visits > 0) & unique, best, np.nan)
 
 
 def learned_weights(preferred: np.ndarray) -> dict[str, Any]:

@@ -29,7 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from museum_mj.control.learner import ConcurrentLearner, LearningTrace, learned_weights
+from museum_mj.control.learner import (
+    ConcurrentLearner,
+    LearningTrace,
+    learned_weights,
+    preferred_weights,
+)
 from museum_mj.engine import state as st
 from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
@@ -66,7 +71,7 @@ def run_compiled_episodes(
             a batch too large for memory.
         ValueError: no seeds, or a negative one.
     """
-    return run_compiled_state(scenario, mode, backend, seeds, steps, record_trace, on_step)[0]
+    return _run(scenario, mode, backend, seeds, steps, record_trace, on_step)[0]
 
 
 def run_compiled_state(
@@ -80,6 +85,20 @@ def run_compiled_state(
 ) -> tuple[list[EpisodeResult], dict[str, np.ndarray]]:
     """`run_compiled_episodes` and the final `engine.state.Episodes` arrays by name (for the
     tests): "poses" (E, R, 3), "target_pos" (E, M, 2), "wheels" (E, R, 2) saturated, ..."""
+    results, s = _run(scenario, mode, backend, seeds, steps, record_trace, on_step)
+    return results, st.as_numpy(s)
+
+
+def _run(
+    scenario: Scenario,
+    mode: str,
+    backend: str | BatchBackend,
+    seeds: Sequence[int],
+    steps: int | None = None,
+    record_trace: bool = False,
+    on_step: Callable[[StepView], None] | None = None,
+) -> tuple[list[EpisodeResult], st.Episodes]:
+    """The episodes' results and the engine's final state (its arrays, not copied)."""
     sc = scenario
     seeds, steps = _checked(sc, mode, seeds, steps)
     sim: BatchBackend | None = None
@@ -104,8 +123,7 @@ def run_compiled_state(
     else:
         trace = _run_stepwise(*args, sim, record_trace, on_step)
     name = "kinematic" if sim is None else sim.name
-    results = _results(sc, mode, name, seeds, steps, s, trace)
-    return results, st.as_numpy(s)
+    return _results(sc, mode, name, seeds, steps, s, trace), s
 
 
 def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
@@ -197,20 +215,14 @@ def _learner_reports(sc: Scenario, steps: int, s: st.Episodes) -> list[dict[str,
     values = q.reshape(*q.shape[:2], size, size, q.shape[-1])
     visits = s.visits.numpy().reshape(*q.shape[:2], size, size)
     actions = np.asarray(sc.learning.actions, dtype=float)
-    best = actions[values.argmax(axis=-1)]
-    unique = (values == values.max(axis=-1, keepdims=True)).sum(axis=-1) == 1
-    preferred = np.where((visits > 0) & unique, best, np.nan)
+    preferred = preferred_weights(values, visits, actions)
     done = steps // LearningTrace.WINDOW
     counts = s.window_counts.numpy()[:, :done]
     means = s.window_values.numpy()[:, :done]
     return [
         {
             **learned_weights(preferred[e]),
-            "trace_11": {
-                "window_steps": LearningTrace.WINDOW,
-                "action_counts": [c.tolist() for c in counts[e]],
-                "values": [[round(float(v), 4) for v in w] for w in means[e]],
-            },
+            "trace_11": LearningTrace.as_json(counts[e], means[e]),
             "state_action_values": values[e].copy(),
         }
         for e in range(q.shape[0])
