@@ -43,12 +43,18 @@ MODE_LEARNING = wp.constant(2)
 
 
 @wp.func(inline=True)  # Warp hands structs by value: inlined, no copy per call
-def observe_episode(e: wp.int32, c: Constants, s: Episodes):
-    """The readings of every robot of episode e (`engine.sensing.sense_robot`) and the
-    metric sums of the step (`engine.metrics.record_metrics`)."""
+def sense_episode(e: wp.int32, c: Constants, s: Episodes):
+    """The readings of every robot of episode e (`engine.sensing.sense_robot`)."""
     for r in range(s.poses.shape[1]):
         sense_robot(e, r, s.poses, s.target_pos, c.walls, c.sensing_range, s.target_xy,
                     s.target_seen, s.robot_xy, s.robot_seen, s.wall_xy, s.wall_seen)  # fmt: skip
+
+
+@wp.func(inline=True)
+def observe_episode(e: wp.int32, c: Constants, s: Episodes):
+    """The readings of episode e and the metric sums of the step
+    (`engine.metrics.record_metrics`)."""
+    sense_episode(e, c, s)
     record_metrics(e, s.target_seen, s.observers, s.waste_steps, s.targets_observed_sum,
                    s.free_robots_sum, s.unneeded_robots_sum)  # fmt: skip
 
@@ -57,9 +63,7 @@ def observe_episode(e: wp.int32, c: Constants, s: Episodes):
 def start_episode(e: wp.int32, c: Constants, s: Episodes):
     """The targets at their start and the first readings, as at the backend's reset."""
     targets_reset(e, c.target_start, c.walk.bound, s.target_pos, s.target_heading)
-    for r in range(s.poses.shape[1]):
-        sense_robot(e, r, s.poses, s.target_pos, c.walls, c.sensing_range, s.target_xy,
-                    s.target_seen, s.robot_xy, s.robot_seen, s.wall_xy, s.wall_seen)  # fmt: skip
+    sense_episode(e, c, s)
 
 
 @wp.func(inline=True)

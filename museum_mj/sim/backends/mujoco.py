@@ -61,12 +61,13 @@ class MujocoBackend(BatchBackend):
         self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[:, self._free] = pose_to_free_joint(poses)
         self._ctrl[:] = 0.0
-        self._write_targets()
+        self._write_targets(self._target_positions)
         self._batch.forward()
         self._warnings_seen[:] = self._warnings[..., 0]
 
-    def _write_targets(self) -> None:
-        self._mocap[:, self.index.target_mocap, :2] = self._target_positions
+    def _write_targets(self, target_positions: np.ndarray) -> None:
+        """(E, M, 2) target positions, m, into their mocap bodies, on the floor."""
+        self._mocap[:, self.index.target_mocap, :2] = target_positions
         self._mocap[:, self.index.target_mocap, 2] = 0.0
 
     def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
@@ -75,8 +76,7 @@ class MujocoBackend(BatchBackend):
         target positions (E, M, 2) m into their mocap bodies. Changes nothing else (the bench
         replays a pipeline's recorded commands with it and `step_physics`)."""
         self._ctrl[:, self.index.wheel_ctrl] = wheel_speeds
-        self._mocap[:, self.index.target_mocap, :2] = target_positions
-        self._mocap[:, self.index.target_mocap, 2] = 0.0
+        self._write_targets(target_positions)
 
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of every episode and nothing else: no checks, no
