@@ -102,6 +102,31 @@ def along(x: wp.float64, y: wp.float64, d: wp.float64, magnitude: wp.float64) ->
 
 
 @wp.func
+def repulsion_sum(
+    e: wp.int32,
+    r: wp.int32,
+    xy: wp.array4d(dtype=wp.float64),
+    seen: wp.array3d(dtype=wp.bool),
+    full: wp.float64,
+    reach: wp.float64,
+    gain: wp.float64,
+) -> wp.vec2d:
+    """The summed repulsion on robot r of episode e from the sensed objects (robots or wall
+    points) at `xy` (E, R, N, 2), in its frame: full at `full` m and nearer, zero from `reach`
+    m (objects beyond it are skipped without a hypot), scaled by `gain`."""
+    total = wp.vec2d(wp.float64(0.0), wp.float64(0.0))
+    for j in range(seen.shape[2]):
+        if seen[e, r, j]:
+            x = xy[e, r, j, 0]
+            y = xy[e, r, j, 1]
+            if beyond(x, y, reach):
+                continue
+            d = hypot(x, y)
+            total += along(x, y, d, -repulsion(d, full, reach, gain))
+    return total
+
+
+@wp.func
 def apf_robot(
     e: wp.int32,
     r: wp.int32,
@@ -126,22 +151,7 @@ def apf_robot(
             y = target_xy[e, r, m, 1]
             d = hypot(x, y)
             attraction += along(x, y, d, target_attraction(d, k) * weights[e, r, m])
-    robots = wp.vec2d(wp.float64(0.0), wp.float64(0.0))
-    for j in range(robot_seen.shape[2]):
-        if robot_seen[e, r, j]:
-            x = robot_xy[e, r, j, 0]
-            y = robot_xy[e, r, j, 1]
-            if beyond(x, y, k.robot_reach):
-                continue
-            d = hypot(x, y)
-            robots += along(x, y, d, -repulsion(d, k.robot_full, k.robot_reach, k.robot_gain))
-    walls = wp.vec2d(wp.float64(0.0), wp.float64(0.0))
-    for w in range(wall_seen.shape[2]):
-        if wall_seen[e, r, w]:
-            x = wall_xy[e, r, w, 0]
-            y = wall_xy[e, r, w, 1]
-            if beyond(x, y, k.wall_reach):
-                continue
-            d = hypot(x, y)
-            walls += along(x, y, d, -repulsion(d, k.wall_full, k.wall_reach, k.wall_gain))
+    robots = repulsion_sum(e, r, robot_xy, robot_seen, k.robot_full, k.robot_reach,
+                           k.robot_gain)  # fmt: skip
+    walls = repulsion_sum(e, r, wall_xy, wall_seen, k.wall_full, k.wall_reach, k.wall_gain)
     return attraction, robots, walls
