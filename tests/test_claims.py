@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from museum_mj.lab import claims
+from museum_mj.lab import claims, stats
 
 R, F, U = claims.REPRODUCED, claims.FAILED, claims.UNSURE
 GROUPS = ("homogeneous", "heterogeneous")
@@ -199,10 +199,27 @@ def test_c2_rare_draws_fewer_in_heterogeneous_are_reproduced():
         paper = round(100 * claims.PAPER["draws"][group])
         assert (
             f"{group[:3]}: {100 * p:.0f} % [{100 * low:.0f}, {100 * high:.0f}] of 100 "
-            f"(paper {paper} %), p(< 1/3) = {less:.3g}"
+            f"(paper {paper} of 100), p(< 1/3) = {less:.3g}, minus the paper's "
+            f"{k - paper:+.0f} pp ["
         ) in v.statistic
     assert "hom - het +15 pp [" in v.statistic
     assert v.short == "20/5 %"
+
+
+def test_c2_is_set_against_the_papers_own_sample():
+    # 30 % of 1000 is below 1/3, and 30 % - the paper's 24 of 100 is [-4, +14] pp: consistent
+    v = verdict(draw_rows({"homogeneous": (300, 1000), "heterogeneous": (100, 1000)}), "C2")
+    assert "hom: 30 % [27, 33] of 1000 (paper 24 of 100)" in v.statistic
+    assert v.verdict == R, v.statistic
+    # 35 % of 600 cannot be told from chance, but the paper's 24 of 100 lies clearly below
+    # it: not reproduced rather than inconclusive
+    v = verdict(draw_rows({"homogeneous": (210, 600), "heterogeneous": (10, 600)}), "C2")
+    diff = stats.rate_difference(210, 600, 24, 100)
+    assert diff.low > 0 and wilson(210, 600)[1] < 1 / 3 < wilson(210, 600)[2]
+    assert v.verdict == F, v.statistic
+    assert (
+        f"minus the paper's +11 pp [{100 * diff.low:+.0f}, {100 * diff.high:+.0f}]" in v.statistic
+    )
 
 
 def test_c2_two_of_forty_is_below_chance():

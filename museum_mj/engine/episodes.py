@@ -48,7 +48,7 @@ from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.limits import check_memory
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import episode_streams
-from museum_mj.sim.world import start_poses
+from museum_mj.sim.world import check_start_poses, start_poses
 
 MODES = {"apf": kernel.MODE_APF, "all-adjust": kernel.MODE_ALL_ADJUST,
          "learning": kernel.MODE_LEARNING}  # fmt: skip
@@ -108,14 +108,8 @@ def _run(
     elif backend != "kinematic":
         sim = make_batch(sc, backend, seeds)
     learning = mode == "learning"
-    streams = [episode_streams(s) for s in seeds]
-    poses = sim.robot_poses() if sim else np.stack([start_poses(sc, x.start) for x in streams])
-    walls = square_walls(sc.half_size)
-    start = np.stack([x.targets.random((sc.n_targets, 3)) for x in streams])
-    c = st.constants(sc, walls, start)
-    d = st.draws(sc, len(seeds), learning)
-    s = st.episodes(sc, len(seeds), len(walls), steps, learning)
-    s.poses.numpy()[:] = poses
+    poses = sim.robot_poses() if sim else None
+    c, d, s, streams = _prepare(sc, seeds, steps, learning, poses)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
     if sim is None and not record_trace and on_step is None:
         _run_blocks(*args)
@@ -124,6 +118,71 @@ def _run(
         trace = _run_stepwise(*args, sim, record_trace, on_step)
     name = "kinematic" if sim is None else sim.name
     return _results(sc, mode, name, seeds, steps, s, trace), s
+
+
+def run_fixed_weights(
+    scenario: Scenario,
+    backend: str,
+    seeds: Sequence[int],
+    weights: np.ndarray,
+    robot_poses: np.ndarray,
+    steps: int,
+    until: Callable[[int, dict[str, np.ndarray]], bool],
+) -> None:
+    """Episodes whose robots hold fixed attraction weights, from explicit start poses, one
+    step at a time (the encounter experiment, `museum_mj.lab.encounters`).
+
+    Everything else is as in every run: each episode's streams place its targets and draw
+    the targets' walk and wander, and the controllers are the APF's (`MODE_FIXED`: no weight
+    policy). After step t, `until(t, views)` gets the engine's arrays in place: "poses"
+    (E, R, 3) m and rad, "target_pos" (E, M, 2) m, "target_seen" (E, R, M), "robot_seen"
+    (E, R, R), the readings after the step (read them, do not keep them); the run stops when
+    it returns True, or after `steps`.
+
+    Args:
+        backend: "kinematic" or "mujoco".
+        weights: (E, R) each robot's attraction weight, finite and >= 0.
+        robot_poses: (E, R, 3) start poses, x [m], y [m], yaw [rad] (`sim.world.check_start_poses`).
+
+    Raises:
+        ConfigError: bad steps, weights or poses, an unknown backend, a batch too large.
+    """
+    sc = scenario
+    seeds, steps = _checked(sc, "apf", seeds, steps)
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (len(seeds), sc.n_robots) or not np.isfinite(w).all() or (w < 0).any():
+        raise ConfigError(
+            f"weights: need finite weights >= 0 of shape {(len(seeds), sc.n_robots)}, got {w.shape}"
+        )
+    poses = np.asarray(robot_poses, dtype=float)
+    if poses.shape != (len(seeds), sc.n_robots, 3):
+        raise ConfigError(
+            f"robot_poses: need shape {(len(seeds), sc.n_robots, 3)}, got {poses.shape}"
+        )
+    check_start_poses(sc, poses)
+    sim = None
+    if backend != "kinematic":
+        sim = make_batch(sc, backend, seeds)
+        sim.reset(seeds, robot_poses=poses)
+    c, d, s, streams = _prepare(sc, seeds, steps, False, poses)
+    s.weights.numpy()[:] = w
+    _run_stepwise(sc, kernel.MODE_FIXED, steps, c, d, s, streams, False, sim, False, None, until)
+
+
+def _prepare(sc: Scenario, seeds: list[int], steps: int, learning: bool,
+             poses: np.ndarray | None) -> tuple:  # fmt: skip
+    """The engine's `Constants`, `Draws` and `Episodes` at the start, and each episode's
+    streams; poses (E, R, 3) None: drawn from the streams (`sim.world.start_poses`)."""
+    streams = [episode_streams(s) for s in seeds]
+    if poses is None:
+        poses = np.stack([start_poses(sc, x.start) for x in streams])
+    walls = square_walls(sc.half_size)
+    start = np.stack([x.targets.random((sc.n_targets, 3)) for x in streams])
+    c = st.constants(sc, walls, start)
+    d = st.draws(sc, len(seeds), learning)
+    s = st.episodes(sc, len(seeds), len(walls), steps, learning)
+    s.poses.numpy()[:] = poses
+    return c, d, s, streams
 
 
 def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
@@ -156,9 +215,11 @@ def _run_stepwise(
     sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
     streams: list, learning: bool, sim: BatchBackend | None, record_trace: bool,
     on_step: Callable[[StepView], None] | None,
+    until: Callable[[int, dict[str, np.ndarray]], bool] | None = None,
 ) -> np.ndarray | None:  # fmt: skip
     """One step at a time: the twin in the kernel (sim None) or the backend's physics on
-    the host between act and observe; the (steps, E, R) weight trace if asked for."""
+    the host between act and observe; the (steps, E, R) weight trace if asked for; stops
+    early when `until(t, views)` is True (`run_fixed_weights`)."""
     n = len(streams)
     launch = {"dim": n, "device": DEVICE, "record_cmd": True}
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
@@ -169,7 +230,7 @@ def _run_stepwise(
         act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, linked, c, d, s, link], **launch)
         observe = wp.launch(kernel.observe_kernel, inputs=[linked, c, s, link], **launch)
     views = {key: getattr(s, key).numpy() for key in
-             ("poses", "target_pos", "weights", "target_seen", "wheels")}  # fmt: skip
+             ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")}  # fmt: skip
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
     for t in range(steps):
         if t % BLOCK == 0:
@@ -191,6 +252,8 @@ def _run_stepwise(
                              views["target_pos"].copy(), views["weights"].copy(),
                              views["target_seen"].sum(axis=1),
                              views["wheels"].copy()))  # fmt: skip
+        if until is not None and until(t, views):
+            break
     return trace
 
 

@@ -3,11 +3,12 @@
 Per step, in the order of `museum_mj.episode.run_episodes` (reference engine):
 
 1. `act_episode`: the policy's update from the current readings (fixed weight 1.0,
-   all-adjust, or the learner, whose reward terms are those of the readings after the step
-   before); per robot the APF vector with those weights (all-adjust with scope "target": its
-   weights per target) plus the wander vector, driven to wheel speeds; wander dead-reckons
-   the rotation of those wheels (`museum_mj.control.Controller.act`); the backend's
-   saturation of the wheels, then the targets' step (`BatchBackend.step`);
+   all-adjust, the learner, whose reward terms are those of the readings after the step
+   before, or none: the weights the host wrote per robot stay, `MODE_FIXED`); per robot the
+   APF vector with those weights (all-adjust with scope "target": its weights per target)
+   plus the wander vector, driven to wheel speeds; wander dead-reckons the rotation of those
+   wheels (`museum_mj.control.Controller.act`); the backend's saturation of the wheels, then
+   the targets' step (`BatchBackend.step`);
 2. the physics: the kinematic twin's step here (`twin_step`), or MuJoCo on the host;
 3. `observe_episode`: the readings and the metric sums.
 
@@ -40,6 +41,7 @@ wp.set_module_options({"fuse_fp": False, "enable_backward": False})
 MODE_APF = wp.constant(0)
 MODE_ALL_ADJUST = wp.constant(1)
 MODE_LEARNING = wp.constant(2)
+MODE_FIXED = wp.constant(3)  # the weights the host wrote stay (`episodes.run_fixed_weights`)
 
 
 @wp.func(inline=True)  # Warp hands structs by value: inlined, no copy per call
@@ -74,7 +76,7 @@ def act_episode(e: wp.int32, mode: wp.int32, k: wp.int32, c: Constants, d: Draws
     elif mode == MODE_ALL_ADJUST:
         all_adjust_episode(e, s.target_xy, s.target_seen, s.robot_xy, s.robot_seen, c.adjust,
                            s.was_crowded, s.target_weights, s.weights)  # fmt: skip
-    else:
+    elif mode == MODE_LEARNING:
         learner_episode(e, k, s.target_seen, s.robot_xy, s.robot_seen, c.learn, c.actions,
                         d.learner_u, s.q, s.visits, s.action, s.state, s.unchanged, s.steps,
                         s.terms, s.weights, s.counts, s.window_counts, s.window_values)  # fmt: skip

@@ -2,7 +2,11 @@
 
     C1  waste time: learning < all-adjust < APF, 1 target + 2 robots, both groups (Figure 3)
     C2  draws in state (1, 1) are rarer than chance (1/3 for two robots picking among three
-        weights), homogeneous 24 %, heterogeneous 15 %, heterogeneous < homogeneous (Figs 4, 5)
+        weights), homogeneous 24 %, heterogeneous 15 %, heterogeneous < homogeneous (Figs 4, 5);
+        each rate is also set against the paper's own sample (24 and 15 of 100 episodes) by
+        a two-sample Newcombe interval, since the paper's figures have their own
+        uncertainty: a rate clearly above the paper's does not reproduce it (a rate clearly
+        below it is still "rarer than chance", and the statistic says so)
     C3  homogeneous pairs prefer highly different weights (|difference| 1.0), heterogeneous
         pairs slightly different ones (|difference| 0.5)
     C4  3 targets + 3 robots: targets observed about equal across the modes (2.66, 2.68, 2.59)
@@ -28,6 +32,7 @@ from museum_mj.lab import stats
 MODES = ("apf", "all-adjust", "learning")  # the paper's three, which the claims compare
 LETTER = {"apf": "P", "all-adjust": "A", "learning": "L"}  # P for pure APF
 CHANCE_DRAW = 1 / 3  # two robots that each lock in one of three weights at random
+PAPER_EPISODES = 100  # the paper's episodes per group behind its draw rates (24 and 15 of 100)
 EQUAL_MARGIN = 0.15  # targets: 5 % of three targets; the paper's spread is 0.09
 PAPER = {
     "waste": "learning < all-adjust < APF",
@@ -119,10 +124,14 @@ def claim_draws(ix: Rows) -> Verdict:
         p = stats.binomial_p(k, n, CHANCE_DRAW, "less")
         below, above = rate.below(CHANCE_DRAW), rate.above(CHANCE_DRAW)
         parts.append(REPRODUCED if below else FAILED if above else UNSURE)
+        paper = round(PAPER["draws"][group] * PAPER_EPISODES)
+        gap = stats.rate_difference(k, n, paper, PAPER_EPISODES)  # ours - the paper's sample
+        parts.append(FAILED if gap.above(0) else REPRODUCED)  # more draws than it allows
         text.append(
             f"{group[:3]}: {100 * rate.estimate:.0f} % [{100 * rate.low:.0f}, "
-            f"{100 * rate.high:.0f}] of {n} (paper {100 * PAPER['draws'][group]:.0f} %), "
-            f"p(< 1/3) = {p:.3g}"
+            f"{100 * rate.high:.0f}] of {n} (paper {paper} of {PAPER_EPISODES}), "
+            f"p(< 1/3) = {p:.3g}, minus the paper's {100 * gap.estimate:+.0f} pp "
+            f"[{100 * gap.low:+.0f}, {100 * gap.high:+.0f}]"
         )
     (kh, nh), (ke, ne) = counts["homogeneous"], counts["heterogeneous"]
     diff = stats.rate_difference(kh, nh, ke, ne)
