@@ -22,8 +22,14 @@ from museum_mj.lab.store import append_jsonl, folder_lock, inside, repair_torn_t
 from museum_mj.sim.scenario import ConfigError
 
 
-def run(grid_path: Path, out: Path | None = None, backend: str | None = None,
-        report: bool = True, dry_run: bool = False) -> int:  # fmt: skip
+def run(
+    grid_path: Path,
+    out: Path | None = None,
+    backend: str | None = None,
+    report: bool = True,
+    dry_run: bool = False,
+    learner: Path | None = None,
+) -> int:
     """Run what is missing and rebuild the report; returns the encounters run."""
     from museum_mj.atomic import write_atomic
 
@@ -62,7 +68,7 @@ def run(grid_path: Path, out: Path | None = None, backend: str | None = None,
             from museum_mj.lab.encounter_report import write_report
 
             with writing(folder):
-                write_report(folder, grid)
+                write_report(folder, grid, learner=learner)
             print(f"museum_mj.encounters: report in {folder / 'REPORT.md'}")
     return total
 
@@ -81,9 +87,13 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--report-only", action="store_true", help="rebuild the report, run nothing")
         p.add_argument("--no-report", action="store_true", help="run, do not rebuild the report")
         p.add_argument("--dry-run", action="store_true", help="say what would run")
+        p.add_argument("--learner", type=Path, help="a sweep's results folder: the toy's "
+                       "draws beside the learner's of the same reading names")  # fmt: skip
         a = p.parse_args(argv)
         if a.report_only and a.no_report:
             raise UsageError("--report-only and --no-report exclude each other")
+        if a.learner is not None and not (a.learner / "results.jsonl").is_file():
+            raise UsageError(f"--learner: no {a.learner / 'results.jsonl'}")
         if not a.grid.is_file():
             raise UsageError(f"grid: {a.grid} is not a file")
         if a.report_only:
@@ -94,10 +104,10 @@ def main(argv: list[str] | None = None) -> int:
             if not (folder / "results.jsonl").is_file():
                 raise UsageError(f"--report-only: no {folder / 'results.jsonl'}")
             with writing(folder):
-                write_report(folder, grid)
+                write_report(folder, grid, learner=a.learner)
             print(f"museum_mj.encounters: report in {folder / 'REPORT.md'}")
             return 0
-        run(a.grid, a.out, a.backend, report=not a.no_report, dry_run=a.dry_run)
+        run(a.grid, a.out, a.backend, not a.no_report, a.dry_run, a.learner)
         return 0
 
     return cli_main("museum_mj.encounters", body)

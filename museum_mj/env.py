@@ -13,13 +13,14 @@ the order-enforcing wrapper).
 
 Agents are `robot_0`, `robot_1`, ... (robot 0 is the fast one of a heterogeneous group).
 Each agent observes only its own sensor readings (`museum_mj.sim.sensing`), as a float32
-vector of `n_slots` = M + (R - 1) + 4 slots of three numbers each, `(x [m], y [m], seen)`:
+vector of `n_slots` = M + (R - 1) + W slots of three numbers each, `(x [m], y [m], seen)`:
 the object's position in the robot's frame (x forward, y left) and 1.0 if it is within the
 sensing range, else 0.0 (and x = y = 0). Slots, in order (`slots()` gives their ranges):
 targets 0..M-1; the other robots in index order (robot i's slots skip robot i); the nearest
-point of the north, south, east and west wall faces. `state()` is the global state for
-centralised critics: each robot's (x [m], y [m], yaw [rad]) in the world frame, then each
-target's (x [m], y [m]).
+point of the north, south, east and west wall faces, then of each obstacle's four faces
+(W = 4 in the paper's square; `museum_mj.sim.arena.wall_segments`). `state()` is the global
+state for centralised critics: each robot's (x [m], y [m], yaw [rad]) in the world frame,
+then each target's (x [m], y [m]).
 
 Actions: with `action_mode="weight"` a `Discrete(A)` index into the paper's attraction
 weights (`scenario.learning.actions`, 0.5, 1.0, 1.5), the robot then driven by the APF, wander
@@ -72,6 +73,7 @@ from museum_mj.env_checks import (
 )
 from museum_mj.env_render import Rendering, check_human
 from museum_mj.metrics import EpisodeMetrics
+from museum_mj.sim.arena import wall_segments
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides
 from museum_mj.sim.sensing import Readings
@@ -101,14 +103,14 @@ class ChosenWeights:
         return self.weights
 
 
-def slots(n_targets: int, n_robots: int) -> dict[str, range]:
+def slots(n_targets: int, n_robots: int, n_walls: int = 4) -> dict[str, range]:
     """Slot ranges of an observation: {"targets", "robots" (the others), "walls"}; slot k
-    occupies entries [3k, 3k + 3) of the vector."""
+    occupies entries [3k, 3k + 3) of the vector; n_walls: the museum's wall faces."""
     others = n_targets + n_robots - 1
     return {
         "targets": range(n_targets),
         "robots": range(n_targets, others),
-        "walls": range(others, others + 4),
+        "walls": range(others, others + n_walls),
     }
 
 
@@ -188,19 +190,20 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         n, m = sc.n_robots, sc.n_targets
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[str] = []
-        self.n_slots = m + n - 1 + 4
+        n_walls = len(wall_segments(sc.museum))
+        self.n_slots = m + n - 1 + n_walls
         self.observation_spaces = {a: self._observation_space() for a in self.possible_agents}
         self.action_spaces = {a: self._action_space(i) for i, a in enumerate(self.possible_agents)}
-        half = sc.half_size
-        pose_high = np.tile([half, half, np.pi], n)
-        high = np.concatenate([pose_high, np.full(2 * m, half)]).astype(np.float32)
+        hx, hy = sc.museum.half
+        pose_high = np.tile([hx, hy, np.pi], n)
+        high = np.concatenate([pose_high, np.tile([hx, hy], m)]).astype(np.float32)
         self.state_space = spaces.Box(-high, high, dtype=np.float32)
         self._actions = np.asarray(sc.learning.actions, dtype=float)
         self._top_speed = sc.robot_values("max_wheel_speed")[:, None]  # (R, 1) rad/s
         # robot i's observation slots in its stacked readings (targets, robots, walls)
         robots = [[m + j for j in range(n) if j != i] for i in range(n)]
         self._slot_index = np.array(
-            [[*range(m), *robots[i], *range(m + n, m + n + 4)] for i in range(n)]
+            [[*range(m), *robots[i], *range(m + n, m + n + n_walls)] for i in range(n)]
         )
         self._rows = np.arange(n)[:, None]
         self._seed_source: np.random.Generator | None = None

@@ -25,6 +25,7 @@ from museum_mj.control.apf import apf_forces  # noqa: E402
 from museum_mj.control.drive import drive  # noqa: E402
 from museum_mj.engine import arrays as engine  # noqa: E402
 from museum_mj.engine.geometry import square_walls  # noqa: E402
+from museum_mj.sim.arena import nearest_on_segments  # noqa: E402
 from museum_mj.sim.params import APFParams  # noqa: E402
 from museum_mj.sim.sensing import Readings, sense, wall_points  # noqa: E402
 
@@ -215,13 +216,14 @@ def test_wall_segments_give_the_squares_wall_points_and_project_elsewhere():
     inside = rng.uniform(-2.0, 2.0, (2000, 2))
     walls = square_walls(2.0)
     poses = np.concatenate([inside, np.zeros((2000, 1))], axis=-1)[:, None]
-    want = wall_points(poses, 2.0)[:, 0]
+    want = wall_points(poses, Scenario.preset("1t2r"))[:, 0]  # the 4 m square
     np.testing.assert_array_equal(engine.nearest_points(inside, walls), want)
     segments = rng.uniform(-2.0, 2.0, (50, 4))
     segments[:5, 3] = segments[:5, 1]  # parallel to x, to y, and single points
     segments[5:10, 2] = segments[5:10, 0]
     segments[10:12, 2:] = segments[10:12, :2]
     got = engine.nearest_points(inside, segments)
+    np.testing.assert_array_equal(got, nearest_on_segments(inside, segments))  # the reference's
     a, e = segments[:, :2], segments[:, 2:] - segments[:, :2]
     length2 = np.maximum((e * e).sum(-1), 1e-300)
     t = np.clip((((inside[:, None] - a) * e).sum(-1)) / length2, 0.0, 1.0)

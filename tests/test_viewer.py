@@ -320,7 +320,7 @@ def test_framing_keeps_the_panels_off_the_museum_at_any_window_size(font, name, 
     sc = Scenario.preset(preset)
     model, home = home_camera(sc, name)
     fovy = float(model.vis.global_.fovy)
-    corners = layout.arena_corners(sc.half_size)
+    corners = layout.arena_corners(sc.museum.half)
     texts = live.framed_texts(sc, "learning", "mujoco", 1000.0)
     for width, height in SIZES:
         cam = layout.frame(home, fovy, width, height, texts, font, corners)

@@ -31,11 +31,16 @@ def _out(shape: tuple[int, ...], dtype: type = wp.float64) -> wp.array:
 
 
 def sense(
-    poses: np.ndarray, targets: np.ndarray, walls: np.ndarray, sensing_range: float
+    poses: np.ndarray,
+    targets: np.ndarray,
+    walls: np.ndarray,
+    sensing_range: float,
+    obstacles: np.ndarray | None = None,
 ) -> tuple[Readings, np.ndarray]:
     """Readings of robots at `poses` (E, R, 3; m, m, rad) among `targets` (E, M, 2; m) and
-    wall segments `walls` (W, 4; x0, y0, x1, y1 in m) within `sensing_range` m, and the
-    (E, R) number of targets each robot senses. `Readings.wall_xy` is (E, R, W, 2) here."""
+    wall segments `walls` (W, 4; x0, y0, x1, y1 in m) within `sensing_range` m, hidden by
+    `obstacles` (P, 7, `sim.arena.obstacle_frames`; default none), and the (E, R) number of
+    targets each robot senses. `Readings.wall_xy` is (E, R, W, 2) here."""
     n_episodes, n_robots = poses.shape[:2]
     n_targets, n_walls = targets.shape[1], walls.shape[0]
     out = {
@@ -47,7 +52,9 @@ def sense(
         "wall_seen": _out((n_episodes, n_robots, n_walls), wp.bool),
     }
     n_seen = _out((n_episodes, n_robots), wp.int32)
-    inputs = [_in(poses), _in(targets), _in(walls), float(sensing_range), *out.values(), n_seen]
+    frames = np.zeros((0, 7)) if obstacles is None else obstacles
+    inputs = [_in(poses), _in(targets), _in(walls), _in(frames), float(sensing_range),
+              *out.values(), n_seen]  # fmt: skip
     wp.launch(kernels.sense_kernel, dim=(n_episodes, n_robots), inputs=inputs, device=DEVICE)
     return Readings(**{k: v.numpy() for k, v in out.items()}), n_seen.numpy()
 

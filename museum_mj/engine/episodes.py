@@ -39,15 +39,16 @@ from museum_mj.engine import state as st
 from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
-from museum_mj.engine.geometry import square_walls
 from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.outcome import EpisodeResult, StepView, episode_result
+from museum_mj.sim.arena import wall_segments
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.limits import check_memory
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import episode_streams
+from museum_mj.sim.targets import start_uniforms
 from museum_mj.sim.world import check_start_poses, start_poses
 
 MODES = {"apf": kernel.MODE_APF, "all-adjust": kernel.MODE_ALL_ADJUST,
@@ -176,8 +177,8 @@ def _prepare(sc: Scenario, seeds: list[int], steps: int, learning: bool,
     streams = [episode_streams(s) for s in seeds]
     if poses is None:
         poses = np.stack([start_poses(sc, x.start) for x in streams])
-    walls = square_walls(sc.half_size)
-    start = np.stack([x.targets.random((sc.n_targets, 3)) for x in streams])
+    walls = wall_segments(sc.museum)
+    start = np.stack([start_uniforms(sc, x.targets) for x in streams])
     c = st.constants(sc, walls, start)
     d = st.draws(sc, len(seeds), learning)
     s = st.episodes(sc, len(seeds), len(walls), steps, learning)

@@ -130,6 +130,57 @@ def nearest_on_segment(
     return x0 + t * ex, y0 + t * ey
 
 
+@wp.func
+def _clip(
+    p: wp.float64, q: wp.float64, hit: wp.bool, enter: wp.float64, leave: wp.float64
+) -> tuple[wp.bool, wp.float64, wp.float64]:
+    """One Liang-Barsky boundary: p the segment's rate towards it, q the room before it."""
+    if p == wp.float64(0.0):
+        if q <= wp.float64(0.0):
+            return False, enter, leave
+        return hit, enter, leave
+    t = q / p
+    if p < wp.float64(0.0):
+        return hit, wp.max(enter, t), leave
+    return hit, enter, wp.min(leave, t)
+
+
+@wp.func
+def blocked(
+    ax: wp.float64,
+    ay: wp.float64,
+    bx: wp.float64,
+    by: wp.float64,
+    frames: wp.array2d(dtype=wp.float64),
+) -> wp.bool:
+    """The segment a-b [m] passes through the inside of an obstacle of `frames` (P, 7: centre
+    x, y, half length, half width [m], yaw [rad], its cos and sin), as
+    `museum_mj.sim.arena.blocked_by`: Liang-Barsky in each rectangle's frame."""
+    for k in range(frames.shape[0]):
+        c = frames[k, 5]
+        s = frames[k, 6]
+        dax = ax - frames[k, 0]
+        day = ay - frames[k, 1]
+        dbx = bx - frames[k, 0]
+        dby = by - frames[k, 1]
+        l0x = c * dax + s * day
+        l0y = c * day - s * dax
+        l1x = c * dbx + s * dby
+        l1y = c * dby - s * dbx
+        hit = wp.bool(True)
+        enter = wp.float64(0.0)
+        leave = wp.float64(1.0)
+        dx = l1x - l0x
+        hit, enter, leave = _clip(-dx, l0x + frames[k, 2], hit, enter, leave)
+        hit, enter, leave = _clip(dx, frames[k, 2] - l0x, hit, enter, leave)
+        dy = l1y - l0y
+        hit, enter, leave = _clip(-dy, l0y + frames[k, 3], hit, enter, leave)
+        hit, enter, leave = _clip(dy, frames[k, 3] - l0y, hit, enter, leave)
+        if hit and enter < leave:
+            return True
+    return False
+
+
 def square_walls(half_size: float) -> np.ndarray:
     """(4, 4) segments (x0, y0, x1, y1) [m] of the square museum's faces, in the reference's
     order north, south, east, west (`museum_mj.sim.sensing.WALLS`)."""

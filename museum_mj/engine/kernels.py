@@ -22,6 +22,7 @@ def sense_kernel(
     poses: wp.array3d(dtype=wp.float64),
     targets: wp.array3d(dtype=wp.float64),
     walls: wp.array2d(dtype=wp.float64),
+    obstacles: wp.array2d(dtype=wp.float64),
     sensing_range: wp.float64,
     target_xy: wp.array4d(dtype=wp.float64),
     target_seen: wp.array3d(dtype=wp.bool),
@@ -33,7 +34,7 @@ def sense_kernel(
 ):
     e, r = wp.tid()
     n_targets_seen[e, r] = sense_robot(
-        e, r, poses, targets, walls, sensing_range,
+        e, r, poses, targets, walls, obstacles, sensing_range,
         target_xy, target_seen, robot_xy, robot_seen, wall_xy, wall_seen,
     )  # fmt: skip
 

@@ -4,13 +4,15 @@ Each object's offset is formed in the world frame (target - robot, other - robot
 wall point - robot), its range from that offset with glibc's `hypot` (so |a - b| == |b - a|
 and seeing is mutual, the boundary included; `hypot` is computed only near the boundary, see
 `engine.geometry.within`), then one rotation gives the robot frame (x forward, y left).
-Unseen objects read as zero; a robot never senses itself.
+Unseen objects read as zero; a robot never senses itself. An obstacle between a robot and a
+target or another robot hides it (`engine.geometry.blocked`, from the lower-numbered robot of
+a pair, so seeing stays mutual), as `museum_mj.sim.sensing.occluded`.
 """
 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
-from museum_mj.engine.geometry import nearest_on_segment, rotate_into, within
+from museum_mj.engine.geometry import blocked, nearest_on_segment, rotate_into, within
 
 
 @wp.func
@@ -34,6 +36,7 @@ def sense_robot(
     poses: wp.array3d(dtype=wp.float64),
     targets: wp.array3d(dtype=wp.float64),
     walls: wp.array2d(dtype=wp.float64),
+    obstacles: wp.array2d(dtype=wp.float64),
     sensing_range: wp.float64,
     target_xy: wp.array4d(dtype=wp.float64),
     target_seen: wp.array3d(dtype=wp.bool),
@@ -47,6 +50,7 @@ def sense_robot(
     Args:
         poses: (E, R, 3) x [m], y [m], yaw [rad]. targets: (E, M, 2) m.
         walls: (W, 4) segments x0, y0, x1, y1 [m], shared by the batch's episodes.
+        obstacles: (P, 7) `museum_mj.sim.arena.obstacle_frames`, P = 0 for an open room.
         sensing_range: m.
         target_xy, robot_xy, wall_xy: (E, R, M | R | W, 2) outputs, m, in the robot frame.
         target_seen, robot_seen, wall_seen: (E, R, M | R | W) outputs.
@@ -58,6 +62,10 @@ def sense_robot(
     n_seen = wp.int32(0)
     for m in range(targets.shape[1]):
         seen, lx, ly = read_offset(targets[e, m, 0] - x, targets[e, m, 1] - y, c, s, sensing_range)
+        if seen and blocked(x, y, targets[e, m, 0], targets[e, m, 1], obstacles):
+            seen = False
+            lx = wp.float64(0.0)
+            ly = wp.float64(0.0)
         target_seen[e, r, m] = seen
         target_xy[e, r, m, 0] = lx
         target_xy[e, r, m, 1] = ly
@@ -70,6 +78,14 @@ def sense_robot(
         if j != r:
             seen, lx, ly = read_offset(poses[e, j, 0] - x, poses[e, j, 1] - y, c, s,
                                        sensing_range)  # fmt: skip
+            if seen and obstacles.shape[0] > 0:
+                lo = wp.min(r, j)
+                hi = wp.max(r, j)
+                if blocked(poses[e, lo, 0], poses[e, lo, 1], poses[e, hi, 0], poses[e, hi, 1],
+                           obstacles):  # fmt: skip
+                    seen = False
+                    lx = wp.float64(0.0)
+                    ly = wp.float64(0.0)
         robot_seen[e, r, j] = seen
         robot_xy[e, r, j, 0] = lx
         robot_xy[e, r, j, 1] = ly

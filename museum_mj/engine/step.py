@@ -48,7 +48,8 @@ MODE_FIXED = wp.constant(3)  # the weights the host wrote stay (`episodes.run_fi
 def sense_episode(e: wp.int32, c: Constants, s: Episodes):
     """The readings of every robot of episode e (`engine.sensing.sense_robot`)."""
     for r in range(s.poses.shape[1]):
-        sense_robot(e, r, s.poses, s.target_pos, c.walls, c.sensing_range, s.target_xy,
+        sense_robot(e, r, s.poses, s.target_pos, c.walls, c.walk.obstacles, c.sensing_range,
+                    s.target_xy,
                     s.target_seen, s.robot_xy, s.robot_seen, s.wall_xy, s.wall_seen)  # fmt: skip
 
 
@@ -64,7 +65,7 @@ def observe_episode(e: wp.int32, c: Constants, s: Episodes):
 @wp.func(inline=True)
 def start_episode(e: wp.int32, c: Constants, s: Episodes):
     """The targets at their start and the first readings, as at the backend's reset."""
-    targets_reset(e, c.target_start, c.walk.bound, s.target_pos, s.target_heading)
+    targets_reset(e, c.target_start, c.walk, s.target_pos, s.target_heading)
     sense_episode(e, c, s)
 
 
@@ -115,8 +116,8 @@ def step_kernel(
         start_episode(e, c, s)
     for k in range(n_steps):
         act_episode(e, mode, k0 + k, c, d, s)
-        twin_step(e, s.wheels, c.wheel_radius, c.axle_length, c.chassis_radius, c.walls, c.dt,
-                  s.poses, s.push)  # fmt: skip
+        twin_step(e, s.wheels, c.wheel_radius, c.axle_length, c.chassis_radius, c.walls,
+                  c.walk.obstacles, c.dt, s.poses, s.push)  # fmt: skip
         observe_episode(e, c, s)
 
 

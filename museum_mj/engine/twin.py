@@ -9,19 +9,18 @@ not overlap, and its push, a zero of either sign added to a sum that starts at +
 never is -0, is left out with its square root and divisions. Before all that the wheel
 speeds are saturated as `BatchBackend.set_wheel_speeds` saturates what it is sent.
 
-The clamp reads the wall segments (W, 4) but keeps every robot inside their bounding box
-(for the square museum the reference's box exactly: -h + c == -(h - c) in floating point).
-Segments inside that box are not yet obstacles to it: a clamp against them needs to know
-which side of a segment is inside (a robot pushed through a wall by the separation must come
-back, not go further out), which the unoriented segment array of `engine.geometry` does not
-say.
+The clamp reads the wall segments (W, 4) but keeps every robot inside their bounding box,
+the outer walls (for the square museum the reference's box exactly: -h + c == -(h - c) in
+floating point). Obstacles are oriented rectangles (`museum_mj.sim.arena.obstacle_frames`):
+each robot is then pushed out of each in turn (`push_out_robot`, as
+`museum_mj.sim.arena.push_out`).
 """
 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
 from museum_mj.engine.drive import saturated
-from museum_mj.engine.geometry import _ABOVE
+from museum_mj.engine.geometry import _ABOVE, hypot
 from museum_mj.engine.world import _MIN_DIST, _STRAIGHT, wheels_to_body, wrap_angle
 
 
@@ -76,6 +75,57 @@ def bounds(walls: wp.array2d(dtype=wp.float64)) -> wp.vec4d:
 
 
 @wp.func
+def push_out_robot(
+    e: wp.int32,
+    r: wp.int32,
+    radius: wp.float64,
+    frames: wp.array2d(dtype=wp.float64),
+    poses: wp.array3d(dtype=wp.float64),
+):
+    """Move robot r's disc of `radius` m out of each obstacle (P, 7) in turn, in place: a
+    centre inside goes to the nearest face (the length's on a tie), an overlap is pushed
+    along the line from the nearest point until the disc touches."""
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    for k in range(frames.shape[0]):
+        cx = frames[k, 0]
+        cy = frames[k, 1]
+        hx = frames[k, 2]
+        hy = frames[k, 3]
+        c = frames[k, 5]
+        s = frames[k, 6]
+        dx = poses[e, r, 0] - cx
+        dy = poses[e, r, 1] - cy
+        lx = c * dx + s * dy
+        ly = c * dy - s * dx
+        if wp.abs(lx) < hx + radius and wp.abs(ly) < hy + radius:
+            qx = wp.clamp(lx, -hx, hx)
+            qy = wp.clamp(ly, -hy, hy)
+            vx = lx - qx
+            vy = ly - qy
+            dist = hypot(vx, vy)
+            inside = vx == zero and vy == zero
+            if inside or dist < radius:
+                ox = lx
+                oy = ly
+                if inside:
+                    if hx - wp.abs(lx) <= hy - wp.abs(ly):
+                        ox = one * (hx + radius)
+                        if lx < zero:
+                            ox = -one * (hx + radius)
+                    else:
+                        oy = one * (hy + radius)
+                        if ly < zero:
+                            oy = -one * (hy + radius)
+                else:
+                    scale = radius / wp.max(dist, wp.float64(_MIN_DIST))
+                    ox = qx + vx * scale
+                    oy = qy + vy * scale
+                poses[e, r, 0] = cx + (c * ox - s * oy)
+                poses[e, r, 1] = cy + (s * ox + c * oy)
+
+
+@wp.func
 def twin_step(
     e: wp.int32,
     wheels: wp.array3d(dtype=wp.float64),
@@ -83,6 +133,7 @@ def twin_step(
     axle_length: wp.array(dtype=wp.float64),
     chassis_radius: wp.array(dtype=wp.float64),
     walls: wp.array2d(dtype=wp.float64),
+    obstacles: wp.array2d(dtype=wp.float64),
     dt: wp.float64,
     poses: wp.array3d(dtype=wp.float64),
     push: wp.array3d(dtype=wp.float64),
@@ -92,7 +143,8 @@ def twin_step(
     Args:
         wheels: (E, R, 2) saturated left/right wheel speeds, rad/s.
         wheel_radius, axle_length, chassis_radius: (R,) m.
-        walls: (W, 4) segments x0, y0, x1, y1 [m]. dt: control step, s.
+        walls: (W, 4) segments x0, y0, x1, y1 [m]. obstacles: (P, 7) obstacle frames.
+        dt: control step, s.
         poses: (E, R, 3) x [m], y [m], yaw [rad], updated in place.
         push: (E, R, 2) scratch for the separation's displacements, m.
     """
@@ -129,3 +181,4 @@ def twin_step(
         for k in range(2):
             inner = wp.max(poses[e, r, k] + push[e, r, k], box[k] + c)
             poses[e, r, k] = wp.min(inner, box[k + 2] - c)
+        push_out_robot(e, r, c, obstacles, poses)

@@ -32,21 +32,32 @@ _MIN_DIST = 1e-12  # m: the separation's guard against robots on top of each oth
 @wp.struct
 class TargetWalk:
     """`RandomHeadingWalk`'s constants: speed [m/s], control step dt [s], heading step
-    deviation sigma [rad] and the bound |x|, |y| <= bound [m] of a target's centre."""
+    deviation sigma [rad], the bounds |x| <= bound_x, |y| <= bound_y [m] of a target's
+    centre, its radius [m] and the museum's obstacles (P, 7), which turn it back."""
 
     speed: wp.float64
     dt: wp.float64
     sigma: wp.float64
-    bound: wp.float64
+    bound_x: wp.float64
+    bound_y: wp.float64
+    radius: wp.float64
+    obstacles: wp.array2d(dtype=wp.float64)
 
 
 def target_walk(sc: Scenario) -> TargetWalk:
     """The Warp struct of a scenario's target walk, its constants formed as the reference's."""
+    from museum_mj.engine.arrays import DEVICE
+    from museum_mj.sim.arena import obstacle_frames
+
     walk = TargetWalk()
     walk.speed = float(sc.targets.speed)
     walk.dt = float(sc.control_dt)
     walk.sigma = float(sc.targets.heading_noise * np.sqrt(sc.control_dt))
-    walk.bound = float(sc.half_size - sc.targets.radius)
+    hx, hy = sc.museum.half
+    walk.bound_x = float(hx - sc.targets.radius)
+    walk.bound_y = float(hy - sc.targets.radius)
+    walk.radius = float(sc.targets.radius)
+    walk.obstacles = wp.array(obstacle_frames(sc.museum), dtype=wp.float64, device=DEVICE)
     return walk
 
 
@@ -69,17 +80,17 @@ def wrap_angle(a: wp.float64) -> wp.float64:
 def targets_reset(
     e: wp.int32,
     start: wp.array3d(dtype=wp.float64),
-    bound: wp.float64,
+    walk: TargetWalk,
     position: wp.array3d(dtype=wp.float64),
     heading: wp.array2d(dtype=wp.float64),
 ):
     """Start positions (E, M, 2) [m] and headings (E, M) [rad] of episode e's targets from its
-    uniforms `start` (E, M, 3), drawn as `g.random((M, 3))`."""
+    uniforms `start` (E, M, 3) (`museum_mj.sim.targets.start_uniforms`)."""
     two = wp.float64(2.0)
     one = wp.float64(1.0)
     for m in range(start.shape[1]):
-        position[e, m, 0] = (start[e, m, 0] * two - one) * bound
-        position[e, m, 1] = (start[e, m, 1] * two - one) * bound
+        position[e, m, 0] = (start[e, m, 0] * two - one) * walk.bound_x
+        position[e, m, 1] = (start[e, m, 1] * two - one) * walk.bound_y
         heading[e, m] = start[e, m, 2] * two * wp.float64(_PI) - wp.float64(_PI)
 
 
@@ -92,6 +103,39 @@ def _mirror(p: wp.float64, bound: wp.float64) -> tuple[wp.bool, wp.float64]:
             sign = wp.float64(-1.0)
         return True, sign * wp.float64(2.0) * bound - p
     return False, p
+
+
+@wp.func
+def _deflect(
+    old_x: wp.float64,
+    old_y: wp.float64,
+    px: wp.float64,
+    py: wp.float64,
+    h: wp.float64,
+    walk: TargetWalk,
+) -> tuple[wp.float64, wp.float64, wp.float64]:
+    """A target moving from (old_x, old_y) to (px, py) [m] at heading h [rad] among the
+    obstacles, as `museum_mj.sim.arena.reflect_targets`: a disc that would enter one stays
+    and turns as reflected off the face it met (heading not wrapped)."""
+    for k in range(walk.obstacles.shape[0]):
+        c = walk.obstacles[k, 5]
+        s = walk.obstacles[k, 6]
+        nx = px - walk.obstacles[k, 0]
+        ny = py - walk.obstacles[k, 1]
+        lx = c * nx + s * ny
+        ly = c * ny - s * nx
+        reach_x = walk.obstacles[k, 2] + walk.radius
+        if wp.abs(lx) < reach_x and wp.abs(ly) < walk.obstacles[k, 3] + walk.radius:
+            yaw = walk.obstacles[k, 4]
+            ox = old_x - walk.obstacles[k, 0]
+            oy = old_y - walk.obstacles[k, 1]
+            if wp.abs(c * ox + s * oy) >= reach_x:  # it came through a face across x
+                h = (wp.float64(_PI) - (h - yaw)) + yaw
+            else:
+                h = (-(h - yaw)) + yaw
+            px = old_x
+            py = old_y
+    return px, py, h
 
 
 @wp.func
@@ -109,12 +153,13 @@ def targets_step(
         h = heading[e, m] + walk.sigma * noise[e, k, m]
         px = position[e, m, 0] + walk.speed * wp.cos(h) * walk.dt
         py = position[e, m, 1] + walk.speed * wp.sin(h) * walk.dt
-        over_x, px = _mirror(px, walk.bound)
-        over_y, py = _mirror(py, walk.bound)
+        over_x, px = _mirror(px, walk.bound_x)
+        over_y, py = _mirror(py, walk.bound_y)
         if over_x:
             h = wp.float64(_PI) - h
         if over_y:
             h = -h
+        px, py, h = _deflect(position[e, m, 0], position[e, m, 1], px, py, h, walk)
         position[e, m, 0] = px
         position[e, m, 1] = py
         heading[e, m] = wrap_angle(h)

@@ -19,8 +19,8 @@ import numpy as np
 from museum_mj.engine import world_kernels as kernels
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE, _in, _out
-from museum_mj.engine.geometry import square_walls
 from museum_mj.engine.world import target_walk
+from museum_mj.sim.arena import obstacle_frames, wall_segments
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.seeding import BlockNoise
 
@@ -133,14 +133,16 @@ def twin_log(
 ) -> np.ndarray:
     """Poses (E, steps, R, 3) [m, m, rad] after each twin step from `poses` (E, R, 3) with
     the wheel speeds (E, steps, R, 2) rad/s, saturated first as the backend saturates them,
-    inside `walls` (W, 4) segments [m] (default: the scenario's square)."""
+    inside `walls` (W, 4) segments [m] (default: the scenario's museum's) and out of its
+    obstacles."""
     n_episodes, steps, n_robots = wheels.shape[:3]
     poses_log = _out((n_episodes, steps, n_robots, 3))
     per_robot = ("wheel_radius", "axle_length", "chassis_radius", "max_wheel_speed")
     inputs = [
         _in(wheels),
         *(_in(sc.robot_values(k)) for k in per_robot),
-        _in(square_walls(sc.half_size) if walls is None else walls),
+        _in(wall_segments(sc.museum) if walls is None else walls),
+        _in(obstacle_frames(sc.museum)),
         float(sc.control_dt),
         _out((n_episodes, n_robots, 2)),
         _in(poses),

@@ -32,7 +32,7 @@ def targets_kernel(
     """Reset from `start` (E, M, 3), then one step per noise[e, k] (E, steps, M); logs
     (E, steps, M, 2) and (E, steps, M)."""
     e = wp.tid()
-    targets_reset(e, start, walk.bound, position, heading)
+    targets_reset(e, start, walk, position, heading)
     for k in range(noise.shape[1]):
         targets_step(e, k, noise, walk, position, heading)
         for m in range(position.shape[1]):
@@ -87,6 +87,7 @@ def twin_kernel(
     chassis_radius: wp.array(dtype=wp.float64),
     max_wheel_speed: wp.array(dtype=wp.float64),
     walls: wp.array2d(dtype=wp.float64),
+    obstacles: wp.array2d(dtype=wp.float64),
     dt: wp.float64,
     wheels: wp.array3d(dtype=wp.float64),
     poses: wp.array3d(dtype=wp.float64),
@@ -102,7 +103,8 @@ def twin_kernel(
             wheels[e, r, 0] = wheels_log[e, k, r, 0]
             wheels[e, r, 1] = wheels_log[e, k, r, 1]
         saturate(e, wheels, max_wheel_speed)
-        twin_step(e, wheels, wheel_radius, axle_length, chassis_radius, walls, dt, poses, push)
+        twin_step(e, wheels, wheel_radius, axle_length, chassis_radius, walls, obstacles, dt, poses,
+                  push)  # fmt: skip
         for r in range(n_robots):
             for c in range(3):
                 poses_log[e, k, r, c] = poses[e, r, c]

@@ -39,7 +39,7 @@ from museum_mj.lab import hazards
 from museum_mj.lab.encounters import EncounterGrid, read_encounter_rows
 from museum_mj.lab.figures import _pyplot, save
 from museum_mj.lab.separation import leaver_rank
-from museum_mj.lab.stats import Interval
+from museum_mj.lab.stats import Interval, rate_difference, wilson
 from museum_mj.lab.store import inside
 from museum_mj.lab.toy import predict
 from museum_mj.sim.params import LearningParams
@@ -260,8 +260,50 @@ def ratio_figure(results: dict[Config, dict[str, Any]], path: Path) -> None:
     save(fig, path)
 
 
-def write_report(folder: Path, grid: EncounterGrid, gap_steps: float = GAP_STEPS) -> None:
-    """REPORT.md, summary.csv, summary.json and the figures of a folder's rows."""
+def learner_draws(folder: Path) -> dict[Config, tuple[int, int]]:
+    """(draws, decided episodes) of the learner on 1t2r per (variant, group, backend) of a
+    sweep's results folder (`python -m museum_mj.sweep`), for the toy's validation."""
+    from museum_mj.lab.store import read_rows
+
+    out: dict[Config, list[int]] = defaultdict(lambda: [0, 0])
+    for r in read_rows(folder / "results.jsonl")[0]:
+        if r["mode"] == "learning" and r["scenario"] == "1t2r" and r.get("draw_11") is not None:
+            k = out[(r.get("variant", "default"), r["group"], r["backend"])]
+            k[0] += bool(r["draw_11"])
+            k[1] += 1
+    return {c: (k, n) for c, (k, n) in out.items()}
+
+
+def validation_lines(results: dict[Config, dict[str, Any]],
+                     learner: dict[Config, tuple[int, int]], where: str) -> list[str]:  # fmt: skip
+    """The toy's draw rate beside the full learner's where both ran (same reading name)."""
+    lines = [
+        f"## The toy against the full learner ({where})",
+        "",
+        "The toy's draws from this folder's exit matrix and shares, beside the concurrent "
+        "learner's draws in (1, 1) over the decided 1t2r learning episodes of the sweep with "
+        "the same reading (variant) name, and their difference (Newcombe 95 % interval).",
+        "",
+        "| reading | group | backend | learner draws | toy draws | learner − toy |",
+        "|---|---|---|---|---|---|",
+    ]
+    for config, a in results.items():
+        if config not in learner or a["toy"] is None:
+            continue
+        k, n = learner[config]
+        toy = a["toy"].draw_rate
+        d = rate_difference(k, n, round(toy.estimate * toy.n), toy.n)
+        lines.append(
+            f"| {' | '.join(config)} | {wilson(k, n).text(3)} of {n} | {toy.text(3)} | "
+            f"{d.estimate:+.3f} [{d.low:+.3f}, {d.high:+.3f}] |"
+        )
+    return [*lines, ""]
+
+
+def write_report(folder: Path, grid: EncounterGrid, gap_steps: float = GAP_STEPS,
+                 learner: Path | None = None) -> None:  # fmt: skip
+    """REPORT.md, summary.csv, summary.json and the figures of a folder's rows; with
+    `learner` (a sweep's results folder) the toy's validation against the learner."""
     rows = read_encounter_rows(folder / "results.jsonl")
     grouped = group_rows(rows)
     results = {c: analyse(grouped[c], grid.weights, gap_steps) for c in _order(grid, list(grouped))}
@@ -280,7 +322,10 @@ def write_report(folder: Path, grid: EncounterGrid, gap_steps: float = GAP_STEPS
         )
     if results:
         ratio_figure(results, inside(folder, folder / "ratios.png"))
-    write_atomic(inside(folder, folder / "REPORT.md"), report_markdown(results, grid, gap_steps))
+    text = report_markdown(results, grid, gap_steps)
+    if learner is not None:
+        text += "\n".join(validation_lines(results, learner_draws(learner), str(learner)))
+    write_atomic(inside(folder, folder / "REPORT.md"), text)
 
 
 def report_markdown(results: dict[Config, dict[str, Any]], grid: EncounterGrid,

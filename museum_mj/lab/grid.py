@@ -200,8 +200,18 @@ def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
 
 
 def resolved(scenario: Scenario) -> dict[str, Any]:
-    """Every parameter of a scenario as plain JSON types (tuples as lists)."""
-    return json.loads(json.dumps(asdict(scenario)))
+    """Every parameter of a scenario as plain JSON types (tuples as lists). The paper's
+    square museum is its `arena_size`, as before museums had a floor plan (so its
+    fingerprints stay); any other museum is its fields and its `kind`."""
+    from museum_mj.sim.arena import SquareRoom, arena_kind
+
+    out = json.loads(json.dumps(asdict(scenario)))
+    arena = scenario.museum
+    if type(arena) is SquareRoom:
+        del out["arena"]
+    else:
+        out["arena"] = {"kind": arena_kind(arena), **out["arena"]}
+    return out
 
 
 def fingerprint(scenario: Scenario) -> str:

@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from museum_mj.sim.arena import Arena, SquareRoom, make_arena, start_cells, validate_arena
 from museum_mj.sim.errors import ConfigError
 from museum_mj.sim.limits import check_memory, check_physical_ranges
 from museum_mj.sim.params import (
@@ -75,7 +76,12 @@ class Scenario:
         n_targets: number of moving targets.
         group: 'homogeneous', or 'heterogeneous' (robot 0 is `fast_factor` times faster).
         robots: one `RobotSpec` per robot.
-        arena_size: side of the square museum, m (at most `MAX_ARENA_SIZE`, 100 m).
+        arena_size: side of the square museum, m (at most `MAX_ARENA_SIZE`, 100 m); with
+            another `arena`, its larger side.
+        arena: the floor plan (`museum_mj.sim.arena`): None (the default) is the paper's
+            `SquareRoom(arena_size)`; a config sets it as a table `[arena] kind = "gallery"`
+            with the museum's fields. Every module asks it for walls, obstacles, start
+            cells and free space.
         sensing_range: radius of each robot's 360 deg sensor, m; an open choice (the paper:
             "a 360 degree view within a certain range"). At 0.5 m a robot senses
             0.79 m^2: 2 robots cover 9.8 % and 3 robots 14.7 % of the 16 m^2 museum, "far less"
@@ -102,6 +108,7 @@ class Scenario:
     group: str = "homogeneous"
     robots: tuple[RobotSpec, ...] = (RobotSpec(), RobotSpec())
     arena_size: float = 4.0
+    arena: Arena | None = None
     sensing_range: float = 0.5
     control_dt: float = 0.032
     physics_dt: float = 0.016
@@ -134,8 +141,14 @@ class Scenario:
 
     @property
     def half_size(self) -> float:
-        """Distance from the centre to each wall face, m."""
-        return self.arena_size / 2
+        """Distance from the centre to the nearer wall face, m (the square's half side)."""
+        return min(self.museum.half)
+
+    @property
+    def museum(self) -> Arena:
+        """The floor plan, resolved (never None)."""
+        assert self.arena is not None, "resolved by __post_init__"
+        return self.arena
 
     @classmethod
     def preset(cls, name: str = "1t2r", group: str = "homogeneous", **overrides: Any) -> Scenario:
@@ -179,8 +192,9 @@ class Scenario:
         return apply_overrides(read_toml(path, "config"), name, group)
 
     def capacity(self) -> int:
-        """How many robots fit at the start: cells of the start grid (see `world.start_poses`)."""
-        return start_grid_cells(self) ** 2
+        """How many robots fit at the start: free cells of the start grid
+        (`world.start_poses`)."""
+        return len(start_grid(self)[2])
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
@@ -197,10 +211,15 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
         raise ConfigError(f"{what}: cannot read {path}: {err}") from None
 
 
-def start_grid_cells(sc: Scenario) -> int:
-    """Cells per side of the grid that start poses are drawn from."""
-    cell = 2 * max(r.chassis_radius for r in sc.robots) + sc.start_clearance
-    return int(sc.arena_size // cell)
+def start_cell_size(sc: Scenario) -> float:
+    """Side of a start cell, m: the widest footprint plus `start_clearance`."""
+    return 2 * max(r.chassis_radius for r in sc.robots) + sc.start_clearance
+
+
+def start_grid(sc: Scenario) -> tuple[int, int, np.ndarray]:
+    """The grid start poses are drawn from: cells along x and y and the free cells' indices
+    (`museum_mj.sim.arena.start_cells`)."""
+    return start_cells(sc.museum, start_cell_size(sc))
 
 
 ROBOT_COLOURS = (
@@ -241,14 +260,17 @@ def apply_overrides(table: dict[str, Any], name: str, group: str) -> Scenario:
         raise ConfigError(f"preset: unknown preset {name!r}; choose from {sorted(PRESETS)}")
     robot = _section(RobotSpec, table.pop("robot", {}), "robot")
     kwargs: dict[str, Any] = {}
+    if "arena" in table:
+        kwargs["arena"] = make_arena(table.pop("arena"))
     for key, cls in _SECTIONS.items():
         if key in table:
             kwargs[key] = _section(cls, table.pop(key), key)
-    scalar = {f.name for f in fields(Scenario)} - {"robots", "group", "n_targets", *_SECTIONS}
+    scalar = {f.name for f in fields(Scenario)} - {"robots", "group", "n_targets", "arena",
+                                                   *_SECTIONS}  # fmt: skip
     for key, value in table.items():
         if key not in scalar:
             known = sorted(
-                scalar | {"preset", "group", "n_robots", "n_targets", "robot", *_SECTIONS}
+                scalar | {"preset", "group", "n_robots", "n_targets", "robot", "arena", *_SECTIONS}
             )
             raise ConfigError(f"config: unknown key {key!r}; known: {known}")
         kwargs[key] = _coerce(Scenario, key, value, key)
@@ -324,7 +346,17 @@ def _finite_fields(where: str, params: Any) -> None:
 
 def _resolve_defaults(sc: Scenario) -> None:
     """Replace the None defaults that follow the sensing range (and the wander strength,
-    which follows the drive's force saturation) by their values, in place."""
+    which follows the drive's force saturation) by their values, in place; the arena None
+    by the square of `arena_size`, a config table by its museum, and `arena_size` by the
+    museum's larger side."""
+    if sc.arena is None:
+        if _is_number(sc.arena_size):
+            object.__setattr__(sc, "arena", SquareRoom(float(sc.arena_size)))
+    else:
+        object.__setattr__(sc, "arena", make_arena(sc.arena))
+        size = max(sc.arena.width, sc.arena.depth)
+        if _is_number(size):
+            object.__setattr__(sc, "arena_size", float(size))
     follow = {
         "apf": ("robot_repulsion_range", "target_fade"),
         "all_adjust": ("robot_near_target",),
@@ -348,7 +380,10 @@ def _resolve_defaults(sc: Scenario) -> None:
 def _validate(sc: Scenario) -> None:
     for key in ("arena_size", "sensing_range", "control_dt", "physics_dt", "fast_factor"):
         _positive(key, getattr(sc, key))
+    if not isinstance(sc.arena, SquareRoom):  # its own sizes first: arena_size follows them
+        validate_arena(sc.museum, MAX_ARENA_SIZE)
     _positive("arena_size", sc.arena_size, MAX_ARENA_SIZE, " m")
+    validate_arena(sc.museum, MAX_ARENA_SIZE)
     if not (_is_number(sc.start_clearance) and math.isfinite(sc.start_clearance)):
         raise ConfigError(f"start_clearance: must be a finite number, got {sc.start_clearance!r}")
     for key, cls in _SECTIONS.items():
@@ -376,7 +411,7 @@ def _validate(sc: Scenario) -> None:
             f"control_dt: {sc.control_dt} s is not a whole number of physics_dt "
             f"{sc.physics_dt} s steps (ratio {ratio:.6g})"
         )
-    if sc.sensing_range >= sc.arena_size / 2:
+    if sc.sensing_range >= sc.half_size:
         raise ConfigError(f"sensing_range: {sc.sensing_range} m must be below half the arena")
     for i, robot in enumerate(sc.robots):
         for f in fields(RobotSpec):
@@ -406,7 +441,7 @@ def _validate(sc: Scenario) -> None:
         )
     if sc.n_robots > sc.capacity():
         raise ConfigError(
-            f"n_robots: {sc.n_robots} robots do not fit in a {sc.arena_size} m museum "
+            f"n_robots: {sc.n_robots} robots do not fit in the museum ({sc.arena_size:g} m) "
             f"(at most {sc.capacity()} with start_clearance {sc.start_clearance} m)"
         )
     for name in ("speed", "heading_noise", "radius"):

@@ -20,7 +20,8 @@ with rendering_disabled():
     from dm_control import mjcf
 import numpy as np
 
-from museum_mj.sim.scenario import ConfigError, RobotSpec, Scenario, start_grid_cells
+from museum_mj.sim.arena import camera_poses, cell_centres, free, obstacle_array
+from museum_mj.sim.scenario import ConfigError, RobotSpec, Scenario, start_grid
 
 TARGET_RGBA = (0.95, 0.85, 0.15, 1.0)
 TARGET_HALF_HEIGHT = 0.08  # m
@@ -76,17 +77,24 @@ def build_mjcf(sc: Scenario) -> mjcf.RootElement:
     root = asset_dir()
     arena = mjcf.from_path(str(root / "arena.xml"))
     arena.option.timestep = sc.physics_dt
-    half = sc.half_size
-    arena.find("geom", "floor").size = [half, half, 0.05]
+    hx, hy = sc.museum.half
+    arena.find("geom", "floor").size = [hx, hy, 0.05]
     for name, pos, size in (
-        ("wall_north", [0, half + 0.025], [half + 0.05, 0.025]),
-        ("wall_south", [0, -half - 0.025], [half + 0.05, 0.025]),
-        ("wall_east", [half + 0.025, 0], [0.025, half + 0.05]),
-        ("wall_west", [-half - 0.025, 0], [0.025, half + 0.05]),
+        ("wall_north", [0, hy + 0.025], [hx + 0.05, 0.025]),
+        ("wall_south", [0, -hy - 0.025], [hx + 0.05, 0.025]),
+        ("wall_east", [hx + 0.025, 0], [0.025, hy + 0.05]),
+        ("wall_west", [-hx - 0.025, 0], [0.025, hy + 0.05]),
     ):
         wall = arena.find("geom", name)
         wall.pos = [*pos, 0.075]
         wall.size = [*size, 0.075]
+    for k, (cx, cy, lx, ly, yaw) in enumerate(obstacle_array(sc.museum)):
+        arena.worldbody.add("geom", name=f"obstacle_{k}", dclass="wall", pos=[cx, cy, 0.075],
+                            size=[lx, ly, 0.075], euler=[0, 0, yaw])  # fmt: skip
+    for name, (pos, xyaxes) in camera_poses(sc.museum).items():
+        camera = arena.find("camera", name)
+        camera.pos = pos
+        camera.xyaxes = [float(v) for v in xyaxes.split()]
     for i, spec in enumerate(sc.robots):
         robot = mjcf.from_path(str(root / "robot.xml"))
         robot.model = robot_prefix(i)
@@ -195,12 +203,12 @@ def start_poses(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
     wide, with a jitter that keeps them inside their cell, so no two overlap and none touches a
     wall.
     """
-    n_cells = start_grid_cells(sc)
-    cell = sc.arena_size / n_cells
+    nx, ny, free_cells = start_grid(sc)
+    cell = np.array([sc.museum.width / nx, sc.museum.depth / ny])
     radius = max(r.chassis_radius for r in sc.robots)
-    cells = rng.choice(n_cells * n_cells, size=sc.n_robots, replace=False)
+    cells = free_cells[rng.choice(len(free_cells), size=sc.n_robots, replace=False)]
     jitter = (rng.random((sc.n_robots, 2)) * 2 - 1) * (cell / 2 - radius - sc.start_clearance / 2)
-    centre = np.stack([cells % n_cells, cells // n_cells], axis=-1) * cell - sc.half_size + cell / 2
+    centre = cell_centres(sc.museum, nx, ny, cells)
     yaw = rng.random(sc.n_robots) * 2 * np.pi - np.pi
     return np.concatenate([centre + jitter, yaw[:, None]], axis=-1)
 
@@ -209,8 +217,9 @@ def check_start_poses(sc: Scenario, poses: np.ndarray) -> None:
     """ConfigError unless explicit start poses (E, R, 3) are finite, inside the museum and
     free of overlaps.
 
-    Inside: every footprint (chassis disc) lies within the walls, |x|, |y| <= half_size -
-    chassis_radius. Free: no two footprints of an episode overlap (touching is allowed).
+    Inside: every footprint (chassis disc) lies within the walls and clear of the obstacles
+    (`museum_mj.sim.arena.free`). Free: no two footprints of an episode overlap (touching is
+    allowed).
     MuJoCo would otherwise push overlapping robots apart, or reset a NaN state to the origin,
     and the kinematic twin would carry NaN poses through a whole episode with zero waste.
     """
@@ -228,13 +237,13 @@ def check_start_poses(sc: Scenario, poses: np.ndarray) -> None:
             f"robot_poses: episode {e} robot {r} has a non-finite pose {poses[e, r].tolist()}"
         )
     radius = sc.robot_values("chassis_radius")
-    limit = sc.half_size - radius  # (R,)
-    outside = (np.abs(poses[..., :2]) > limit[None, :, None] + 1e-12).any(axis=-1)
+    outside = ~free(sc.museum, poses[..., :2], radius[None, :])
     if outside.any():
         e, r = np.argwhere(outside)[0]
         raise ConfigError(
             f"robot_poses: episode {e} robot {r} at ({poses[e, r, 0]:g}, {poses[e, r, 1]:g}) m "
-            f"is not inside the museum (|x|, |y| <= {limit[r]:g} m for its footprint)"
+            f"is not in the museum's free space (its footprint, {radius[r]:g} m, must lie "
+            "inside the walls and clear of every obstacle)"
         )
     gap = np.linalg.norm(poses[:, :, None, :2] - poses[:, None, :, :2], axis=-1)
     reach = radius[:, None] + radius[None, :]

@@ -155,7 +155,7 @@ class LiveViewer(MarkerPainter):
             self.data.cam_xpos[self.camera_id], self.data.cam_xmat[self.camera_id].reshape(3, 3)
         )
         self._fovy = float(self.model.vis.global_.fovy)
-        self._corners = layout.arena_corners(scenario.half_size)
+        self._corners = layout.arena_corners(scenario.museum.half)
         self._framed: tuple[tuple[int, int], layout.FreeCamera] | None = None
         self.handle, self._threads = _launch(self.model, self.data, self._key, ui)
         self._texts = [LEGEND]

@@ -121,10 +121,11 @@ def overlay_rects(texts: list[Text], width: int, height: int, metrics: FontMetri
     return rects
 
 
-def arena_corners(half_size: float) -> np.ndarray:
-    """(8, 3) corners of the box round the museum's walls (outer faces, floor to top), m."""
-    e = half_size + WALL_THICKNESS
-    return np.array([[x, y, z] for x in (-e, e) for y in (-e, e) for z in (0.0, WALL_HEIGHT)])
+def arena_corners(half: tuple[float, float]) -> np.ndarray:
+    """(8, 3) corners of the box round the museum's walls (outer faces, floor to top), m;
+    half: the distances from the centre to the east and north wall faces, m."""
+    ex, ey = half[0] + WALL_THICKNESS, half[1] + WALL_THICKNESS
+    return np.array([[x, y, z] for x in (-ex, ex) for y in (-ey, ey) for z in (0.0, WALL_HEIGHT)])
 
 
 def arena_rect(camera: Camera, corners: np.ndarray) -> tuple[float, float, float, float]:

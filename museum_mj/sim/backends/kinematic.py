@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from museum_mj.sim.arena import contain
 from museum_mj.sim.backends.base import BatchBackend
 from museum_mj.sim.diffdrive import wheels_to_body
 from museum_mj.sim.scenario import Scenario
@@ -37,10 +38,10 @@ def twin_step(poses: np.ndarray, wheel_speeds: np.ndarray, sc: Scenario) -> np.n
         ],
         axis=-1,
     )
-    return _separate(moved, sc.robot_values("chassis_radius"), sc.half_size)
+    return _separate(moved, sc.robot_values("chassis_radius"), sc)
 
 
-def _separate(poses: np.ndarray, chassis: np.ndarray, half_size: float) -> np.ndarray:
+def _separate(poses: np.ndarray, chassis: np.ndarray, sc: Scenario) -> np.ndarray:
     xy = poses[..., :2]
     n = xy.shape[-2]
     if n > 1:
@@ -50,8 +51,7 @@ def _separate(poses: np.ndarray, chassis: np.ndarray, half_size: float) -> np.nd
         overlap = np.where(np.eye(n, dtype=bool), 0.0, np.maximum(reach - dist, 0.0))
         direction = delta / np.maximum(dist, 1e-12)[..., None]
         xy = xy + (0.5 * overlap[..., None] * direction).sum(axis=-2)
-    limit = half_size - chassis[:, None]
-    xy = np.clip(xy, -limit, limit)
+    xy = contain(sc.museum, xy, chassis)
     return np.concatenate([xy, poses[..., 2:]], axis=-1)
 
 
