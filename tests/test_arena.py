@@ -268,3 +268,46 @@ def test_a_users_museum_in_one_file_runs_through_config(tmp_path):
     assert resolved(sc)["arena"] == {"kind": "my_museum:OnePillar", "width": 5.0, "depth": 4.0,
                                      "pillar": 0.8}  # fmt: skip
     assert sc.museum.width == 5.0 and len(ar.wall_segments(sc.museum)) == 8
+
+
+def test_the_museums_run_through_the_sweep_on_both_backends(tmp_path):
+    from museum_mj.lab.sweep import main
+
+    variants = "".join(f'[variants.{k}]\narena = {{ kind = "{k}" }}\n' for k in MUSEUMS)
+    grid = tmp_path / "museums.toml"
+    grid.write_text(
+        'name = "museums"\nscenarios = ["3t3r"]\ngroups = ["homogeneous"]\nmodes = ["learning"]\n'
+        'backends = ["kinematic", "mujoco"]\nepisodes = 1\nsteps = 100\n' + variants
+    )
+    assert main([str(grid), "--out", str(tmp_path / "out")]) == 0
+    rows = [json.loads(line) for line in (tmp_path / "out/results.jsonl").read_text().splitlines()]
+    assert sorted((r["variant"], r["backend"]) for r in rows) == sorted(
+        (k, b) for k in MUSEUMS for b in ("kinematic", "mujoco")
+    )
+    assert (tmp_path / "out/REPORT.md").is_file()
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_the_museums_run_through_the_env(backend):
+    from museum_mj.env import MuseumParallelEnv
+
+    env = MuseumParallelEnv(config={"arena": {"kind": "gallery"}}, scenario="3t3r",
+                            backend=backend, max_cycles=30)  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    n_walls = len(ar.wall_segments(env.scenario.museum))
+    assert env.n_slots == 3 + 2 + n_walls == 33
+    assert all(o.shape == (3 * env.n_slots,) for o in obs.values())
+    for _ in range(30):
+        obs, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+    assert env.state().shape == env.state_space.shape
+    env.close()
+
+
+def test_run_video_films_a_museum(tmp_path):
+    from museum_mj.run import main
+
+    video = tmp_path / "hall.mp4"
+    code = main(["--config", str(ROOT / "experiments/museums/hall.toml"), "--scenario", "3t3r",
+                 "--backend", "kinematic", "--steps", "60", "--video", str(video),
+                 "--out", str(tmp_path), "--width", "320", "--height", "240"])  # fmt: skip
+    assert code == 0 and video.stat().st_size > 1000
