@@ -15,10 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from museum_mj.lab import jointmap, jointmap_report
 from museum_mj.lab.grid import configurations, load_grid
 from museum_mj.lab.jointmap import KEYS, SPACE, design, write_grid
-from museum_mj.lab.jointmap_report import (
+from museum_mj.lab.jointmap import __main__ as jointmap
+from museum_mj.lab.jointmap import report as jointmap_report
+from museum_mj.lab.jointmap.report import (
     benjamini_hochberg,
     design_kind,
     holm,

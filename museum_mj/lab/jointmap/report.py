@@ -1,6 +1,6 @@
 """The joint map's analysis: per reading the claims' statistics, then indices and regions.
 
-For every reading (a variant of the joint-map grid, `museum_mj.lab.jointmap`) and each claim
+For every reading (a variant of the joint-map grid, `museum_mj.lab.jointmap.space`) and each claim
 one scalar statistic, a one-sided p-value and the verdict of `museum_mj.lab.claims`:
 
     C1  waste: the smallest of the four seed-paired differences A - L and P - A (1t2r, per
@@ -50,7 +50,7 @@ from scipy import stats as sps
 
 from museum_mj.atomic import write_atomic
 from museum_mj.lab import claims, figures, stats
-from museum_mj.lab.jointmap import KEYS, REFERENCE, SPACE, problem, reading_index
+from museum_mj.lab.jointmap.space import KEYS, REFERENCE, SPACE, problem, reading_index
 from museum_mj.lab.sensitivity import COLOURS
 from museum_mj.lab.store import folder_rules, inside, read_manifest, read_rows
 from museum_mj.sim.scenario import ConfigError
