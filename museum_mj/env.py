@@ -34,9 +34,10 @@ actions start with a standard deviation of 1 moves the robots at once).
 Rewards: the paper's per-robot terms of the step (`museum_mj.control.learner.reward_terms`,
 the learner's own function) summed; `infos[agent]` holds each term (`reward_track_target`,
 `reward_near_robot`, `reward_state_change`), the robot's `weight` (weight mode), whether the
-step was `waste`, and the episode's paper metrics so far (`museum_mj.metrics.EpisodeMetrics`:
-`waste_steps`, `waste_time_s`, `mean_targets_observed`, `targets_observed_fraction`,
-`mean_free_robots`, `mean_unneeded_robots`); `reset()` returns the same keys, all zero.
+step was `waste`, and the episode's metrics so far, every row key of `museum_mj.metric_table`
+(`waste_steps`, `waste_time_s`, `mean_targets_observed`, `targets_observed_fraction`,
+`mean_free_robots`, `mean_unneeded_robots`, and any registered metric's;
+`museum_mj.metrics.EpisodeMetrics`); `reset()` returns the same keys, all zero.
 Episodes never terminate; they truncate after `max_cycles` (alias `max_steps`) control steps
 of 32 ms. Seeding is only through `reset(seed=...)`, which uses the seed as the episode seed
 of `run_episode` (`env.episode_seed`); a `reset()` without a seed draws the next episode seed
@@ -81,14 +82,6 @@ from museum_mj.sim.sensing import Readings
 ACTION_MODES = ("weight", "wheels")
 RENDER_MODES = ("human", "rgb_array")
 SLOT_FIELDS = 3  # x [m], y [m], seen
-METRICS = (
-    "waste_steps",
-    "waste_time_s",
-    "mean_targets_observed",
-    "targets_observed_fraction",
-    "mean_free_robots",
-    "mean_unneeded_robots",
-)
 REWARD_TERMS = ("track_target", "near_robot", "state_change")
 
 
@@ -327,7 +320,7 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         per_robot = {f"reward_{k}": terms[k][0].tolist() for k in REWARD_TERMS}
         if self.action_mode == "weight":
             per_robot["weight"] = self._controller.weights[0].tolist()
-        shared = {k: getattr(self._metrics, k)[0].item() for k in METRICS}
+        shared = {k: v[0].item() for k, v in self._metrics.values().items()}
         shared["waste"] = waste
         return {
             a: {**{k: v[i] for k, v in per_robot.items()}, **shared} for i, a in enumerate(agents)

@@ -13,8 +13,16 @@ import numpy as np
 
 from museum_mj.control import Controller
 from museum_mj.control.weighting import policy_reports
+from museum_mj.metric_table import check_compiled
 from museum_mj.metrics import EpisodeMetrics
-from museum_mj.outcome import RESERVED, EpisodeResult, StepView, check_report_keys, episode_result
+from museum_mj.outcome import (
+    ENGINES,
+    RESERVED,
+    EpisodeResult,
+    StepView,
+    check_report_keys,
+    episode_result,
+)
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.scenario import ConfigError, Scenario
 
@@ -94,20 +102,26 @@ def run_episodes(
     ]
 
 
-ENGINES = ("compiled", "reference")
-
-
 def resolve_engine(mode: str, engine: str | None = None) -> str:
     """The engine that runs `mode`: `engine` if given, else "compiled" for the paper's modes
     (`museum_mj.control.MODES`) and "reference" for a plug-in policy ("pkg.mod:Class").
 
+    The compiled engine also needs a kernel accumulator for every metric in force
+    (`museum_mj.metric_table.check_compiled`): while a metric without one is registered,
+    "compiled", asked for or the default, is refused, naming the metric and
+    `--engine reference`, before anything runs.
+
     Raises:
-        ConfigError: an unknown engine, or "compiled" asked for a plug-in policy.
+        ConfigError: an unknown engine, "compiled" asked for a plug-in policy, or a metric
+            the compiled engine cannot accumulate.
     """
     from museum_mj.control import MODES
 
     if engine is None:
-        return "compiled" if mode in MODES else "reference"
+        engine = "compiled" if mode in MODES else "reference"
+        if engine == "compiled":
+            check_compiled()
+        return engine
     if engine not in ENGINES:
         raise ConfigError(f"engine: must be one of {list(ENGINES)}, got {engine!r}")
     if engine == "compiled" and mode not in MODES:
@@ -115,6 +129,8 @@ def resolve_engine(mode: str, engine: str | None = None) -> str:
             f"engine: the compiled engine runs only the built-in modes {list(MODES)}; "
             f"plug-in policy {mode!r} runs on --engine reference"
         )
+    if engine == "compiled":
+        check_compiled()
     return engine
 
 

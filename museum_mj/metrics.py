@@ -1,5 +1,8 @@
 """The paper's measures, per episode, accumulated step by step for a batch.
 
+Each measure is declared once in `museum_mj.metric_table` (row keys, units, how it
+accumulates, how the report aggregates it); `EpisodeMetrics` adds up every metric there.
+
 - waste time: control steps (and seconds) during which two or more robots observe the same
   target, i.e. have it within sensing range (the paper's Figure 3);
 - targets observed: mean over steps of the number of targets within range of at least one
@@ -26,6 +29,7 @@ from functools import cache
 
 import numpy as np
 
+from museum_mj import metric_table
 from museum_mj.sim.sensing import Readings
 
 
@@ -57,46 +61,46 @@ def free_robots(coverage: np.ndarray) -> np.ndarray:
 
 
 class EpisodeMetrics:
-    """Running sums of the per-step measures of E episodes."""
+    """Running sums of the per-step measures of E episodes, one per metric of
+    `museum_mj.metric_table` (those in force when the accumulator is made).
+
+    `sums[sum_key]` is each metric's (E,) running sum (int64 for counts, else float64),
+    `values()` the row values; both are also attributes (`waste_steps`, `mean_free_robots`,
+    ...), as they were before the table.
+    """
 
     def __init__(self, n_episodes: int, n_robots: int, n_targets: int, control_dt: float):
         self.n_robots, self.n_targets, self.control_dt = n_robots, n_targets, control_dt
         self.steps = 0
-        self.waste_steps = np.zeros(n_episodes, dtype=np.int64)
-        self.targets_observed_sum = np.zeros(n_episodes)
-        self.free_robots_sum = np.zeros(n_episodes)
-        self.unneeded_robots_sum = np.zeros(n_episodes)
+        self.table = metric_table.metrics()
+        self.sums = {
+            m.sum_key: np.zeros(n_episodes, dtype=np.int64 if m.integer else np.float64)
+            for m in self.table
+        }
 
     def record(self, readings: Readings) -> np.ndarray:
         """Add one step; returns the (E, M) number of robots observing each target."""
-        coverage = readings.target_seen  # (E, R, M)
-        observers = coverage.sum(axis=1)
-        self.waste_steps += (observers >= 2).any(axis=-1)
-        self.targets_observed_sum += (observers >= 1).sum(axis=-1)
-        self.free_robots_sum += free_robots(coverage)
-        self.unneeded_robots_sum += self.n_robots - minimum_cover_size(coverage)
+        for m in self.table:
+            self.sums[m.sum_key] += m.per_step(readings)
         self.steps += 1
-        return observers
+        return readings.target_seen.sum(axis=1)
 
-    @property
-    def waste_time_s(self) -> np.ndarray:
-        return self.waste_steps * self.control_dt
+    def values(self) -> dict[str, np.ndarray]:
+        """Row key -> (E,) value of every metric, in row order (time means so far)."""
+        out: dict[str, np.ndarray] = {}
+        for m in self.table:
+            out.update(m.finish(self.sums[m.sum_key], self))
+        return out
 
-    @property
-    def mean_targets_observed(self) -> np.ndarray:
-        return self.targets_observed_sum / max(self.steps, 1)
-
-    @property
-    def targets_observed_fraction(self) -> np.ndarray:
-        return self.mean_targets_observed / self.n_targets
-
-    @property
-    def mean_free_robots(self) -> np.ndarray:
-        """(E,) time-mean number of robots with no target in range."""
-        return self.free_robots_sum / max(self.steps, 1)
-
-    @property
-    def mean_unneeded_robots(self) -> np.ndarray:
-        """(E,) time-mean number of robots outside a smallest set that observes every
-        observed target."""
-        return self.unneeded_robots_sum / max(self.steps, 1)
+    def __getattr__(self, name: str) -> np.ndarray:
+        """A running sum (`waste_steps`, `free_robots_sum`, ...) or a row value
+        (`waste_time_s`, `mean_free_robots`, ...) by name."""
+        sums = self.__dict__.get("sums")
+        if sums is None:
+            raise AttributeError(name)
+        if name in sums:
+            return sums[name]
+        for m in self.__dict__["table"]:
+            if name in m.row_keys:
+                return m.finish(sums[m.sum_key], self)[name]
+        raise AttributeError(f"{type(self).__name__!r} has no metric {name!r}")

@@ -1,7 +1,8 @@
 """What an episode gives back, whichever engine ran it: the per-step `StepView`, the
-`EpisodeResult` and its one builder, `episode_result`, and the row keys a policy's report
-may not overwrite (`RESERVED`). `museum_mj.episode` (the reference loop) and
-`museum_mj.engine.episodes` (the compiled one) both build their results here.
+`EpisodeResult` and its one builder, `episode_result`, the row keys a policy's report
+may not overwrite (`reserved_keys`) and the engines' names (`ENGINES`). `museum_mj.episode`
+(the reference loop) and `museum_mj.engine.episodes` (the compiled one) both build their
+results here. A row's metric values are those of every metric of `museum_mj.metric_table`.
 """
 
 from __future__ import annotations
@@ -13,10 +14,13 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj import metric_table
 from museum_mj.control.policy_values import PolicyError, checked_report
 from museum_mj.control.weighting import policy_reports
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.sim.scenario import ConfigError, Scenario
+
+ENGINES = ("compiled", "reference")  # what runs the controllers (`museum_mj.episode`)
 
 
 @dataclass(frozen=True)
@@ -43,9 +47,10 @@ class EpisodeResult:
     None if either never decided it) and `draw_11` (whether they are equal).
     arrays: the policy's array results (the learner's final `state_action_values`,
     (R, S, S, A)); `weight_trace`: (steps, R) weights in force, when recorded.
-    mean_free_robots: time-mean number of robots with no target in range (the paper's "free
-    (no need for tracking)"); mean_unneeded_robots: time-mean number of robots outside a
-    smallest set that observes every observed target (see `museum_mj.metrics`).
+    metrics: row key -> value of every metric of `museum_mj.metric_table` (`waste_steps`,
+    `waste_time_s`, `mean_targets_observed`, `targets_observed_fraction`, `mean_free_robots`,
+    `mean_unneeded_robots`, then any registered one), also read as attributes
+    (`result.waste_time_s`).
     """
 
     mode: str
@@ -56,31 +61,42 @@ class EpisodeResult:
     seed: int
     steps: int
     control_dt: float
-    waste_steps: int
-    waste_time_s: float
-    mean_targets_observed: float
-    targets_observed_fraction: float
-    mean_free_robots: float
-    mean_unneeded_robots: float
+    metrics: dict[str, int | float] = field(default_factory=dict)
     policy_report: dict[str, Any] = field(default_factory=dict)
     video: str | None = None
     weight_trace: np.ndarray | None = field(default=None, repr=False)  # (steps, R)
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
+    def __getattr__(self, name: str) -> int | float:
+        """A metric's value by its row key, e.g. `result.mean_free_robots`."""
+        values = self.__dict__.get("metrics", {})
+        if name in values:
+            return values[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     def summary(self) -> dict[str, Any]:
-        """Everything but the arrays, as plain JSON types; the policy's report merged in."""
-        out = {
-            f.name: getattr(self, f.name)
-            for f in fields(self)
-            if f.name not in ("weight_trace", "arrays", "policy_report")
-        }
+        """Everything but the arrays, as plain JSON types, the metrics after `control_dt`;
+        the policy's report merged in."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            if f.name == "metrics":
+                out.update(self.metrics)
+            elif f.name not in ("weight_trace", "arrays", "policy_report"):
+                out[f.name] = getattr(self, f.name)
         return {**out, **self.policy_report}
 
 
 RESERVED = {
-    *(f.name for f in fields(EpisodeResult)),
+    *(f.name for f in fields(EpisodeResult) if f.name != "metrics"),
+    *metric_table.row_keys(),  # the built-in metrics' keys
     *("grid", "variant", "fingerprint", "version"),  # the sweep's row keys
 }
+
+
+def reserved_keys() -> set[str]:
+    """The row keys a policy's report may not use: `RESERVED` and the keys of every metric
+    in force (a registered one's too)."""
+    return RESERVED | set(metric_table.row_keys())
 
 
 def check_report_keys(policy: object, mode: str, n_episodes: int) -> None:
@@ -98,7 +114,7 @@ def check_report_keys(policy: object, mode: str, n_episodes: int) -> None:
 
 
 def _refuse_reserved(report: dict[str, Any], mode: str) -> None:
-    clash = RESERVED & set(report)
+    clash = reserved_keys() & set(report)
     if clash:  # a policy's report must not overwrite what identifies the row
         raise ConfigError(f"mode: {mode}.report() uses reserved keys {sorted(clash)}")
 
@@ -117,7 +133,7 @@ def episode_result(
 ) -> EpisodeResult:
     """The result of episode `e` of a batch run on `backend` (its name) by `engine` with these
     `seeds`, from the metric sums, the policy's report for it and the (steps, E, R) weight
-    trace; every engine builds its results here."""
+    trace; every engine builds its results here. Counts are ints, the other values floats."""
     _refuse_reserved(report, mode)
     checked_report(report, mode, int(seeds[e]))
     arrays = {k: v for k, v in report.items() if isinstance(v, np.ndarray)}
@@ -131,18 +147,18 @@ def episode_result(
         seed=int(seeds[e]),
         steps=steps,
         control_dt=sc.control_dt,
-        waste_steps=int(metrics.waste_steps[e]),
-        waste_time_s=float(metrics.waste_time_s[e]),
-        mean_targets_observed=float(metrics.mean_targets_observed[e]),
-        targets_observed_fraction=float(metrics.targets_observed_fraction[e]),
-        mean_free_robots=float(metrics.mean_free_robots[e]),
-        mean_unneeded_robots=float(metrics.mean_unneeded_robots[e]),
+        metrics=_metric_values(metrics, e),
         policy_report=values,
         weight_trace=None if trace is None else trace[:, e].copy(),
         arrays=arrays,
     )
-    assert all(
-        math.isfinite(v)
-        for v in (result.waste_time_s, result.mean_free_robots, result.mean_unneeded_robots)
-    )
+    assert all(math.isfinite(v) for v in result.metrics.values())
     return result
+
+
+def _metric_values(metrics: EpisodeMetrics, e: int) -> dict[str, int | float]:
+    """Episode e's row value of every metric `metrics` accumulated, in row order."""
+    kinds = {k: kind for m in metrics.table for k, kind in m.row_keys.items()}
+    return {
+        k: int(v[e]) if kinds[k] == "count" else float(v[e]) for k, v in metrics.values().items()
+    }

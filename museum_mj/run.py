@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj import metric_table
 from museum_mj.atomic import atomic_path, write_atomic
 from museum_mj.control.weighting import MODES
 from museum_mj.episode import ENGINES, resolve_engine
@@ -375,16 +376,14 @@ def _save_trace(path: Path, result: Any) -> None:
 
 
 def format_summary(s: dict[str, Any]) -> str:
+    """The row `s` as `run` prints it: what ran, then every metric of `museum_mj.metric_table`
+    the row holds, then the learned weights and the video."""
     lines = [
         f"{s['mode']} on {s['backend']} ({s['engine']} engine): scenario {s['scenario']} "
         f"({s['group']}), "
         f"seed {s['seed']}, "
         f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms",
-        f"  waste time        {s['waste_time_s']:.1f} s ({s['waste_steps']} steps, "
-        f"{100 * s['waste_steps'] / s['steps']:.1f} %)",
-        f"  targets observed  {s['mean_targets_observed']:.3f} "
-        f"({100 * s['targets_observed_fraction']:.1f} %)",
-        f"  free robots       {s['mean_free_robots']:.3f}",
+        *(f"  {m.label:<18}{m.run_line(s)}" for m in metric_table.metrics() if m.key in s),
     ]
     if s.get("learned_weights") is not None:
         for r, table in enumerate(s["learned_weights"]):

@@ -40,6 +40,7 @@ from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
 from museum_mj.engine.world_arrays import BLOCK
+from museum_mj.metric_table import check_compiled
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.outcome import EpisodeResult, StepView, episode_result
 from museum_mj.sim.arena import wall_segments
@@ -260,11 +261,19 @@ def _run_stepwise(
 
 def _results(sc: Scenario, mode: str, backend: str, seeds: list[int], steps: int,
              s: st.Episodes, trace: np.ndarray | None) -> list[EpisodeResult]:  # fmt: skip
+    """The results from the kernels' metric sums (`Episodes.<sum_key>` of every metric of
+    `museum_mj.metric_table`) and, for the learner, its values.
+
+    A metric registered at run time has no kernel accumulator, so its sums are not here:
+    refused (`metric_table.check_compiled`, a ConfigError naming the metric and
+    `--engine reference`) rather than rows without it. `resolve_engine` refuses the same
+    before anything runs; this is the guard of direct calls.
+    """
+    check_compiled()
     metrics = EpisodeMetrics(len(seeds), sc.n_robots, sc.n_targets, sc.control_dt)
     metrics.steps = steps
-    metrics.waste_steps = s.waste_steps.numpy().copy()
-    for key in ("targets_observed_sum", "free_robots_sum", "unneeded_robots_sum"):
-        setattr(metrics, key, getattr(s, key).numpy().copy())
+    for m in metrics.table:
+        metrics.sums[m.sum_key] = getattr(s, m.sum_key).numpy().copy()
     reports = _learner_reports(sc, steps, s) if mode == "learning" else [{} for _ in seeds]
     return [
         episode_result(sc, mode, backend, "compiled", seeds, reports[e], metrics, trace, e, steps)

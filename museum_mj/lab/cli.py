@@ -35,8 +35,8 @@ import numpy as np
 
 from museum_mj.control.policy_values import PolicyError
 from museum_mj.control.weighting import make_policy, policy_class
-from museum_mj.episode import check_report_keys
-from museum_mj.sim.backends import SimulationDiverged
+from museum_mj.outcome import check_report_keys
+from museum_mj.sim.errors import SimulationDiverged
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 # The codes above, for every command's --help.

@@ -1,7 +1,9 @@
 """The paper's figures regenerated from sweep rows, beside the paper's numbers.
 
 Every figure is written atomically (`museum_mj.atomic`). Error bars are 95 % confidence
-intervals over episodes (Student t); draw rates carry Wilson intervals.
+intervals over episodes (Student t); draw rates carry Wilson intervals. The metrics drawn are
+found in `museum_mj.metric_table` by where the paper reports them (`Metric.paper`): Figure 3's
+waste time and the 3 + 3 table's measures.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj import metric_table
 from museum_mj.atomic import atomic_path
 from museum_mj.lab import stats
 from museum_mj.lab.claims import CHANCE_DRAW, PAPER
@@ -56,9 +59,10 @@ def waste_figure(
     labels = [f"{g}\n{b}" for g in GROUPS for b in backends]
     x = np.arange(len(labels))
     width = 0.8 / max(len(modes), 1)
+    (waste,) = [m.key for m in metric_table.paper_metrics() if m.paper == "Figure 3"]
     for i, mode in enumerate(modes):
         est = [
-            stats.mean_interval(_values(cells.get((g, mode, b), []), "waste_time_s"))
+            stats.mean_interval(_values(cells.get((g, mode, b), []), waste))
             for g in GROUPS
             for b in backends
         ]
@@ -150,15 +154,14 @@ def cooperation_figure(
     path: Path,
     title: str,
 ) -> None:
-    """3 targets + 3 robots: targets observed and free robots per mode (both groups pooled),
-    95 % CIs, the paper's values marked."""
+    """3 targets + 3 robots: the measures of the paper's 3 + 3 table (targets observed and
+    free robots) per mode (both groups pooled), 95 % CIs, the paper's values
+    (`claims.PAPER[metric name]`) marked."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    keys = (
-        ("mean_targets_observed", "targets observed", "targets_observed"),
-        ("mean_free_robots", "free robots", "free_robots"),
-    )
-    for ax, (key, label, paper_key) in zip(axes, keys, strict=True):
+    table = [m for m in metric_table.paper_metrics() if m.paper == "3t3r table"]
+    fig, axes = plt.subplots(1, len(table), figsize=(5 * len(table), 3.6), squeeze=False)
+    for ax, m in zip(axes[0], table, strict=True):
+        key, label, paper_key = m.key, m.label, m.name
         x = np.arange(len(modes))
         width = 0.8 / (len(backends) + 1)
         for i, backend in enumerate(backends):

@@ -2,7 +2,9 @@
 
 The same seeds run on `mujoco` and on the `kinematic` twin, so each metric's difference
 mujoco - kinematic is taken seed by seed (a paired 95 % interval) per configuration and mode.
-A claim survives physics when its verdict is the same on both backends.
+A claim survives physics when its verdict is the same on both backends. The metrics are the
+paper's (`museum_mj.metric_table.paper_metrics`), with their own digits; the verdicts are the
+report's (`museum_mj.lab.report.judge`), passed in, else judged here.
 """
 
 from __future__ import annotations
@@ -10,13 +12,14 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Any
 
+from museum_mj import metric_table
 from museum_mj.lab import claims, stats
 
-METRICS = (
-    ("waste_time_s", "waste time [s]", 1),
-    ("mean_targets_observed", "targets observed", 3),
-    ("mean_free_robots", "free robots", 3),
-)
+Verdicts = dict[tuple[str, str], list[claims.Verdict]]  # (variant, backend) -> the five
+
+
+def _column(m: metric_table.Metric) -> str:
+    return f"{m.label} [{m.unit}]" if m.unit else m.label
 
 
 def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -> list[str]:
@@ -25,12 +28,13 @@ def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -
     for r in rows:
         if r.get("variant", "default") == variant:
             cells[(r["scenario"], r["group"], r["mode"], r["backend"])][r["seed"]] = r
+    paired = metric_table.paper_metrics()
     head = (
         "| scenario | group | mode | seeds | "
-        + " | ".join(f"{label}: mujoco - kinematic" for _, label, _ in METRICS)
+        + " | ".join(f"{_column(m)}: mujoco - kinematic" for m in paired)
         + " |"
     )
-    lines = [head, "|" + "---|" * (4 + len(METRICS))]
+    lines = [head, "|" + "---|" * (4 + len(paired))]
 
     def order(key: tuple[str, str, str]) -> tuple[Any, ...]:
         mode = key[2]
@@ -45,7 +49,8 @@ def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -
         if not seeds:
             continue
         parts = []
-        for key, _, digits in METRICS:
+        for m in paired:
+            key, digits = m.key, m.paired_digits
             d = stats.paired_difference(
                 {s: physics[s][key] for s in seeds}, {s: twin[s][key] for s in seeds}
             )
@@ -59,16 +64,22 @@ def paired_backend_table(rows: list[dict[str, Any]], variant: str = "default") -
     return lines
 
 
-def survival_lines(rows: list[dict[str, Any]], variant: str = "default") -> list[str]:
-    """One plain sentence per claim: does its verdict survive physics?"""
+def survival_lines(
+    rows: list[dict[str, Any]], variant: str = "default", verdicts: Verdicts | None = None
+) -> list[str]:
+    """One plain sentence per claim: does its verdict survive physics? verdicts: the
+    (variant, backend) verdicts already judged (else judged here from `rows`)."""
     by_backend: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         if r.get("variant", "default") == variant:
             by_backend[r["backend"]].append(r)
     if not {"mujoco", "kinematic"} <= set(by_backend):
         return []
-    twin = claims.verdicts(by_backend["kinematic"])
-    physics = claims.verdicts(by_backend["mujoco"])
+    if verdicts is None:
+        twin = claims.verdicts(by_backend["kinematic"])
+        physics = claims.verdicts(by_backend["mujoco"])
+    else:
+        twin, physics = verdicts[(variant, "kinematic")], verdicts[(variant, "mujoco")]
     lines = []
     for a, b in zip(twin, physics, strict=True):
         if a.verdict == b.verdict == claims.UNSURE:
@@ -84,11 +95,12 @@ def survival_lines(rows: list[dict[str, Any]], variant: str = "default") -> list
     return lines
 
 
-def section(rows: list[dict[str, Any]]) -> list[str]:
-    """The report's closed-loop fidelity section; empty unless both backends ran."""
+def section(rows: list[dict[str, Any]], verdicts: Verdicts | None = None) -> list[str]:
+    """The report's closed-loop fidelity section; empty unless both backends ran.
+    verdicts: as `survival_lines`."""
     variants = {r.get("variant", "default") for r in rows}
     variant = "default" if "default" in variants or len(variants) != 1 else variants.pop()
-    survival = survival_lines(rows, variant)
+    survival = survival_lines(rows, variant, verdicts)
     if not survival:
         return []
     return [

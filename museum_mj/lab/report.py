@@ -13,7 +13,11 @@ episode twice, is refused in one line (exit 2). Modes named in rows are names, n
 every file name made from data is a safe token and lies inside DIR.
 
 For each (variant, backend[-engine]) the paper's five claims get a verdict with its statistic
-(`museum_mj.lab.claims`); every mean carries a 95 % interval. For each configuration the
+(`museum_mj.lab.claims`), judged once (`judge`) and passed to the claims, physics and
+sensitivity sections; every mean carries a 95 % interval. The metrics in the tables and the
+csv are those of `museum_mj.metric_table`, each aggregated as its entry says; a row written
+before a metric existed leaves that metric's cell empty. Nothing here imports the physics
+(mujoco, dm_control, warp): the report is statistics on JSON. For each configuration the
 report prints the `python -m museum_mj.run` command that reproduces one of its episodes,
 with the configuration's overrides written to DIR/configs/<fingerprint>.toml.
 
@@ -32,6 +36,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from museum_mj import metric_table
 from museum_mj.atomic import write_atomic
 from museum_mj.lab import claims, figures, physics, sensitivity, stats
 from museum_mj.lab.cli import EXIT_STATUS, Parser, cli_main, writing
@@ -45,6 +50,9 @@ __all__ = ["plot_trace", "rerun_command", "summarise", "write_report"]
 
 Key = tuple[str, str, str, str]  # (configuration, mode, backend, engine); see store.config_id
 PAPER_MODES = claims.MODES
+Verdicts = dict[tuple[str, str], list[claims.Verdict]]  # (variant, backend[-engine]) -> five
+# How the tables aggregate a metric over a cell's episodes (`metric_table.AGGREGATES`).
+INTERVALS = {"mean": stats.mean_interval}
 
 
 def group_rows(rows: list[dict[str, Any]]) -> dict[Key, list[dict[str, Any]]]:
@@ -104,15 +112,11 @@ def summarise(groups: dict[Key, list[dict[str, Any]]]) -> list[dict[str, Any]]:
             "episodes": len(rows),
             "steps": first["steps"],
         }
-        for name in (
-            "waste_time_s",
-            "mean_targets_observed",
-            "mean_free_robots",
-            "mean_unneeded_robots",
-        ):
+        for m in metric_table.metrics():
+            name = m.key
             values = [r[name] for r in rows if r.get(name) is not None]
             if values:
-                ci = stats.mean_interval(values)
+                ci = INTERVALS[m.aggregate](values)
                 entry[name] = ci.estimate
                 entry[f"{name}_ci95"] = [ci.low, ci.high]
         decided = [r["draw_11"] for r in rows if r.get("draw_11") is not None]
@@ -132,12 +136,19 @@ def _cell(t: dict[str, Any], name: str, digits: int) -> str:
     return f"{t[name]:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
+def column(m: metric_table.Metric) -> str:
+    """A metric's column heading: its label, and its unit in brackets if it has one."""
+    return f"{m.label} [{m.unit}]" if m.unit else m.label
+
+
 def markdown_table(table: list[dict[str, Any]]) -> str:
+    table_metrics = metric_table.metrics()
     head = (
-        "| variant | scenario | group | mode | backend | episodes | waste time [s] | "
-        "targets observed | free robots | unneeded robots | (1,1) draws |"
+        "| variant | scenario | group | mode | backend | episodes | "
+        + "".join(f"{column(m)} | " for m in table_metrics)
+        + "(1,1) draws |"
     )
-    lines = [head, "|" + "---|" * 11]
+    lines = [head, "|" + "---|" * (7 + len(table_metrics))]
     for t in table:
         draws = ""
         if "draw_rate" in t:
@@ -149,9 +160,9 @@ def markdown_table(table: list[dict[str, Any]]) -> str:
         backend = t["backend"] + (f"-{t['engine']}" if "engine" in t else "")
         lines.append(
             f"| {t['variant']} | {t['scenario']} | {t['group']} | {t['mode']} | {backend} "
-            f"| {t['episodes']} | {_cell(t, 'waste_time_s', 1)} | "
-            f"{_cell(t, 'mean_targets_observed', 2)} | {_cell(t, 'mean_free_robots', 2)} | "
-            f"{_cell(t, 'mean_unneeded_robots', 2)} | {draws} |"
+            f"| {t['episodes']} | "
+            + "".join(f"{_cell(t, m.key, m.digits)} | " for m in table_metrics)
+            + f"{draws} |"
         )
     return "\n".join(lines)
 
@@ -167,14 +178,7 @@ def csv_table(table: list[dict[str, Any]]) -> str:
         "fingerprint",
         "episodes",
         "steps",
-        "waste_time_s",
-        "waste_time_s_ci95",
-        "mean_targets_observed",
-        "mean_targets_observed_ci95",
-        "mean_free_robots",
-        "mean_free_robots_ci95",
-        "mean_unneeded_robots",
-        "mean_unneeded_robots_ci95",
+        *(c for m in metric_table.metrics() for c in (m.key, f"{m.key}_ci95")),
         "draw_rate",
         "draw_rate_ci95",
         "decided_11",
@@ -228,14 +232,21 @@ def _families(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str
     return out
 
 
+def judge(rows: list[dict[str, Any]]) -> Verdicts:
+    """The five verdicts of every (variant, backend) of `rows` (cells, `cells_of`): the one
+    place a report judges the claims; every section reads these."""
+    return {key: claims.verdicts(family) for key, family in sorted(_families(rows).items())}
+
+
 def claims_section(
-    rows: list[dict[str, Any]], variants: set[str] | None = None
+    rows: list[dict[str, Any]], variants: set[str] | None = None, verdicts: Verdicts | None = None
 ) -> tuple[list[str], dict[str, Any]]:
     """Markdown lines with one verdict line per claim and (variant, backend) of `variants`
-    (default: all); the verdicts of every (variant, backend) as JSON."""
+    (default: all); the verdicts of every (variant, backend) as JSON. verdicts: `judge(rows)`
+    if already made."""
     lines, data = [], {}
-    for (variant, backend), family in sorted(_families(rows).items()):
-        found = claims.verdicts(family)
+    verdicts = judge(rows) if verdicts is None else verdicts
+    for (variant, backend), found in sorted(verdicts.items()):
         data[f"{variant}/{backend}"] = {v.claim: [v.verdict, v.statistic] for v in found}
         if variants is not None and variant not in variants:
             continue
@@ -314,12 +325,22 @@ def _engine_note(engines: list[str]) -> list[str]:
     ]
 
 
-def _physics(rows: list[dict[str, Any]], engines: list[str]) -> list[str]:
+def _physics(rows: list[dict[str, Any]], engines: list[str], verdicts: Verdicts) -> list[str]:
     """The physics-against-twin section (`museum_mj.lab.physics`), once per engine: it pairs
-    mujoco and kinematic rows of one engine, never of two."""
+    mujoco and kinematic rows of one engine, never of two. verdicts: `judge` of the cells,
+    whose backends are 'backend-engine' when the rows come from two engines."""
     lines = []
     for engine in engines:
-        part = physics.section([r for r in rows if r["engine"] == engine])
+        if len(engines) > 1:
+            tail = f"-{engine}"
+            mine = {
+                (variant, backend.removesuffix(tail)): found
+                for (variant, backend), found in verdicts.items()
+                if backend.endswith(tail)
+            }
+        else:
+            mine = verdicts
+        part = physics.section([r for r in rows if r["engine"] == engine], mine)
         if part and len(engines) > 1:
             part = [part[0], "", f"Rows of the {engine} engine.", *part[1:]]
         lines += part
@@ -353,12 +374,13 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
     # and the map of every claim under every variant.
     focus = variants if len(variants) <= 3 or "default" not in variants else {"default"}
     cells = cells_of(rows)
-    verdict_lines, verdicts = claims_section(cells, focus)
+    judged = judge(cells)
+    verdict_lines, verdict_data = claims_section(cells, focus, judged)
     figure_names = _figures(cells, out, focus)
-    map_lines = sensitivity.section(cells, manifest, out) if len(variants) > 1 else []
+    map_lines = sensitivity.section(cells, manifest, out, judged) if len(variants) > 1 else []
     write_atomic(
         inside(out, out / "summary.json"),
-        json.dumps({"configurations": table, "claims": verdicts}, indent=1),
+        json.dumps({"configurations": table, "claims": verdict_data}, indent=1),
     )
     write_atomic(inside(out, out / "summary.csv"), csv_table(table))
     reruns = []
@@ -377,10 +399,8 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
             "",
             "Generated by `python -m museum_mj.report` from results.jsonl. Means over episodes "
             "with 95 % confidence intervals in brackets (Student t); draw rates with Wilson "
-            "intervals; orderings from seed-paired differences. Waste time: seconds with two or "
-            "more robots observing one target. Free robots: robots with no target in range (the "
-            "paper's count). Unneeded robots: robots minus the smallest set that keeps every "
-            "observed target observed.",
+            "intervals; orderings from seed-paired differences."
+            + "".join(f" {m.note}" for m in metric_table.metrics() if m.note),
             *(
                 [
                     "",
@@ -401,7 +421,7 @@ def write_report(out: Path, allow_versions: bool = False) -> Path:
             "",
             *verdict_lines,
             *map_lines,
-            *_physics(rows, engines),
+            *_physics(rows, engines, judged),
             "## All configurations",
             "",
             markdown_table(table),

@@ -4,8 +4,10 @@ A results folder may come from someone else: its rows are data to check, never t
 `row_problem` names the first key of a row that is missing a value of the right type (a
 string for a number, a non-integer seed, a garbage `trace_11`, a name that could become a
 path); `museum_mj.lab.store.read_rows` refuses the file naming the line and the key.
-`manifest_problem` does the same for configs.json. Keys a policy's `report()` adds are
-kept as they are: nothing reads them. A row without `engine` (every row written before
+`manifest_problem` does the same for configs.json. A metric's keys are checked by the kind
+its entry of `museum_mj.metric_table` declares (a row without them, written before the
+metric existed, still reads). Keys a policy's `report()` adds are kept as they are: nothing
+reads them. A row without `engine` (every row written before
 issue 14) was made by the NumPy controllers: `read_rows` gives it `ENGINE_OF_OLD_ROWS`.
 
 Names that end up in file names, folders or commands (grid, variant, backend, scenario,
@@ -21,7 +23,8 @@ import re
 from collections.abc import Callable
 from typing import Any
 
-from museum_mj.episode import ENGINES
+from museum_mj import metric_table
+from museum_mj.outcome import ENGINES
 
 TOKEN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 TOKEN_RULE = "letters, digits, '_', '-' and '.', starting with a letter or digit, at most 64"
@@ -101,8 +104,16 @@ def _matches(pattern: re.Pattern[str]) -> Callable[[Any], bool]:
 _token = _matches(TOKEN)
 NUMBER = "a finite number (|x| < 1e100)"
 NAME = f"a name ({TOKEN_RULE} characters)"
+# What a metric's row key of each kind (`museum_mj.metric_table.KINDS`) must hold.
+KIND_CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "count": (lambda v: type(v) is int and v >= 0, "a non-negative integer"),
+    "number >= 0": (_at_least_0, f"{NUMBER} >= 0"),
+    "number >= 0 or null": (_optional(_at_least_0), f"{NUMBER} >= 0 or null"),
+    "number": (_number, NUMBER),
+    "number or null": (_optional(_number), f"{NUMBER} or null"),
+}
 # key -> (check, what the key must hold). The first seven but `engine` are in every row.
-ROW_SCHEMA: dict[str, tuple[Callable[[Any], bool], str]] = {
+_IDENTITY: dict[str, tuple[Callable[[Any], bool], str]] = {
     "mode": (_matches(MODE), "a mode name such as 'apf' or 'package.module:ClassName'"),
     "backend": (_token, NAME),
     "engine": (lambda v: v in ENGINES, f"one of {list(ENGINES)}"),
@@ -110,30 +121,37 @@ ROW_SCHEMA: dict[str, tuple[Callable[[Any], bool], str]] = {
     "group": (_token, NAME),
     "seed": (lambda v: type(v) is int and 0 <= v < 2**63, "an integer in [0, 2**63)"),
     "steps": (lambda v: type(v) is int and v >= 1, "a positive integer"),
-    "waste_time_s": (_at_least_0, f"{NUMBER} >= 0"),
     "fingerprint": (_matches(FINGERPRINT), "a configuration fingerprint (16 hex digits)"),
     "grid": (_token, NAME),
     "variant": (_token, NAME),
     "version": (_matches(VERSION), "a version such as '0.2.0'"),
     "control_dt": (lambda v: _number(v) and v > 0, f"{NUMBER} > 0"),
-    "waste_steps": (lambda v: type(v) is int and v >= 0, "a non-negative integer"),
-    "mean_targets_observed": (_optional(_at_least_0), f"{NUMBER} >= 0 or null"),
-    "targets_observed_fraction": (_optional(_at_least_0), f"{NUMBER} >= 0 or null"),
-    "mean_free_robots": (_optional(_at_least_0), f"{NUMBER} >= 0 or null"),
-    "mean_unneeded_robots": (_optional(_at_least_0), f"{NUMBER} >= 0 or null"),
+}
+_REPORTS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "weight_difference_11": (_optional(_number), f"{NUMBER} or null"),
     "draw_11": (lambda v: v is None or type(v) is bool, "true, false or null"),
     "learned_weights": (_learned, "null or a list of {state: weight} tables"),
     "trace_11": (_trace, "null or {window_steps, action_counts, values} of equal-width windows"),
     "video": (lambda v: v is None or isinstance(v, str), "a file name or null"),
 }
+
+
+def row_schema() -> dict[str, tuple[Callable[[Any], bool], str]]:
+    """Every key a row may hold -> (check, what it must hold): what identifies the row, the
+    keys of every metric in force (`museum_mj.metric_table`, a registered one's too), then
+    the learner's report and the video."""
+    metrics = {k: KIND_CHECKS[kind] for k, kind in metric_table.row_keys().items()}
+    return {**_IDENTITY, **metrics, **_REPORTS}
+
+
+ROW_SCHEMA = row_schema()  # the built-in metrics' keys; `row_problem` reads `row_schema()`
 # A sweep's rows carry all four, or (museum_mj 0.1) none.
 META_KEYS = ("fingerprint", "grid", "variant", "version")
 
 
 def row_problem(row: dict[str, Any]) -> str | None:
     """The first thing wrong with a row (a missing or mistyped key), or None."""
-    for key, (check, rule) in ROW_SCHEMA.items():
+    for key, (check, rule) in row_schema().items():
         if key in row and not check(row[key]):
             return f"{key}: must be {rule}, got {show(row[key])}"
     present = [k for k in META_KEYS if k in row]

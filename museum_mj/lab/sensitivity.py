@@ -1,8 +1,9 @@
 """The sensitivity map: every claim of the paper under every variant of a grid.
 
 A sensitivity grid (`experiments/sensitivity.toml`) varies one open choice at a time around
-the default reading. For each backend this module judges the five claims under every variant
-(`museum_mj.lab.claims`), and draws:
+the default reading. For each backend this module takes the five claims' verdicts under
+every variant (the report's, judged once by `museum_mj.lab.report.judge`; else judged here
+by `museum_mj.lab.claims`), and draws:
 
 - `sensitivity_map_<backend>.png`: variants x claims, each cell coloured by its verdict and
   labelled with its key figures;
@@ -19,11 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from museum_mj import metric_table
 from museum_mj.lab import claims, figures, stats
 from museum_mj.lab.grid import differences
 
 COLOURS = {claims.REPRODUCED: "#4daf4a", claims.FAILED: "#e41a1c", claims.UNSURE: "#bdbdbd"}
 RATIO_KEYS = {"all_adjust.decrease_ratio", "all_adjust.rule"}
+WASTE = metric_table.metric("waste").key  # the row key of the paper's Figure 3
 
 
 def variant_changes(manifest: dict[str, Any]) -> dict[str, str]:
@@ -50,12 +53,19 @@ def _changed_keys(text: str) -> set[str]:
     return {part.split(":")[0].strip() for part in text.split(";") if part.strip()}
 
 
-def claims_matrix(rows: list[dict[str, Any]], backend: str) -> dict[str, list[claims.Verdict]]:
-    """variant -> the five verdicts on that variant's rows of `backend`."""
+def claims_matrix(
+    rows: list[dict[str, Any]],
+    backend: str,
+    verdicts: dict[tuple[str, str], list[claims.Verdict]] | None = None,
+) -> dict[str, list[claims.Verdict]]:
+    """variant -> the five verdicts on that variant's rows of `backend`; taken from
+    `verdicts` ((variant, backend) -> the five, the report's `judge`) when given."""
     by_variant: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         if r["backend"] == backend:
             by_variant[r.get("variant", "default")].append(r)
+    if verdicts is not None:
+        return {v: verdicts[(v, backend)] for v in by_variant}
     return {v: claims.verdicts(vrows) for v, vrows in by_variant.items()}
 
 
@@ -196,7 +206,7 @@ def all_adjust_curve(
     waste: dict[tuple[str, str], list[float]] = defaultdict(list)
     for r in rows:
         if r["backend"] == backend and r["scenario"] == "1t2r" and r.get("variant") in chosen:
-            waste[(r["variant"], r["group"], r["mode"])].append(r["waste_time_s"])
+            waste[(r["variant"], r["group"], r["mode"])].append(r[WASTE])
     plt = figures._pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
     for ax, group in zip(axes, figures.GROUPS, strict=True):
@@ -236,12 +246,18 @@ def all_adjust_curve(
     return True
 
 
-def section(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path) -> list[str]:
-    """The report's sensitivity section (Markdown lines); draws its figures into `out`."""
+def section(
+    rows: list[dict[str, Any]],
+    manifest: dict[str, Any],
+    out: Path,
+    verdicts: dict[tuple[str, str], list[claims.Verdict]] | None = None,
+) -> list[str]:
+    """The report's sensitivity section (Markdown lines); draws its figures into `out`.
+    verdicts: as `claims_matrix`."""
     changes = variant_changes(manifest)
     lines = ["## Sensitivity: every claim under every variant", ""]
     for backend in sorted({r["backend"] for r in rows}):
-        matrix = claims_matrix(rows, backend)
+        matrix = claims_matrix(rows, backend, verdicts)
         name = f"sensitivity_map_{backend}.png"
         map_figure(
             matrix, changes, out / name, f"The paper's claims under each reading ({backend})"

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from museum_mj.sim.backends.base import BatchBackend, Sim, SimulationDiverged
+from museum_mj.sim.backends.base import BatchBackend, Sim
 from museum_mj.sim.backends.kinematic import KinematicBackend
 from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.errors import SimulationDiverged
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 BACKENDS: dict[str, type[BatchBackend]] = {"mujoco": MujocoBackend, "kinematic": KinematicBackend}

@@ -12,18 +12,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from museum_mj.sim.diffdrive import saturate
+from museum_mj.sim.errors import SimulationDiverged as SimulationDiverged  # for the backends
 from museum_mj.sim.limits import check_memory
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import EpisodeStreams, episode_streams
 from museum_mj.sim.sensing import Readings, sense
 from museum_mj.sim.targets import make_target_motion
 from museum_mj.sim.world import check_start_poses, start_poses
-
-
-class SimulationDiverged(RuntimeError):
-    """An episode's physics is no longer a result: MuJoCo flagged a warning (bad
-    accelerations, full contact buffer, ...), the state became non-finite, or MuJoCo reset
-    the simulation. The message names the episode, its seed and the control step."""
 
 
 def _as_seeds(seeds: int | Sequence[int]) -> list[int]:
