@@ -67,8 +67,10 @@ from museum_mj import __version__
 from museum_mj.lab import grid as grids
 from museum_mj.lab.schema import TOKEN, TOKEN_RULE, show
 from museum_mj.lab.separation import BOTH, NONE, robots_lost, target_lost
+from museum_mj.sim.arena import free
 from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides, read_toml
 from museum_mj.sim.seeding import episode_streams
+from museum_mj.sim.targets import start_uniforms
 
 PRESET = "1t2r"  # one target, two robots: an encounter is a pair
 KINDS = ("target", "robots")
@@ -206,10 +208,9 @@ def fingerprint(sc: Scenario, start_reach: float) -> str:
 def encounter_start(sc: Scenario, seed: int, start_reach: float = 0.8) -> np.ndarray:
     """The start poses (2, 3) of encounter `seed`: x [m], y [m], yaw [rad] (module doc)."""
     streams = episode_streams(seed)
-    bound = sc.half_size - sc.targets.radius
-    target = (streams.targets.random((sc.n_targets, 3))[0, :2] * 2 - 1) * bound
+    bound = np.array(sc.museum.half) - sc.targets.radius
+    target = (start_uniforms(sc, streams.targets)[0, :2] * 2 - 1) * bound
     radius = sc.robot_values("chassis_radius")
-    limit = sc.half_size - radius - sc.start_clearance
     reach = start_reach * sc.sensing_range
     rng = streams.start
     for _ in range(_TRIES):
@@ -217,9 +218,8 @@ def encounter_start(sc: Scenario, seed: int, start_reach: float = 0.8) -> np.nda
         phi, yaw = rng.uniform(-np.pi, np.pi, (2, 2))
         xy = target + rho[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
         gap = float(np.hypot(*(xy[0] - xy[1])))
-        if (
-            np.abs(xy) <= limit[:, None]
-        ).all() and radius.sum() + sc.start_clearance <= gap <= reach:
+        inside = free(sc.museum, xy, radius + sc.start_clearance).all()
+        if inside and radius.sum() + sc.start_clearance <= gap <= reach:
             return np.column_stack([xy, yaw])
     raise ConfigError(f"no encounter start found for seed {seed} in {_TRIES} draws")
 
