@@ -311,3 +311,18 @@ def test_run_video_films_a_museum(tmp_path):
                  "--backend", "kinematic", "--steps", "60", "--video", str(video),
                  "--out", str(tmp_path), "--width", "320", "--height", "240"])  # fmt: skip
     assert code == 0 and video.stat().st_size > 1000
+
+
+def test_run_video_composes_the_museum_once(tmp_path, monkeypatch):
+    """The backend, the renderer and the video checks share one composition of the MJCF."""
+    from museum_mj.run import main
+    from museum_mj.sim import world
+
+    calls = []
+    real = world.build_mjcf
+    monkeypatch.setattr(world, "build_mjcf", lambda sc: calls.append(sc) or real(sc))
+    world._mjcf_source.cache_clear()
+    code = main(["--config", str(ROOT / "experiments/museums/gallery.toml"), "--backend",
+                 "mujoco", "--steps", "30", "--video", str(tmp_path / "g.mp4"),
+                 "--out", str(tmp_path), "--width", "160", "--height", "120"])  # fmt: skip
+    assert code == 0 and len(calls) == 1

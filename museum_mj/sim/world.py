@@ -9,6 +9,7 @@ uses is looked up by name in `WorldIndex`; nothing relies on qpos offsets.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -189,10 +190,26 @@ def index_model(model: mujoco.MjModel, sc: Scenario) -> WorldIndex:
     )
 
 
-def compile_world(sc: Scenario) -> tuple[mujoco.MjModel, WorldIndex]:
-    """Compile the museum of a scenario; returns a fresh model and its name index."""
+@functools.lru_cache(maxsize=8)
+def _mjcf_source(sc: Scenario) -> tuple[str, dict[str, bytes]]:
     root = build_mjcf(sc)
-    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    return root.to_xml_string(), root.get_assets()
+
+
+def compile_world(sc: Scenario) -> tuple[mujoco.MjModel, WorldIndex]:
+    """Compile the museum of a scenario; returns a fresh model and its name index.
+
+    The MJCF is composed once per configuration (PyMJCF takes about 0.2 s of the 0.2 s) and
+    kept; each caller gets its own `MjModel` from it (1-2 ms), so the backend, the renderer
+    (which recolours geoms), the viewer and the video checks share the museum but never
+    each other's state. A scenario that cannot be hashed (a user's arena holding a list) is
+    composed every time."""
+    try:
+        xml, assets = _mjcf_source(sc)
+    except TypeError:  # unhashable
+        root = build_mjcf(sc)
+        xml, assets = root.to_xml_string(), root.get_assets()
+    model = mujoco.MjModel.from_xml_string(xml, assets)
     return model, index_model(model, sc)
 
 
