@@ -19,7 +19,7 @@ __version__ = "0.2.0"
 
 _LAZY = {
     "BACKENDS": "museum_mj.sim.backends",
-    "SimulationDiverged": "museum_mj.sim.backends",
+    "SimulationDiverged": "museum_mj.sim.errors",
     "make_backend": "museum_mj.sim.backends",
     "make_batch": "museum_mj.sim.backends",
     "ConfigError": "museum_mj.sim.scenario",

@@ -376,3 +376,21 @@ def test_map_figure_is_sized_to_its_rows_without_blank_margins(tmp_path):
         assert np.diff(filled_rows).max() <= 0.5 * dpi, np.diff(filled_rows).max()
         heights[n] = len(ink)
     assert heights[12] > 3 * heights[2]  # the height follows the number of rows
+
+
+def test_the_ratio_curve_takes_two_variants_of_one_ratio(tmp_path):
+    """Two variants may share a decrease ratio and rule (e.g. the default and a variant that
+    changes something else): the curve sorts them by ratio, never by their intervals."""
+    from museum_mj.lab.sensitivity import all_adjust_curve
+
+    manifest, rows = {}, []
+    for i, (name, ratio) in enumerate((("a", 0.5), ("b", 0.8), ("c", 0.8), ("d", 0.95))):
+        aa = {"rule": "per-encounter", "decrease_ratio": ratio}
+        manifest[f"fp{i}"] = {"variant": name, "scenario": "1t2r", "group": "homogeneous",
+                              "resolved": {"all_adjust": aa}}  # fmt: skip
+        for group in ("homogeneous", "heterogeneous"):
+            rows += [{"backend": "kinematic", "scenario": "1t2r", "variant": name, "group": group,
+                      "mode": "all-adjust", "waste_time_s": 100.0 + s} for s in range(3)]  # fmt: skip
+    changes = {v: "all_adjust.decrease_ratio" for v in "abcd"}
+    assert all_adjust_curve(rows, manifest, changes, "kinematic", tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 0

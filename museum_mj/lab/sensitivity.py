@@ -217,7 +217,7 @@ def all_adjust_curve(
             if values:
                 lines[aa["rule"]].append((aa["decrease_ratio"], stats.mean_interval(values)))
         for i, (rule, points) in enumerate(sorted(lines.items())):
-            points.sort()
+            points.sort(key=lambda p: p[0])  # by ratio: two variants may share one
             x = [p[0] for p in points]
             ax.errorbar(
                 x,
