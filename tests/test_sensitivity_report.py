@@ -389,8 +389,10 @@ def test_the_ratio_curve_takes_two_variants_of_one_ratio(tmp_path):
         manifest[f"fp{i}"] = {"variant": name, "scenario": "1t2r", "group": "homogeneous",
                               "resolved": {"all_adjust": aa}}  # fmt: skip
         for group in ("homogeneous", "heterogeneous"):
-            rows += [{"backend": "kinematic", "scenario": "1t2r", "variant": name, "group": group,
-                      "mode": "all-adjust", "waste_time_s": 100.0 + s} for s in range(3)]  # fmt: skip
+            base = {"backend": "kinematic", "scenario": "1t2r", "variant": name, "group": group}
+            rows += [
+                {**base, "mode": "all-adjust", "waste_time_s": 100.0 * i + s} for s in range(3)
+            ]
     changes = {v: "all_adjust.decrease_ratio" for v in "abcd"}
     assert all_adjust_curve(rows, manifest, changes, "kinematic", tmp_path / "curve.png")
     assert (tmp_path / "curve.png").stat().st_size > 0
