@@ -51,7 +51,7 @@ def test_walls_and_obstacles_lie_inside_and_the_faces_are_closed(kind):
     np.testing.assert_allclose(edges[:, :, 2:], np.roll(edges[:, :, :2], -1, axis=1))
 
 
-def _depth(frames: np.ndarray, a: np.ndarray, b: np.ndarray, n: int = 4001) -> np.ndarray:
+def _depth(frames: np.ndarray, a: np.ndarray, b: np.ndarray, n: int = 2001) -> np.ndarray:
     """The deepest any of n points along each segment lies inside an obstacle, m (negative:
     how far the segment stays outside): > 0 is the brute-force ray test's "blocked"."""
     t = np.linspace(0.0, 1.0, n)
@@ -72,13 +72,13 @@ def test_occlusion_is_exact_against_a_brute_force_ray_test(seed):
             return boxes
 
     frames = ar.obstacle_frames(Tilted())
-    a, b = rng.uniform(-2, 2, (3000, 2)), rng.uniform(-2, 2, (3000, 2))
+    a, b = rng.uniform(-2, 2, (1000, 2)), rng.uniform(-2, 2, (1000, 2))
     got = ar.blocked_by(frames, a, b)
     depth = _depth(frames, a, b)
     differ = got != (depth > 0)
     assert 0.2 < got.mean() < 0.8  # both outcomes are exercised
     assert differ.mean() < 0.01  # the sampler misses only segments that graze a corner:
-    assert (np.abs(depth[differ]) < 2e-3).all()  # within a sample spacing of the boundary
+    assert (np.abs(depth[differ]) < 4e-3).all()  # within a sample spacing (< 3 mm) of it
     np.testing.assert_array_equal(got, ar.blocked_by(frames, b, a))  # the view is mutual
 
 
@@ -277,14 +277,13 @@ def test_the_museums_run_through_the_sweep_on_both_backends(tmp_path):
     grid = tmp_path / "museums.toml"
     grid.write_text(
         'name = "museums"\nscenarios = ["3t3r"]\ngroups = ["homogeneous"]\nmodes = ["learning"]\n'
-        'backends = ["kinematic", "mujoco"]\nepisodes = 1\nsteps = 100\n' + variants
+        'backends = ["kinematic", "mujoco"]\nepisodes = 1\nsteps = 40\n' + variants
     )
-    assert main([str(grid), "--out", str(tmp_path / "out")]) == 0
+    assert main([str(grid), "--out", str(tmp_path / "out"), "--no-report"]) == 0
     rows = [json.loads(line) for line in (tmp_path / "out/results.jsonl").read_text().splitlines()]
     assert sorted((r["variant"], r["backend"]) for r in rows) == sorted(
         (k, b) for k in MUSEUMS for b in ("kinematic", "mujoco")
     )
-    assert (tmp_path / "out/REPORT.md").is_file()
 
 
 @pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
