@@ -542,7 +542,7 @@ def write_jointmap(out: Path, backend: str | None = None, adjust: str = "holm") 
         f"configs.json: {n} readings, {result['episodes']} episodes x {result['steps']} steps "
         f"each, {result['backend']} ({result['engine']} engine); design read back as "
         f"{result['kind'] or 'none'}. Statistics, p-values and adjustment: "
-        "`museum_mj.lab.jointmap_report`. One-sided level "
+        "`museum_mj.lab.jointmap.report`. One-sided level "
         f"{ALPHA} per comparison (a 95 % interval), adjusted across the {n} readings per claim "
         f"({result['adjust']}).",
         "",
