@@ -18,7 +18,7 @@ import pytest
 
 from museum_mj import Scenario, make_backend
 from museum_mj.episode import run_episodes
-from museum_mj.sim.limits import MAX_SUBSTEPS, PHYSICAL_RANGES
+from museum_mj.sim.limits import MAX_SUBSTEPS, PHYSICAL_RANGES, check_memory
 from museum_mj.sim.params import RobotSpec
 from museum_mj.sim.scenario import ConfigError, apply_overrides
 
@@ -58,9 +58,11 @@ def test_tiny_physics_steps_are_refused_before_anything_is_built() -> None:
         Scenario(control_dt=0.5, physics_dt=1e-4)
 
 
-def test_huge_target_counts_are_refused_by_their_memory_estimate() -> None:
-    with pytest.raises(ConfigError, match="^n_targets: a batch of 1 episode"):
+def test_huge_target_counts_are_refused_by_their_bound_and_memory_estimate() -> None:
+    with pytest.raises(ConfigError, match="^n_targets: at most 32 targets"):
         Scenario.custom(2, 10_000_000)
+    with pytest.raises(ConfigError, match="^n_targets: a batch of 10000000 episode"):
+        check_memory(Scenario.custom(2, 32), 10_000_000)
 
 
 def test_a_learner_table_too_big_for_a_batch_is_refused_before_allocation() -> None:

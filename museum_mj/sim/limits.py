@@ -107,13 +107,20 @@ def batch_bytes(sc: Museum, n_episodes: int) -> dict[str, int]:
     """Estimated bytes of one batch's own arrays, by the parameter that sizes them.
 
     Sensing and the APF hold (E, R, M), (E, R, R) and (E, R, 4) positions and masks plus
-    their temporaries (about 200 bytes per robot and object); the unneeded-robot metric an
-    (E, 2^R, M) coverage table.
+    their temporaries (about 200 bytes per robot and object); the unneeded-robot metric's
+    exact cover (`museum_mj.metrics.minimum_cover_size`) an (E, R, M) int64 copy of the
+    coverage and (E, R) bitmasks, nothing that grows with 2^R. At the bound
+    (`museum_mj.sim.scenario.MAX_ROBOTS` = `MAX_TARGETS` = 32) a batch of 100 episodes is
+    about 40 MB here, 49 MB with the learner's tables (`ConcurrentLearner.memory_bytes`: 10
+    MB), far below MAX_BATCH_BYTES. Not counted: MuJoCo's own buffers, which its backend
+    allocates per episode; for 32 robots and 32 targets (measured, MuJoCo 3) the model is
+    0.6 MB, each MjData 1 MB when made and about 6 MB resident once robots touch, within a
+    29 MB reserve for contacts.
     """
     R, M = sc.n_robots, sc.n_targets
     return {
-        "n_targets": 200 * n_episodes * R * M + 10 * n_episodes * 2**R * M,
-        "n_robots": 200 * n_episodes * R * (R + 4),
+        "n_targets": 208 * n_episodes * R * M,
+        "n_robots": 200 * n_episodes * R * (R + 4) + 8 * n_episodes * R,
     }
 
 

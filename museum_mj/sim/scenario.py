@@ -34,11 +34,34 @@ from museum_mj.sim.params import (
 )
 
 Group = Literal["homogeneous", "heterogeneous"]
-PRESETS = {"1t2r": (1, 2), "3t3r": (3, 3)}
+# (n_targets, n_robots). The paper's two set-ups, then its two robot/target ratios (2 as in
+# 1t2r, 1 as in 3t3r) at team sizes doubling up to the bound, and the ratio 1/2 (more
+# targets than robots, Parker's CMOMMT regime): the scaling study's teams
+# (experiments/team_scaling.toml), every one of which fits the paper's 4 m square at the
+# start (`Scenario.capacity`: 289 cells).
+PRESETS = {
+    "1t2r": (1, 2),
+    "3t3r": (3, 3),
+    "2t4r": (2, 4),
+    "4t8r": (4, 8),
+    "8t16r": (8, 16),
+    "16t32r": (16, 32),
+    "4t4r": (4, 4),
+    "8t8r": (8, 8),
+    "16t16r": (16, 16),
+    "32t32r": (32, 32),
+    "8t4r": (8, 4),
+    "16t8r": (16, 8),
+    "32t16r": (32, 16),
+}
 GROUPS = ("homogeneous", "heterogeneous")
 
-
-MAX_ROBOTS = 10
+# Team bounds. The exact minimum cover behind the unneeded-robot metric holds each robot's
+# observed targets and each target's observers as one int64 bitmask (both engines) and the
+# compiled engine keeps them in local arrays of this length; 32 + 32 is also what
+# `museum_mj.sim.limits.check_memory` estimates and the tests run on both engines.
+MAX_ROBOTS = 32
+MAX_TARGETS = 32
 
 # Sane upper bounds: beyond them a value describes no small wheeled robot in a museum.
 MAX_ARENA_SIZE = 100.0  # m: a 100 m x 100 m hall, 25 times the paper's 4 m side
@@ -53,6 +76,7 @@ __all__ = [
     "MAX_CHASSIS_RADIUS",
     "MAX_MASS",
     "MAX_ROBOTS",
+    "MAX_TARGETS",
     "MAX_TOP_SPEED",
     "PRESETS",
     "AllAdjustParams",
@@ -72,7 +96,7 @@ class Scenario:
     """A museum set-up. Use `Scenario.preset(name, group)`; fields are documented here.
 
     Attributes:
-        name: preset name, '1t2r' or '3t3r' (or a custom label).
+        name: preset name, a key of PRESETS such as '1t2r' or '3t3r' (or a custom label).
         n_targets: number of moving targets.
         group: 'homogeneous', or 'heterogeneous' (robot 0 is `fast_factor` times faster).
         robots: one `RobotSpec` per robot.
@@ -152,7 +176,8 @@ class Scenario:
 
     @classmethod
     def preset(cls, name: str = "1t2r", group: str = "homogeneous", **overrides: Any) -> Scenario:
-        """The paper's set-ups: '1t2r' (1 target, 2 robots) or '3t3r'; either group."""
+        """A preset of PRESETS: the paper's '1t2r' (1 target, 2 robots) and '3t3r', or a
+        larger team ('8t16r': 8 targets, 16 robots); either group."""
         if name not in PRESETS:
             raise ConfigError(f"scenario: unknown preset {name!r}; choose from {sorted(PRESETS)}")
         n_targets, n_robots = PRESETS[name]
@@ -169,6 +194,7 @@ class Scenario:
     ) -> Scenario:
         """A museum with `n_robots` robots of spec `robot` and `n_targets` targets."""
         _integer("n_robots", n_robots, 1)
+        _team_bounds(n_robots, n_targets)  # before a robot is made
         if group not in GROUPS:
             raise ConfigError(f"group: must be one of {GROUPS}, got {group!r}")
         base = robot or RobotSpec()
@@ -327,6 +353,20 @@ def _integer(where: str, value: Any, minimum: int) -> None:
         raise ConfigError(f"{where}: must be an integer >= {minimum}, got {value!r}")
 
 
+def _team_bounds(n_robots: int, n_targets: Any) -> None:
+    """At most MAX_ROBOTS robots and MAX_TARGETS targets (the exact cover's bitmasks)."""
+    if n_robots > MAX_ROBOTS:
+        raise ConfigError(
+            f"n_robots: at most {MAX_ROBOTS} robots (the unneeded-robot metric's exact set "
+            f"cover holds robots as bits of one int64), got {n_robots}"
+        )
+    if _is_number(n_targets) and n_targets > MAX_TARGETS:
+        raise ConfigError(
+            f"n_targets: at most {MAX_TARGETS} targets (the unneeded-robot metric's exact set "
+            f"cover holds targets as bits of one int64), got {n_targets}"
+        )
+
+
 def _choice(where: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ConfigError(f"{where}: must be one of {', '.join(map(repr, choices))}; got {value!r}")
@@ -399,6 +439,7 @@ def _validate(sc: Scenario) -> None:
     if sc.n_robots < 1:
         raise ConfigError("n_robots: must be at least 1")
     _integer("n_targets", sc.n_targets, 1)
+    _team_bounds(sc.n_robots, sc.n_targets)
     check_physical_ranges(sc)  # each on its own (museum_mj.sim.limits) before relations
     if sc.group not in GROUPS:
         raise ConfigError(f"group: must be one of {GROUPS}, got {sc.group!r}")
@@ -434,11 +475,6 @@ def _validate(sc: Scenario) -> None:
                 f"robot.max_wheel_speed (robot {i}): top speed wheel_radius * max_wheel_speed = "
                 f"{robot.max_speed:.4g} m/s exceeds {MAX_TOP_SPEED:g} m/s"
             )
-    if sc.n_robots > MAX_ROBOTS:
-        raise ConfigError(
-            f"n_robots: at most {MAX_ROBOTS} robots (the unneeded-robot metric solves an exact "
-            f"set cover over robot subsets), got {sc.n_robots}"
-        )
     if sc.n_robots > sc.capacity():
         raise ConfigError(
             f"n_robots: {sc.n_robots} robots do not fit in the museum ({sc.arena_size:g} m) "
