@@ -111,7 +111,7 @@ def batch_bytes(sc: Museum, n_episodes: int) -> dict[str, int]:
     exact cover (`museum_mj.metrics.minimum_cover_size`) an (E, R, M) int64 copy of the
     coverage and (E, R) bitmasks, nothing that grows with 2^R. At the bound
     (`museum_mj.sim.scenario.MAX_ROBOTS` = `MAX_TARGETS` = 32) a batch of 100 episodes is
-    about 40 MB here, 49 MB with the learner's tables (`ConcurrentLearner.memory_bytes`: 10
+    about 44 MB here, 59 MB with the learner's tables (`ConcurrentLearner.memory_bytes`: 15
     MB), far below MAX_BATCH_BYTES. Not counted: MuJoCo's own buffers, which its backend
     allocates per episode; for 32 robots and 32 targets (measured, MuJoCo 3) the model is
     0.6 MB, each MjData 1 MB when made and about 6 MB resident once robots touch, within a
