@@ -46,7 +46,11 @@ def minimum_cover_size(coverage: np.ndarray) -> np.ndarray:
     Exact for any team up to `museum_mj.sim.scenario.MAX_ROBOTS` robots and `MAX_TARGETS`
     targets (masks in int64). An exact set cover is NP-hard, so step 4 is exponential in the
     worst case, but in the museum a component is the few targets and robots within sensing
-    range of each other and steps 1-2 settle most steps with no search.
+    range of each other. Measured: 32 robots and 32 targets placed at random in the 4 m
+    square take about 0.4 ms per episode-step here and 26 us in the compiled engine (a
+    fifth of its 32 + 32 step); a ring of 32 targets with a robot between each pair, where
+    nothing reduces (cover 16), under 1 ms; dense random coverage (each pair observed with
+    probability 0.2, no geometry) about 7 ms here and 0.3 ms compiled.
 
     Args:
         coverage: (E, R, M) bool, robot r observes target m.
