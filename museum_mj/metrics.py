@@ -49,8 +49,8 @@ def minimum_cover_size(coverage: np.ndarray) -> np.ndarray:
     range of each other. Measured: 32 robots and 32 targets placed at random in the 4 m
     square take about 0.4 ms per episode-step here and 26 us in the compiled engine (a
     fifth of its 32 + 32 step); a ring of 32 targets with a robot between each pair, where
-    nothing reduces (cover 16), under 1 ms; dense random coverage (each pair observed with
-    probability 0.2, no geometry) about 7 ms here and 0.3 ms compiled.
+    nothing reduces (cover 16), 4 ms here and under 1 ms compiled; dense random coverage
+    (each pair observed with probability 0.2, no geometry) 7 ms here and 0.3 ms compiled.
 
     Args:
         coverage: (E, R, M) bool, robot r observes target m.
