@@ -92,7 +92,10 @@ def _poses(*xyz: tuple[float, float, float]) -> np.ndarray:
 
 BAD_POSES = {
     "non-finite": (_poses((np.nan, 0, 0), (1, 1, 0)), "robot 0 has a non-finite pose"),
-    "outside": (_poses((0, 0, 0), (1.97, 0, 0)), "robot 1 at (1.97, 0) m is not inside"),
+    "outside": (
+        _poses((0, 0, 0), (1.97, 0, 0)),
+        "robot 1 at (1.97, 0) m is not in the museum's free space",
+    ),
     "overlapping": (_poses((0, 0, 0), (0.1, 0, 0)), "robots 0 and 1 overlap (0.1 m apart"),
     "strings": (np.array([["a", "b", "c"]] * 2), "must be an array of numbers"),
     "shape": (_poses((0, 0, 0)), "expected shape"),
