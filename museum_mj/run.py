@@ -52,7 +52,8 @@ from museum_mj.lab.cli import (
     writing,
 )
 from museum_mj.lab.store import append_jsonl
-from museum_mj.sim.backends import BACKENDS
+from museum_mj.sim import backend_table
+from museum_mj.sim.backend_table import BACKENDS
 from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario
 
 DEFAULT_VIDEO_EVERY = 10  # 20000 steps -> 2000 frames -> 67 s at 30 frames/s (9.6x real time)
@@ -152,7 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--side-by-side",
         action="store_true",
-        help="video: the mujoco and kinematic runs of the same seed as two panels",
+        help="video: the same seed on a physical backend (--backend, else every physical "
+        "backend: mujoco) and on the twin (kinematic), one panel each",
     )
     p.add_argument(
         "--viewer",
@@ -219,11 +221,21 @@ def _check(args: argparse.Namespace) -> Scenario:
                 height=args.height,
                 camera=args.camera,
                 quality=args.quality,
-                panels=2 if args.side_by_side else 1,
+                panels=len(side_by_side_backends(args.backend)) if args.side_by_side else 1,
             )
         except ValueError as err:
             raise ConfigError(f"--video: {err}") from None
     return sc
+
+
+def side_by_side_backends(backend: str) -> list[str]:
+    """The panels of `--side-by-side`, left to right: the physical `backend` beside the twin;
+    with the twin chosen, every physical backend beside it. Chosen by capabilities
+    (`museum_mj.sim.backend_table`), so a registered third backend takes its place."""
+    twin = backend_table.twin()
+    if backend_table.is_physical(backend):
+        return [backend, twin]
+    return [*backend_table.physical(), twin]
 
 
 def run_name(args: argparse.Namespace, sc: Scenario) -> str:
@@ -314,12 +326,13 @@ def _open_viewer(args: argparse.Namespace, sc: Scenario) -> Any:
 def _episodes(
     args: argparse.Namespace, sc: Scenario, steps: int, video_path: Path | None, viewer: Any
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Run the episode (both backends with --side-by-side): results and frame recorders."""
+    """Run the episode (on every panel's backend with --side-by-side,
+    `side_by_side_backends`): results and frame recorders."""
     from museum_mj.episode import run_episode
     from museum_mj.lab.progress import progress_bar
     from museum_mj.viz.episode_video import FrameRecorder
 
-    backends = ["mujoco", "kinematic"] if args.side_by_side else [args.backend]
+    backends = side_by_side_backends(args.backend) if args.side_by_side else [args.backend]
     results, recordings = {}, {}
     for backend in backends:
         recorder = FrameRecorder(args.video_every) if video_path else None

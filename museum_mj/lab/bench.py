@@ -54,6 +54,7 @@ from museum_mj.lab.bench_twin import (
     twin_engines,
 )
 from museum_mj.lab.cli import EXIT_STATUS, Parser, check_output_file, cli_main, writing
+from museum_mj.sim import backend_table
 from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
 
 PAPER_EPISODES = 100
@@ -86,14 +87,14 @@ def pipeline(
 ) -> float:
     """Episode control steps/s of the full learning pipeline on a batch of nsim episodes, on
     `engine` (None: the default, `museum_mj.episode.resolve_engine`), run as the sweep runs
-    it (`museum_mj.lab.tasks.run_task`): the twin by name, so that the compiled engine steps
-    it in its kernel (a batch object would be stepped on the host), mujoco as a batch built
-    before the timing."""
+    it (`museum_mj.lab.tasks.run_task`): the twin (`Capabilities.twin`) by name, so that the
+    compiled engine steps it in its kernel (a batch object would be stepped on the host), any
+    other backend (mujoco) as a batch built before the timing."""
     from museum_mj.episode import run_episodes
     from museum_mj.sim.backends import make_batch
 
     seeds = list(range(nsim))
-    sim = backend if backend == "kinematic" else make_batch(sc, backend, seeds)
+    sim = backend if backend_table.capabilities(backend).twin else make_batch(sc, backend, seeds)
     warm_up = min(50, control_steps)
     run_episodes(sc, "learning", sim, seeds, steps=warm_up, engine=engine)
     start = time.perf_counter()
@@ -106,15 +107,16 @@ def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, worker
     """For each (scenario, engine) of `jobs`, the summed episode-steps/s of `workers`
     processes each running `pipeline` on the kinematic twin at once, as the sweep does (one
     process per core); one pool of spawned processes serves every job."""
+    twin = backend_table.twin()
     if workers == 1:
-        return [pipeline(sc, "kinematic", batch, steps, e) for sc, e in jobs]
+        return [pipeline(sc, twin, batch, steps, e) for sc, e in jobs]
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         return [
-            float(sum(pool.map(pipeline, [sc] * workers, ["kinematic"] * workers,
+            float(sum(pool.map(pipeline, [sc] * workers, [twin] * workers,
                                [batch] * workers, [steps] * workers, [e] * workers)))
             for sc, e in jobs
         ]  # fmt: skip

@@ -1,20 +1,24 @@
 """Where a sweep's batches run: `--executor local` (the default) or `--executor ray`.
 
-local: `museum_mj.lab.sweep.execute`, mujoco batches in the sweep's process (one
-`mujoco.batch.Batch` on every core) and kinematic batches in one worker process per core.
+local: `museum_mj.lab.sweep.execute`, batches of thread-pool backends in the sweep's process
+(mujoco: one `mujoco.batch.Batch` on every core) and the others (the kinematic twin) in one
+worker process per core; where a batch runs follows its backend's `Capabilities.threads`
+(`museum_mj.sim.backend_table`), never its name.
 
 ray: `RayExecutor`, every batch a Ray task, on an existing cluster (`--address`, e.g. `auto`
 for the cluster this machine belongs to, or `ray://HEAD:10001`; without it the cluster that
 `RAY_ADDRESS` names, as inside `ray job submit`) or else on a local Ray instance that the
-sweep starts and stops. A kinematic batch is a task of 1 CPU; a mujoco batch is a task of 2
-CPUs (fewer on smaller nodes) that steps its `mujoco.batch.Batch` on that many threads, so
-Ray's CPU count bounds the threads in use (the batch's thread count does not change its
-rows: each episode is stepped alone). Every task runs `museum_mj.lab.tasks.run_task`, the
-function the local executor runs, on the same `Task`, so rows, seeding and fingerprints are
-the same; planning, resume, the folder lock and appending rows stay in the sweep's process.
-Rows are appended as each task ends, in the order tasks end. Each task is named after its
-batch (mode, variant/scenario/group, backend, seeds), so that the dashboard and `ray list
-tasks` say what runs.
+sweep starts and stops. A batch of a one-thread backend (the kinematic twin) is a task of 1
+CPU; a batch of a thread-pool backend (mujoco) is a task of 2 CPUs (fewer on smaller nodes)
+that steps its batch (a `mujoco.batch.Batch`) on that many threads, so Ray's CPU count bounds
+the threads in use (the batch's thread count does not change its rows: each episode is
+stepped alone). Each task carries the sweep's table of backends (a user's registrations too),
+whose modules the workers import as they import user policies.
+Every task runs `museum_mj.lab.tasks.run_task`, the function the local executor runs, on the
+same `Task`, so rows, seeding and fingerprints are the same; planning, resume, the folder
+lock and appending rows stay in the sweep's process. Rows are appended as each task ends, in
+the order tasks end. Each task is named after its batch (mode, variant/scenario/group,
+backend, seeds), so that the dashboard and `ray list tasks` say what runs.
 
 A failed task (a diverged simulation, a bad user policy), Ctrl-C and SIGTERM (`kill`, `ray
 job stop`) cancel every task still queued or running (`ray.cancel(force=True)`) before the
@@ -47,9 +51,11 @@ from typing import Any
 from museum_mj.lab import ray_reaper
 from museum_mj.lab.cli import ExecutorFailed, UsageError
 from museum_mj.lab.ray_reaper import OWNER_VARIABLE, REAP_S
+from museum_mj.sim import backend_table
+from museum_mj.sim.backend_table import Capabilities
 
 RAY_INSTALL = "pip install '.[ray]' in a museum_mj checkout, or pip install 'ray[default]'"
-MUJOCO_TASK_CPUS = 2  # CPUs (and MuJoCo threads) of one mujoco batch; 2 threads: 1.94x of 1
+POOL_TASK_CPUS = 2  # CPUs (and threads) of one thread-pool batch; mujoco 2 threads: 1.94x of 1
 WAIT_S = 0.5  # s between looks at the running tasks, so that Ctrl-C is seen at once
 LOCAL_OBJECT_STORE = 256 * 1024**2  # bytes, of a local Ray instance's object store
 
@@ -63,10 +69,14 @@ def import_ray() -> ModuleType:
     return ray
 
 
-def run_ray_task(task: Any, nthread: int | None) -> list[dict[str, Any]]:
-    """What one Ray task runs: `museum_mj.lab.tasks.run_task` with `nthread` MuJoCo threads."""
+def run_ray_task(
+    task: Any, nthread: int | None, table: list[tuple[str, str, Capabilities]] | None = None
+) -> list[dict[str, Any]]:
+    """What one Ray task runs: `museum_mj.lab.tasks.run_task` with `nthread` threads of a
+    thread-pool backend, knowing the sweep's backends (`table`: `backend_table.snapshot()`)."""
     from museum_mj.lab.tasks import run_task
 
+    backend_table.restore(table or [])
     return run_task(task, nthread=nthread)
 
 
@@ -131,7 +141,8 @@ class RayExecutor:
             return
         ray = self.ray
         self._connect()
-        threads = self._mujoco_threads()
+        threads = self._pool_threads()
+        table = backend_table.snapshot()
         remote = ray.remote(run_ray_task)
         queue = list(reversed(tasks))
         running: dict[Any, Any] = {}
@@ -140,11 +151,11 @@ class RayExecutor:
             while queue or running:
                 while queue and len(running) < limit:
                     task = queue.pop()
-                    mujoco = task.backend == "mujoco"
+                    pooled = backend_table.capabilities(task.backend).threads == "pool"
                     options = remote.options(
-                        num_cpus=threads if mujoco else 1, name=task_name(task)
+                        num_cpus=threads if pooled else 1, name=task_name(task)
                     )
-                    running[options.remote(task, threads if mujoco else None)] = task
+                    running[options.remote(task, threads if pooled else None, table)] = task
                 done, _ = ray.wait(list(running), num_returns=1, timeout=WAIT_S)
                 for ref in done:
                     del running[ref]
@@ -241,11 +252,11 @@ class RayExecutor:
                 self._reaper.stdin.write(f"{session_dir}\n".encode())
                 self._reaper.stdin.flush()
 
-    def _mujoco_threads(self) -> int:
-        """CPUs of one mujoco task: MUJOCO_TASK_CPUS, or the largest node's CPUs if fewer."""
+    def _pool_threads(self) -> int:
+        """CPUs of one thread-pool task: POOL_TASK_CPUS, or the largest node's CPUs if fewer."""
         nodes = [n for n in self.ray.nodes() if n.get("Alive")]
         largest = max((n.get("Resources", {}).get("CPU", 0) for n in nodes), default=0)
-        return max(1, min(MUJOCO_TASK_CPUS, int(largest)))
+        return max(1, min(POOL_TASK_CPUS, int(largest)))
 
     def _rows(self, ref: Any) -> list[dict[str, Any]]:
         from museum_mj import __version__

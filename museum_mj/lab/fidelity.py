@@ -1,15 +1,17 @@
 """python -m museum_mj.fidelity: how far real wheel-floor physics is from the ideal twin.
 
-Three measurements, each on the same seeds and wheel commands:
+Three measurements, each on the same seeds and wheel commands, of a physical backend
+(--backend, default mujoco; any registered backend whose capabilities say `physical`):
 
-1. steady state: constant wheel speeds (straight, spin, arcs) on mujoco; measured forward
+1. steady state: constant wheel speeds (straight, spin, arcs) on it; measured forward
    speed and yaw rate against the unicycle's r(wr+wl)/2 and r(wr-wl)/L, and the time to reach
-   90 % of the commanded speed from rest;
-2. one-step model error: along closed-loop mujoco episodes, the kinematic twin is advanced one
-   control step from each mujoco pose with the same commands, and compared to where MuJoCo put
+   90 % of the commanded speed from rest (only for a backend with `chassis_velocity` among its
+   capabilities; else the report says it was not measured);
+2. one-step model error: along closed-loop episodes on it, the kinematic twin is advanced one
+   control step from each pose with the same commands, and compared to where the physics put
    the robot (position [mm] and heading [mrad] error per step);
-3. open-loop drift: the kinematic twin replays the whole command sequence of a mujoco episode
-   from the same start, and the distance between the two robots' positions grows with time.
+3. open-loop drift: the kinematic twin replays the whole command sequence of an episode from
+   the same start, and the distance between the two robots' positions grows with time.
 
 Closed-loop metric differences between the backends come from the sweep (`museum_mj.lab.sweep`).
 Writes OUT/fidelity.json, OUT/drift.png and OUT/FIDELITY.md, each under a temporary name first.
@@ -37,6 +39,7 @@ from museum_mj.lab.cli import (
     cli_main,
     writing,
 )
+from museum_mj.sim import backend_table
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.backends.kinematic import twin_step
 from museum_mj.sim.diffdrive import wheels_to_body
@@ -55,13 +58,20 @@ STEADY_CASES = {
 }
 
 
-def steady_state(sc: Scenario, steps: int = 120, settle: int = 40) -> list[dict[str, Any]]:
-    """Measured against ideal speeds for constant wheel commands, robot 0 of a 1-robot museum."""
+def steady_state(
+    sc: Scenario, steps: int = 120, settle: int = 40, backend: str | None = None
+) -> list[dict[str, Any]]:
+    """Measured against ideal speeds for constant wheel commands, robot 0 of a 1-robot museum
+    on `backend` (default: `physical_default()`, mujoco), which must have chassis velocities
+    (`Capabilities.chassis_velocity`)."""
+    backend = backend or physical_default()
+    if not backend_table.capabilities(backend).chassis_velocity:
+        raise UsageError(f"--backend: {backend!r} has no chassis velocities to measure")
     solo = Scenario.custom(1, 1, physics_dt=sc.physics_dt, control_dt=sc.control_dt)
     spec = solo.robots[0]
     rows = []
     for name, (left, right) in STEADY_CASES.items():
-        sim = make_batch(solo, "mujoco", [0])
+        sim = make_batch(solo, backend, [0])
         sim.reset(robot_poses=np.array([[[-1.2, -1.2, 0.0]]]))
         sim.set_wheel_speeds(np.array([[[left, right]]]))
         v_ideal, w_ideal = map(
@@ -90,15 +100,19 @@ def steady_state(sc: Scenario, steps: int = 120, settle: int = 40) -> list[dict[
     return rows
 
 
-def closed_loop(sc: Scenario, mode: str, seeds: list[int], steps: int) -> dict[str, Any]:
-    """One-step model error and open-loop drift along mujoco episodes of `mode`."""
+def closed_loop(
+    sc: Scenario, mode: str, seeds: list[int], steps: int, backend: str | None = None
+) -> dict[str, Any]:
+    """One-step model error and open-loop drift of the twin along episodes of `mode` on the
+    physical `backend` (default: `physical_default()`, mujoco)."""
+    backend = backend or physical_default()
     poses, wheels = [], []
 
     def record(view: StepView) -> None:
         poses.append(view.robot_poses)
         wheels.append(view.wheel_speeds.copy())
 
-    sim = make_batch(sc, "mujoco", seeds)
+    sim = make_batch(sc, backend, seeds)
     start = sim.robot_poses()
     run_episodes(sc, mode, sim, seeds, steps, on_step=record)
     track = np.concatenate([start[None], np.stack(poses)])  # (T+1, E, R, 3)
@@ -110,7 +124,7 @@ def closed_loop(sc: Scenario, mode: str, seeds: list[int], steps: int) -> dict[s
     position_error = np.hypot(*(predicted[..., :2] - actual[..., :2]).transpose(2, 0, 1))
     heading_error = np.abs(np.angle(np.exp(1j * (predicted[..., 2] - actual[..., 2]))))
     # open-loop drift: the twin replays the whole command sequence from the same start
-    twin = make_batch(sc, "kinematic", seeds)
+    twin = make_batch(sc, backend_table.twin(), seeds)
     twin.reset(robot_poses=start)
     drift = np.empty((t, e, r))
     for k in range(t):
@@ -168,6 +182,13 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EXIT_STATUS,
     )
     p.add_argument("--scenario", choices=sorted(PRESETS), default="1t2r")
+    physical = backend_table.physical()
+    p.add_argument(
+        "--backend",
+        choices=sorted(physical),
+        default=physical[0],
+        help="the physical backend measured against the twin",
+    )
     p.add_argument(
         "--mode",
         default="learning",
@@ -203,8 +224,9 @@ def _main(args: argparse.Namespace) -> int:
         if path.is_dir():
             raise UsageError(f"--out: {path} is a directory, in the way of an output file")
 
-    steady = steady_state(sc)
-    loop = closed_loop(sc, args.mode, list(range(args.episodes)), args.steps)
+    measured = backend_table.capabilities(args.backend).chassis_velocity
+    steady = steady_state(sc, backend=args.backend) if measured else []
+    loop = closed_loop(sc, args.mode, list(range(args.episodes)), args.steps, args.backend)
     drift = loop["drift_m"]
     checkpoints = {
         f"{s:g} s": float(np.median(drift[min(int(s / sc.control_dt), len(drift)) - 1]))
@@ -212,6 +234,7 @@ def _main(args: argparse.Namespace) -> int:
         if s / sc.control_dt <= len(drift)
     }
     report = {
+        **({} if args.backend == physical_default() else {"backend": args.backend}),
         "scenario": sc.name,
         "physics_dt_s": sc.physics_dt,
         "control_dt_s": sc.control_dt,
@@ -232,9 +255,17 @@ def _main(args: argparse.Namespace) -> int:
     return 0
 
 
+def physical_default() -> str:
+    """The backend measured without --backend: the first physical one registered (mujoco)."""
+    return backend_table.physical()[0]
+
+
 def format_markdown(r: dict[str, Any]) -> str:
+    """FIDELITY.md of the `fidelity.json` report `r`; a report without "backend" is of the
+    default physical backend."""
+    backend = r.get("backend", physical_default())
     lines = [
-        f"# Physics fidelity: mujoco against the kinematic twin ({r['scenario']})",
+        f"# Physics fidelity: {backend} against the {backend_table.twin()} twin ({r['scenario']})",
         "",
         f"physics_dt {r['physics_dt_s'] * 1000:.0f} ms, control_dt "
         f"{r['control_dt_s'] * 1000:.0f} ms. Generated by `python -m museum_mj.fidelity`.",
@@ -245,6 +276,8 @@ def format_markdown(r: dict[str, Any]) -> str:
         "[rad/s] | lateral slip [m/s] | 90 % rise [s] |",
         "|---|---|---|---|---|---|",
     ]
+    if not r["steady_state"]:
+        lines.append(f"| not measured: {backend} has no chassis velocities | | | | | |")
     for s in r["steady_state"]:
         rise = "-" if s["rise_time_90_s"] is None else f"{s['rise_time_90_s']:.3f}"
         lines.append(

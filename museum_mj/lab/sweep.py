@@ -9,8 +9,10 @@
 Every (variant, scenario, group) of the grid (`museum_mj.lab.grid`) runs under every mode and
 backend, for the grid's seeds, on one engine: --engine, else the grid's `engine`, else each
 mode's default (`museum_mj.episode.resolve_engine`); every row records its engine. Episodes of
-one configuration run as batches of at most 100: on mujoco one `mujoco.batch.Batch` on every
-core (GIL released), on kinematic one process per core; with --executor ray, as Ray tasks on a
+one configuration run as batches of at most 100, where the backend's capabilities say
+(`museum_mj.sim.backend_table`): a thread-pool backend (mujoco: one `mujoco.batch.Batch` on
+every core, GIL released) one batch at a time in this process, the others (the kinematic twin)
+in one process per core; with --executor ray, as Ray tasks on a
 local instance or an existing cluster (`museum_mj.lab.executors`), with the same rows. Each
 episode's row is appended to OUT/results.jsonl as its batch ends, carrying the configuration's
 fingerprint, variant, grid name, steps, seed and package version.
@@ -61,6 +63,8 @@ from museum_mj.lab.store import (
 )
 from museum_mj.lab.sweep_folder import MANIFEST, SweepFolder, forget_created
 from museum_mj.lab.tasks import Task, run_task
+from museum_mj.sim import backend_table
+from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 
@@ -100,8 +104,9 @@ def plan(
     backends: Iterable[str],
     done: set[tuple[Any, ...]],
 ) -> list[Task]:
-    """The batches still to run, each of at most `BATCH_EPISODES` missing seeds, on the
-    grid's engine resolved per mode (`museum_mj.episode.resolve_engine`).
+    """The batches still to run, each of at most `BATCH_EPISODES` missing seeds (fewer for a
+    backend whose `Capabilities.max_batch` is smaller), on the grid's engine resolved per mode
+    (`museum_mj.episode.resolve_engine`).
 
     done: the `museum_mj.lab.store.row_key` of every row already written."""
     tasks = []
@@ -109,13 +114,15 @@ def plan(
         for mode in modes:
             engine = resolve_engine(mode, grid.engine)
             for backend in backends:
+                most = backend_table.capabilities(backend).max_batch or grids.BATCH_EPISODES
+                size = min(grids.BATCH_EPISODES, most)
                 missing = [
                     s
                     for s in grid.seeds
                     if (c.fingerprint, mode, backend, engine, s, c.scenario.steps) not in done
                 ]
-                for i in range(0, len(missing), grids.BATCH_EPISODES):
-                    chunk = tuple(missing[i : i + grids.BATCH_EPISODES])
+                for i in range(0, len(missing), size):
+                    chunk = tuple(missing[i : i + size])
                     tasks.append(Task(c, mode, backend, chunk, grid.name, engine))
     return tasks
 
@@ -127,9 +134,11 @@ def _watch_parent(parent: int) -> None:
         time.sleep(0.2)
 
 
-def _worker_init(parent: int) -> None:
+def _worker_init(parent: int, table: list[tuple[str, str, Capabilities]]) -> None:
     """Workers ignore Ctrl-C and SIGTERM sent to the whole process group (the sweep handles
-    them and stops its workers) and exit when the sweep dies."""
+    them and stops its workers), exit when the sweep dies, and know every backend the sweep
+    knows (`table`: `backend_table.snapshot()`, a user's registrations included)."""
+    backend_table.restore(table)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -146,24 +155,28 @@ def _stop(pool: ProcessPoolExecutor) -> None:
 def execute(
     tasks: list[Task], on_rows: Callable[[list[dict[str, Any]]], None], workers: int
 ) -> None:
-    """Run tasks: mujoco batches here (their threads use every core), the rest in worker
-    processes; `on_rows` receives each batch's rows as it ends."""
-    physics = [t for t in tasks if t.backend == "mujoco"]
-    twin = [t for t in tasks if t.backend != "mujoco"]
-    for task in physics:
+    """Run tasks: batches of thread-pool backends here, one at a time (their threads use
+    every core), the rest in `workers` processes; `on_rows` receives each batch's rows as it
+    ends."""
+    pooled = [t for t in tasks if backend_table.capabilities(t.backend).threads == "pool"]
+    single = [t for t in tasks if backend_table.capabilities(t.backend).threads != "pool"]
+    for task in pooled:
         on_rows(run_task(task))
-    if not twin:
+    if not single:
         return
     if workers == 1:
-        for task in twin:
+        for task in single:
             on_rows(run_task(task))
         return
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
-        workers, mp_context=context, initializer=_worker_init, initargs=(os.getpid(),)
+        workers,
+        mp_context=context,
+        initializer=_worker_init,
+        initargs=(os.getpid(), backend_table.snapshot()),
     )
     try:
-        pending: set[Future[list[dict[str, Any]]]] = {pool.submit(run_task, t) for t in twin}
+        pending: set[Future[list[dict[str, Any]]]] = {pool.submit(run_task, t) for t in single}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
@@ -281,9 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("grid", type=Path, help="grid file, e.g. experiments/paper.toml")
     p.add_argument(
         "--backend",
-        choices=["kinematic", "mujoco", "both"],
+        choices=[*sorted(backend_table.names()), "both"],
         default=None,
-        help="backends to run (default: the grid's)",
+        help="backends to run (default: the grid's); both: the twin and every physical backend",
     )
     p.add_argument(
         "--engine",
@@ -311,7 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=None,
-        help="processes for kinematic batches; with --executor ray, batches at once "
+        help="processes for the batches of one-thread backends (the kinematic twin); with "
+        "--executor ray, batches at once "
         "(default: as many as the cluster's CPUs take)",
     )
     p.add_argument(
@@ -341,7 +355,8 @@ def resolve_grid(args: argparse.Namespace) -> tuple[Grid, dict[str, Any] | None]
     if args.seeds is not None:
         changes["first_seed"], changes["episodes"] = grids.parse_seeds(args.seeds)
     if args.backend is not None:
-        changes["backends"] = ("kinematic", "mujoco") if args.backend == "both" else (args.backend,)
+        both = args.backend == "both"
+        changes["backends"] = backend_table.paired() if both else (args.backend,)
     if args.modes is not None:
         changes["modes"] = tuple(dict.fromkeys(args.modes))
     if args.engine is not None:

@@ -33,18 +33,19 @@ class Task:
 def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
     """Run one batch; returns its rows, in seed order.
 
-    nthread: threads of a mujoco batch (default: one per core, at most one per episode); the
-    rows do not depend on it.
+    nthread: threads of a batch of a thread-pool backend (`Capabilities.threads` "pool";
+    default: its own, one per core, at most one per episode); the rows do not depend on it.
     """
     from museum_mj import __version__
     from museum_mj.episode import run_episodes
+    from museum_mj.sim import backend_table
 
     c = task.configuration
     backend: Any = task.backend
-    if nthread is not None and task.backend == "mujoco":
-        from museum_mj.sim.backends.mujoco import MujocoBackend
+    if nthread is not None and backend_table.capabilities(task.backend).threads == "pool":
+        from museum_mj.sim.backends import make_batch
 
-        backend = MujocoBackend(c.scenario, task.seeds, nthread=nthread)
+        backend = make_batch(c.scenario, task.backend, task.seeds, nthread=nthread)
     results = run_episodes(
         c.scenario, task.mode, backend, task.seeds, c.scenario.steps, engine=task.engine
     )

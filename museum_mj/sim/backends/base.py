@@ -2,15 +2,18 @@
 
 A backend steps a batch of E episodes of one scenario; every state array has a leading
 episode axis. `Sim` is the single-episode view (a batch of one) with the public API of the
-README. Subclasses implement `_place_robots`, `_advance` and `robot_poses`.
+README. Subclasses implement `_place_robots`, `_advance` and `robot_poses`, and declare their
+`name` and `capabilities` (`museum_mj.sim.backend_table`, where each backend is registered).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 
+from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.diffdrive import saturate
 from museum_mj.sim.errors import SimulationDiverged as SimulationDiverged  # for the backends
 from museum_mj.sim.limits import check_memory
@@ -29,6 +32,7 @@ class BatchBackend:
     """E episodes of one scenario stepped together. Arrays are (E, R, ...) or (E, M, ...)."""
 
     name = "base"
+    capabilities: ClassVar[Capabilities]  # declared by each backend, as registered
 
     def __init__(self, scenario: Scenario, seeds: int | Sequence[int] = 0):
         self.scenario = scenario
@@ -124,6 +128,13 @@ class BatchBackend:
     def robot_tilt(self) -> np.ndarray:
         """(E, R) angle between each chassis' up axis and the world's, rad."""
         return np.zeros((self.n_episodes, self.scenario.n_robots))
+
+    def chassis_velocity(self) -> np.ndarray:
+        """(E, R, 3): forward speed [m/s] and lateral speed [m/s] in the robot frame, yaw rate
+        [rad/s], for a backend whose `capabilities.chassis_velocity` says it has them."""
+        raise NotImplementedError(
+            f"backend {self.name!r} has no chassis velocities (capabilities.chassis_velocity)"
+        )
 
     def _place_robots(self, poses: np.ndarray) -> None:
         raise NotImplementedError

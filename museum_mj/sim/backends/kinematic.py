@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from museum_mj.sim.arena import contain
+from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.backends.base import BatchBackend
 from museum_mj.sim.diffdrive import wheels_to_body
 from museum_mj.sim.scenario import Scenario
@@ -57,6 +58,7 @@ def _separate(poses: np.ndarray, chassis: np.ndarray, sc: Scenario) -> np.ndarra
 
 class KinematicBackend(BatchBackend):
     name = "kinematic"
+    capabilities = Capabilities(physical=False, twin=True, threads="process")
 
     def _place_robots(self, poses: np.ndarray) -> None:
         self._poses = poses.copy()

@@ -23,6 +23,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.backends.base import BatchBackend, SimulationDiverged
 from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to_free_joint
 from museum_mj.sim.scenario import Scenario
@@ -35,6 +36,7 @@ def default_threads(n_episodes: int) -> int:
 
 class MujocoBackend(BatchBackend):
     name = "mujoco"
+    capabilities = Capabilities(physical=True, threads="pool", chassis_velocity=True)
 
     def __init__(
         self, scenario: Scenario, seeds: int | Sequence[int] = 0, nthread: int | None = None
