@@ -24,6 +24,7 @@ from museum_mj.outcome import (
     episode_result,
 )
 from museum_mj.sim.backends import BatchBackend, make_batch
+from museum_mj.sim.limits import check_steps
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 __all__ = [
@@ -53,9 +54,7 @@ def run_episodes(
             the default for the paper's modes) or "reference" (the NumPy controllers, the
             only engine of plug-in policies). Both give the same numbers for the same seeds.
     """
-    steps = scenario.steps if steps is None else steps
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ConfigError(f"steps: must be a positive integer, got {steps!r}")
+    steps = check_steps(scenario.steps if steps is None else steps)
     if resolve_engine(mode, engine) == "compiled":
         from museum_mj.engine.episodes import run_compiled_episodes
 

@@ -46,7 +46,7 @@ from museum_mj.outcome import EpisodeResult, StepView, episode_result
 from museum_mj.sim.arena import wall_segments
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.backends.mujoco import MujocoBackend
-from museum_mj.sim.limits import check_memory
+from museum_mj.sim.limits import check_memory, check_steps
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import episode_streams
 from museum_mj.sim.targets import start_uniforms
@@ -191,9 +191,7 @@ def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
              steps: int | None) -> tuple[list[int], int]:  # fmt: skip
     if mode not in MODES:
         raise ConfigError(f"mode: the compiled engine runs {list(MODES)}, got {mode!r}")
-    steps = sc.steps if steps is None else steps
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ConfigError(f"steps: must be a positive integer, got {steps!r}")
+    steps = check_steps(sc.steps if steps is None else steps)
     seeds = list(seeds)
     if not seeds:
         raise ValueError("seeds: need at least one episode seed")

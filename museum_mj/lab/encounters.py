@@ -68,6 +68,7 @@ from museum_mj.lab import grid as grids
 from museum_mj.lab.schema import TOKEN, TOKEN_RULE, show
 from museum_mj.lab.separation import BOTH, NONE, robots_lost, target_lost
 from museum_mj.sim.arena import free
+from museum_mj.sim.limits import check_steps
 from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides, read_toml
 from museum_mj.sim.seeding import episode_streams
 from museum_mj.sim.targets import start_uniforms
@@ -175,7 +176,7 @@ def load_encounter_grid(path: Path) -> EncounterGrid:
             "grid.encounters", table.get("encounters", 200), grids.MAX_EPISODES
         ),  # fmt: skip
         first_seed=grids._seed("grid.first_seed", table.get("first_seed", 0)),
-        cap=grids.positive_count("grid.cap", table.get("cap", 20000), grids.MAX_STEPS),
+        cap=check_steps(table.get("cap", 20000), "grid.cap"),
         start_reach=float(reach),
     )
 

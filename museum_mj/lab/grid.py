@@ -40,6 +40,7 @@ from typing import Any
 import tomli_w
 
 from museum_mj.lab.schema import TOKEN, TOKEN_RULE, show
+from museum_mj.sim import limits
 from museum_mj.sim.scenario import (
     GROUPS,
     PRESETS,
@@ -50,7 +51,7 @@ from museum_mj.sim.scenario import (
 )
 
 MAX_EPISODES = 100_000  # per configuration; episodes run in batches of at most BATCH_EPISODES
-MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memory does not grow
+MAX_STEPS = limits.MAX_STEPS  # control steps per episode (`museum_mj.sim.limits.check_steps`)
 BATCH_EPISODES = 100  # episodes stepped together: memory is bounded by this, not --episodes
 # Keys a grid owns: set them in the grid, not in a variant or --config (they would mislabel rows).
 GRID_KEYS = ("preset", "group", "n_robots", "n_targets", "steps", "name")
@@ -153,7 +154,7 @@ def load_grid(path: Path) -> Grid:
         engine=engine,
         episodes=positive_count("grid.episodes", table.get("episodes", 100), MAX_EPISODES),
         first_seed=_seed("grid.first_seed", table.get("first_seed", 0)),
-        steps=positive_count("grid.steps", table.get("steps", 20000), MAX_STEPS),
+        steps=limits.check_steps(table.get("steps", 20000), "grid.steps"),
         variants=dict(variants),
     )
     return grid

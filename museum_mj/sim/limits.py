@@ -23,6 +23,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numpy as np
+
 from museum_mj.sim.errors import ConfigError
 
 
@@ -69,7 +71,19 @@ PHYSICAL_RANGES: dict[str, Range] = {
 }
 
 MAX_SUBSTEPS = 1000  # physics steps per control step; the default is 2
+MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memory does not grow
 MAX_BATCH_BYTES = 2 * 1024**3  # bytes of arrays for one batch of episodes stepped together
+
+
+def check_steps(value: object, where: str = "steps") -> int:
+    """The one rule for an episode's length, wherever it comes from (a scenario, a run, a
+    grid, a command line): an integer in [1, MAX_STEPS] control steps (booleans refused);
+    else a one-line ConfigError naming `where`."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ConfigError(f"{where}: must be a positive integer, got {value!r}")
+    if value > MAX_STEPS:
+        raise ConfigError(f"{where}: at most {MAX_STEPS} control steps, got {value!r}")
+    return int(value)
 
 
 def check_range(name: str, value: float) -> None:

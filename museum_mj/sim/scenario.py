@@ -19,7 +19,7 @@ import numpy as np
 
 from museum_mj.sim.arena import Arena, SquareRoom, make_arena, start_cells, validate_arena
 from museum_mj.sim.errors import ConfigError
-from museum_mj.sim.limits import check_memory, check_physical_ranges
+from museum_mj.sim.limits import check_memory, check_physical_ranges, check_steps
 from museum_mj.sim.params import (
     ALL_ADJUST_RECOVERIES,
     ALL_ADJUST_RULES,
@@ -445,7 +445,7 @@ def _validate(sc: Scenario) -> None:
         raise ConfigError(f"group: must be one of {GROUPS}, got {sc.group!r}")
     if sc.start_clearance < 0:
         raise ConfigError(f"start_clearance: must be >= 0, got {sc.start_clearance!r}")
-    _integer("steps", sc.steps, 1)
+    check_steps(sc.steps)
     ratio = sc.control_dt / sc.physics_dt
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise ConfigError(
