@@ -18,7 +18,7 @@ from typing import Any
 __version__ = "0.2.0"
 
 _LAZY = {
-    "BACKENDS": "museum_mj.sim.backends",
+    "BACKENDS": "museum_mj.sim.backend_table",
     "SimulationDiverged": "museum_mj.sim.errors",
     "make_backend": "museum_mj.sim.backends",
     "make_batch": "museum_mj.sim.backends",

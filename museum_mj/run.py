@@ -54,12 +54,12 @@ from museum_mj.lab.cli import (
 from museum_mj.lab.store import append_jsonl
 from museum_mj.sim import backend_table
 from museum_mj.sim.backend_table import BACKENDS
+from museum_mj.sim.limits import MAX_STEPS, check_steps
 from museum_mj.sim.scenario import GROUPS, PRESETS, ConfigError, Scenario
 
 DEFAULT_VIDEO_EVERY = 10  # 20000 steps -> 2000 frames -> 67 s at 30 frames/s (9.6x real time)
-# The weight trace is kept in memory as steps x robots float32: 10^7 steps of 3 robots are
-# 120 MB (twice that side by side), 3.7 days of museum time.
-MAX_STEPS = 10_000_000
+# The weight trace is kept in memory as steps x robots float32: MAX_STEPS = 10^7 steps of 3
+# robots are 120 MB (twice that side by side), 3.7 days of museum time.
 # The recorded states wait in memory (about 1 kB each) until the episode ends and they are
 # rendered (about 100 frames/s): 10^5 frames are 100 MB, 17 min of rendering, 56 min of video.
 MAX_VIDEO_FRAMES = 100_000
@@ -175,8 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _check(args: argparse.Namespace) -> Scenario:
     """Everything about the command line that can be known without running: ConfigError."""
-    if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
-        raise ConfigError(f"--steps: must lie in [1, {MAX_STEPS}], got {args.steps}")
+    if args.steps is not None:
+        check_steps(args.steps, "--steps")
     if args.seed < 0:
         raise ConfigError(f"--seed: must be a non-negative integer, got {args.seed}")
     for name in ("video_fps", "video_every", "width", "height"):
@@ -200,8 +200,6 @@ def _check(args: argparse.Namespace) -> Scenario:
         sc = Scenario.from_toml(args.config, args.scenario, args.group)
     else:
         sc = Scenario.preset(args.scenario, args.group)
-    if sc.steps > MAX_STEPS:
-        raise ConfigError(f"steps (from --config): at most {MAX_STEPS}, got {sc.steps}")
     check_mode(args.mode, sc)
     resolve_engine(args.mode, args.engine)  # "compiled" for a plug-in policy: refused here
     if args.video is not None:

@@ -209,10 +209,7 @@ def test_fidelity_measures_the_third_backend_and_skips_what_it_lacks(toy, tmp_pa
 
 # Files that still compare a backend with a literal name, outside this part's reach; each is
 # dropped from here once its comparison is a capability question (the scan then holds it).
-NOT_YET = {
-    "museum_mj/engine/episodes.py": "the compiled engine steps the twin in its kernel",
-    "museum_mj/lab/encounter_report.py": "sorts the twin's readings first",
-}
+NOT_YET: dict[str, str] = {}  # files allowed to compare a backend's name, and why
 
 
 def _compares_a_name(source: str, names: set[str]) -> list[str]:

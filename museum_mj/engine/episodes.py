@@ -43,6 +43,7 @@ from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.metric_table import check_compiled
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.outcome import EpisodeResult, StepView, episode_result
+from museum_mj.sim import backend_table
 from museum_mj.sim.arena import wall_segments
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.backends.mujoco import MujocoBackend
@@ -107,7 +108,7 @@ def _run(
     if isinstance(backend, BatchBackend):
         sim = backend
         sim.reset(seeds)
-    elif backend != "kinematic":
+    elif backend != backend_table.twin():  # the twin itself runs in the kernels
         sim = make_batch(sc, backend, seeds)
     learning = mode == "learning"
     poses = sim.robot_poses() if sim else None
@@ -142,7 +143,7 @@ def run_fixed_weights(
     it returns True, or after `steps`.
 
     Args:
-        backend: "kinematic" or "mujoco".
+        backend: a registered backend's name (the twin runs in the kernels).
         weights: (E, R) each robot's attraction weight, finite and >= 0.
         robot_poses: (E, R, 3) start poses, x [m], y [m], yaw [rad] (`sim.world.check_start_poses`).
 
@@ -163,7 +164,7 @@ def run_fixed_weights(
         )
     check_start_poses(sc, poses)
     sim = None
-    if backend != "kinematic":
+    if backend != backend_table.twin():
         sim = make_batch(sc, backend, seeds)
         sim.reset(seeds, robot_poses=poses)
     c, d, s, streams = _prepare(sc, seeds, steps, False, poses)

@@ -146,7 +146,7 @@ class Sizes:
 
 
 WORKERS = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
-TEAMS = tuple(range(2, MAX_ROBOTS + 1, 2))
+TEAMS = tuple(2**k for k in range(1, MAX_ROBOTS.bit_length()))  # 2, 4, ... 32 robots
 # mujoco runs of 3 draw blocks: a run's fixed costs (streams, start, the learner's report) are
 # ~10 % of a 500-step run's time, ~3 % of these, ~0.3 % of a sweep's 20000-step episodes
 FULL = Sizes(PAPER_EPISODES, 3, 200_000, 1536, TEAMS, 100_000, 300, WORKERS)

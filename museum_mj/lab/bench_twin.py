@@ -7,7 +7,7 @@ compile time.
   the runs are timed alternately (compiled, reference, compiled, ...) in this process.
 - `twin_engines`: 1t2r and 3t3r learning on the kinematic twin at each batch size asked for
   (the bench: 100 and the sweep's `BATCH_EPISODES`), episode-steps/s of one process.
-- `team_scaling`: the compiled twin with R robots and R targets, R up to `MAX_ROBOTS`: cost
+- `team_scaling`: the compiled twin with R robots and R targets, R = 2, 4, ... `MAX_ROBOTS`: cost
   per episode-step and the log-log slope of cost against R (all-pairs sensing: near 2).
 - `first_call`, `cold_first_call`: the engine kernels' first call, with Warp's kernel cache as
   it is and (in a subprocess pointed at an empty cache, `WARP_CACHE_PATH`) cold.
@@ -185,8 +185,8 @@ def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> 
         "exponent": slope,
         "step_exponents": [float(x) for x in local],
         "max_robots": MAX_ROBOTS,
-        "note": f"as many targets as robots; 12 and 24 robots come with issue 16 (teams of any "
-        f"size): the exact minimum-cover metric is a bitmask over at most {MAX_ROBOTS} robots",
+        "note": f"as many targets as robots, up to the bound of {MAX_ROBOTS} (one 64-bit mask "
+        "per robot in the exact minimum cover)",
     }
 
 

@@ -42,6 +42,7 @@ from museum_mj.lab.separation import leaver_rank
 from museum_mj.lab.stats import Interval, rate_difference, wilson
 from museum_mj.lab.store import inside
 from museum_mj.lab.toy import predict
+from museum_mj.sim import backend_table
 from museum_mj.sim.params import LearningParams
 
 THRESHOLD = 2.0  # the mixed/equal ratio of mutual losses the paper's draw rates need (toy)
@@ -141,7 +142,8 @@ def group_rows(rows: list[dict[str, Any]]) -> dict[Config, list[dict[str, Any]]]
 
 def _order(grid: EncounterGrid, configs: list[Config]) -> list[Config]:
     rank = {r.name: i for i, r in enumerate(grid.readings)}
-    return sorted(configs, key=lambda c: (c[2] != "kinematic", c[2], rank.get(c[0], 1e9),
+    twin = backend_table.twin()
+    return sorted(configs, key=lambda c: (c[2] != twin, c[2], rank.get(c[0], 1e9),
                                           c[1] != "homogeneous"))  # fmt: skip
 
 

@@ -67,6 +67,7 @@ from museum_mj import __version__
 from museum_mj.lab import grid as grids
 from museum_mj.lab.schema import TOKEN, TOKEN_RULE, show
 from museum_mj.lab.separation import BOTH, NONE, robots_lost, target_lost
+from museum_mj.sim import backend_table
 from museum_mj.sim.arena import free
 from museum_mj.sim.limits import check_steps
 from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides, read_toml
@@ -76,7 +77,9 @@ from museum_mj.sim.targets import start_uniforms
 PRESET = "1t2r"  # one target, two robots: an encounter is a pair
 KINDS = ("target", "robots")
 ROW_KEYS = ("fingerprint", "backend", "w1", "w2", "seed", "cap")
-BATCH = {"kinematic": 1800, "mujoco": 200}  # encounters stepped together per backend
+# Encounters stepped together: the twin (one process) takes the whole grid of a reading; a
+# thread-pool backend (MuJoCo) as many as keep its batch within its max_batch and memory
+BATCH = {"process": 1800, "pool": 200}
 _FIELDS = {"name", "groups", "backends", "weights", "encounters", "first_seed", "cap",
            "start_reach"}  # fmt: skip
 _TRIES = 10_000  # draws of a start before the museum is called too small for it
@@ -324,7 +327,8 @@ def plan(grid: EncounterGrid, configs: list[EncounterConfig], done: set[tuple[An
                 continue
             missing = [(w1, w2, s) for w1, w2 in grid.cells for s in grid.seeds
                        if (c.fingerprint, b, w1, w2, s, grid.cap) not in done]  # fmt: skip
-            size = BATCH.get(b, 100)
+            caps = backend_table.capabilities(b)
+            size = min(BATCH[caps.threads], caps.max_batch or BATCH[caps.threads])
             tasks += [(c, b, missing[i : i + size]) for i in range(0, len(missing), size)]
     return tasks
 
