@@ -95,7 +95,8 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     text = bench.format_report(report)
     for line in ("results equal on every configuration timed", "3t3r  batch     3",
                  "same trajectory as the pipeline: yes", "pipeline / replay: compiled",
-                 "kinematic (2 sweep workers, batch of 3)", "R  3:", "up to the bound of 32"):  # fmt: skip
+                 "kinematic (2 sweep workers, batch of 3)", "R  3:",
+                 "up to the bound of 32"):  # fmt: skip
         assert line in text, line
 
 
