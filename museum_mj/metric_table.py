@@ -33,14 +33,22 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from museum_mj.coverage import free_robots, minimum_cover_size
 from museum_mj.sim.errors import ConfigError
 
-if TYPE_CHECKING:
-    from museum_mj.metrics import EpisodeMetrics
+
+class Accumulated(Protocol):
+    """What a metric's `finish` reads of the accumulator (`museum_mj.metrics.EpisodeMetrics`):
+    the steps recorded, the control step [s] and the targets."""
+
+    steps: int
+    control_dt: float
+    n_targets: int
+
 
 # What a row key may hold (checked by museum_mj.lab.schema when a folder is read).
 KINDS = ("count", "number >= 0", "number >= 0 or null", "number", "number or null")
@@ -80,7 +88,7 @@ class Metric:
     unit: str
     per_step: Callable[[StepReadings], np.ndarray]
     sum_key: str
-    finish: Callable[[np.ndarray, EpisodeMetrics], dict[str, np.ndarray]]
+    finish: Callable[[np.ndarray, Accumulated], dict[str, np.ndarray]]
     integer: bool = False
     aggregate: str = "mean"
     digits: int = 2
@@ -102,7 +110,7 @@ class Metric:
         return f"{row[self.key]:.{self.paired_digits}f} {self.unit}".rstrip()
 
 
-def time_mean(key: str) -> Callable[[np.ndarray, EpisodeMetrics], dict[str, np.ndarray]]:
+def time_mean(key: str) -> Callable[[np.ndarray, Accumulated], dict[str, np.ndarray]]:
     """`finish` of a metric whose row value `key` is its sum over steps divided by the steps
     (0 before the first step)."""
     return lambda total, m: {key: total / max(m.steps, 1)}
@@ -122,23 +130,19 @@ def _targets_observed(readings: StepReadings) -> np.ndarray:
 
 
 def _free_robots(readings: StepReadings) -> np.ndarray:
-    from museum_mj.metrics import free_robots
-
     return free_robots(readings.target_seen)
 
 
 def _unneeded_robots(readings: StepReadings) -> np.ndarray:
-    from museum_mj.metrics import minimum_cover_size
-
     coverage = readings.target_seen
     return coverage.shape[1] - minimum_cover_size(coverage)
 
 
-def _waste_rows(total: np.ndarray, m: EpisodeMetrics) -> dict[str, np.ndarray]:
+def _waste_rows(total: np.ndarray, m: Accumulated) -> dict[str, np.ndarray]:
     return {"waste_steps": total, "waste_time_s": total * m.control_dt}
 
 
-def _targets_rows(total: np.ndarray, m: EpisodeMetrics) -> dict[str, np.ndarray]:
+def _targets_rows(total: np.ndarray, m: Accumulated) -> dict[str, np.ndarray]:
     mean = total / max(m.steps, 1)
     return {"mean_targets_observed": mean, "targets_observed_fraction": mean / m.n_targets}
 
