@@ -204,8 +204,8 @@ def hazard_figure(results: dict[Config, dict[str, Any]], weights: tuple[float, .
     readings = list(dict.fromkeys(c[0] for c in mine))
     groups = ["homogeneous", "heterogeneous"]
     top = max(float(np.nanmax(a["matrix"]["exit"])) for a in mine.values())
-    fig, axes = plt.subplots(len(readings), 2, figsize=(6.2, 2.3 * len(readings)),
-                             squeeze=False)  # fmt: skip
+    fig, axes = plt.subplots(len(readings), 2, figsize=(6.2, 2.6 * len(readings)),
+                             squeeze=False, constrained_layout=True)  # fmt: skip
     labels = [f"{w:g}" for w in weights]
     image = None
     for i, reading in enumerate(readings):
@@ -257,7 +257,7 @@ def ratio_figure(results: dict[Config, dict[str, Any]], path: Path) -> None:
     ax.set_yticks(range(len(configs)), [" ".join(c) for c in configs], fontsize=7)
     ax.set_xscale("log")
     ax.set_xlabel("mixed / equal hazard (95 % interval)")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False)
     ax.invert_yaxis()
     save(fig, path)
 
