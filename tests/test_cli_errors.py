@@ -71,7 +71,7 @@ def assert_nothing_written(folder: Path) -> None:
 
 
 RUN_CASES = {
-    "steps_too_many": (["--steps", "1000000000000"], "--steps: must lie in [1, 10000000]"),
+    "steps_too_many": (["--steps", "1000000000000"], "--steps: at most 10000000 control steps"),
     "steps_too_many_in_config": (["--config", "huge.toml"], "at most 10000000"),
     "width_odd": (["--width", "641", "--video"], "641x480: H.264 (yuv420p) needs even sides"),
     "width_beyond_buffer": (["--width", "100000", "--video"], "offscreen buffer 1920x1080"),
