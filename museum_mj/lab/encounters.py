@@ -65,12 +65,12 @@ import numpy as np
 
 from museum_mj import __version__
 from museum_mj.lab import grid as grids
-from museum_mj.lab.schema import TOKEN, TOKEN_RULE, show
+from museum_mj.lab.schema import TOKEN, show
 from museum_mj.lab.separation import BOTH, NONE, robots_lost, target_lost
 from museum_mj.sim import backend_table
 from museum_mj.sim.arena import free
 from museum_mj.sim.limits import check_steps
-from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides, read_toml
+from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides
 from museum_mj.sim.seeding import episode_streams
 from museum_mj.sim.targets import start_uniforms
 
@@ -82,6 +82,7 @@ ROW_KEYS = ("fingerprint", "backend", "w1", "w2", "seed", "cap")
 BATCH = {"process": 1800, "pool": 200}
 _FIELDS = {"name", "groups", "backends", "weights", "encounters", "first_seed", "cap",
            "start_reach"}  # fmt: skip
+OWN = ("backends", "groups")  # a reading's own keys beside its overrides
 _TRIES = 10_000  # draws of a start before the museum is called too small for it
 
 
@@ -135,14 +136,7 @@ def load_encounter_grid(path: Path) -> EncounterGrid:
     from museum_mj.sim.backends import BACKENDS
     from museum_mj.sim.scenario import GROUPS
 
-    table = read_toml(path, "encounter grid")
-    readings = table.pop("readings", {"default": {}})
-    unknown = set(table) - _FIELDS
-    if unknown:
-        raise ConfigError(f"grid: unknown key {sorted(unknown)[0]!r}; known: {sorted(_FIELDS)}")
-    name = table.get("name", Path(path).stem)
-    if not isinstance(name, str) or not TOKEN.fullmatch(name):
-        raise ConfigError(f"grid.name: must be a name of {TOKEN_RULE} characters, got {show(name)}")
+    table, name, readings = grids.read_grid(path, "encounter grid", _FIELDS, "readings")
     backends = grids._strings("grid.backends", table.get("backends", ["kinematic"]),
                               tuple(BACKENDS))  # fmt: skip
     weights = table.get("weights", [0.5, 1.0, 1.5])
@@ -152,20 +146,10 @@ def load_encounter_grid(path: Path) -> EncounterGrid:
     reach = table.get("start_reach", 0.8)
     if not _number(reach) or not 0.1 <= reach <= 1.0:
         raise ConfigError(f"grid.start_reach: need a number in [0.1, 1.0], got {show(reach)}")
-    if not isinstance(readings, dict) or not readings:
-        raise ConfigError("grid.readings: must be a table of named override tables")
     parsed = []
-    for rname, over in readings.items():
-        if not TOKEN.fullmatch(rname):
-            raise ConfigError(
-                f"grid.readings: {show(rname)} is not a name of {TOKEN_RULE} characters"
-            )
-        if not isinstance(over, dict):
-            raise ConfigError(f"grid.readings.{rname}: must be a table of overrides")
-        over = dict(over)
-        own = over.pop("backends", list(backends))
-        groups = over.pop("groups", None)
-        grids.check_overrides(over, f"grid.readings.{rname}")
+    for rname, (over, mine) in grids.override_tables(readings, "readings", OWN).items():
+        own = mine.get("backends", list(backends))
+        groups = mine.get("groups")
         own = grids._strings(f"grid.readings.{rname}.backends", own, tuple(BACKENDS))
         if groups is not None:
             groups = grids._strings(f"grid.readings.{rname}.groups", groups, GROUPS)

@@ -115,34 +115,57 @@ def _strings(where: str, value: Any, allowed: tuple[str, ...] | None = None) -> 
     return tuple(value)
 
 
+def read_grid(
+    path: Path, what: str, fields: set[str], tables: str
+) -> tuple[dict[str, Any], str, Any]:
+    """A grid file of any kind (a sweep's, an encounter grid): (its keys but the named
+    tables, its name, the named tables `tables` as found, default {"default": {}}). Unknown
+    keys and a name that is not a safe token are one-line ConfigErrors."""
+    table = read_toml(path, what)
+    named = table.pop(tables, {"default": {}})
+    unknown = set(table) - fields
+    if unknown:
+        raise ConfigError(f"grid: unknown key {sorted(unknown)[0]!r}; known: {sorted(fields)}")
+    name = table.get("name", Path(path).stem)
+    if not isinstance(name, str) or not TOKEN.fullmatch(name):
+        raise ConfigError(f"grid.name: must be a name of {TOKEN_RULE} characters, got {show(name)}")
+    return table, name, named
+
+
+def override_tables(
+    named: Any, tables: str, own: tuple[str, ...] = ()
+) -> dict[str, tuple[dict[str, Any], dict[str, Any]]]:
+    """grid.<tables>'s named override tables, each checked (a safe name, a table, no key a
+    grid owns: `check_overrides`): name -> (overrides, its `own` keys taken out first)."""
+    if not isinstance(named, dict) or not named:
+        raise ConfigError(f"grid.{tables}: must be a table of named override tables")
+    out = {}
+    for tname, over in named.items():
+        if not TOKEN.fullmatch(tname):
+            raise ConfigError(
+                f"grid.{tables}: {show(tname)} is not a name of {TOKEN_RULE} characters"
+            )
+        if not isinstance(over, dict):
+            raise ConfigError(f"grid.{tables}.{tname}: must be a table of overrides")
+        over = dict(over)
+        mine = {key: over.pop(key) for key in own if key in over}
+        check_overrides(over, f"grid.{tables}.{tname}")
+        out[tname] = (over, mine)
+    return out
+
+
 def load_grid(path: Path) -> Grid:
     """Parse and check a grid file; any problem is a one-line ConfigError."""
     from museum_mj.episode import ENGINES
     from museum_mj.sim.backends import BACKENDS
 
-    table = read_toml(path, "grid")
-    variants = table.pop("variants", {"default": {}})
-    unknown = set(table) - _FIELDS
-    if unknown:
-        raise ConfigError(f"grid: unknown key {sorted(unknown)[0]!r}; known: {sorted(_FIELDS)}")
-    name = table.get("name", Path(path).stem)
-    if not isinstance(name, str) or not TOKEN.fullmatch(name):
-        raise ConfigError(f"grid.name: must be a name of {TOKEN_RULE} characters, got {show(name)}")
+    table, name, variants = read_grid(path, "grid", _FIELDS, "variants")
     if "scenarios" not in table:
         raise ConfigError("grid.scenarios: missing (a list of presets such as ['1t2r'])")
     engine = table.get("engine")
     if engine is not None and (not isinstance(engine, str) or engine not in ENGINES):
         raise ConfigError(f"grid.engine: must be one of {list(ENGINES)}, got {show(engine)}")
-    if not isinstance(variants, dict) or not variants:
-        raise ConfigError("grid.variants: must be a table of named override tables")
-    for vname, over in variants.items():
-        if not TOKEN.fullmatch(vname):
-            raise ConfigError(
-                f"grid.variants: {show(vname)} is not a name of {TOKEN_RULE} characters"
-            )
-        if not isinstance(over, dict):
-            raise ConfigError(f"grid.variants.{vname}: must be a table of overrides")
-        check_overrides(over, f"grid.variants.{vname}")
+    checked = override_tables(variants, "variants")
     grid = Grid(
         name=name,
         scenarios=_strings("grid.scenarios", table["scenarios"], tuple(PRESETS)),
@@ -155,7 +178,7 @@ def load_grid(path: Path) -> Grid:
         episodes=positive_count("grid.episodes", table.get("episodes", 100), MAX_EPISODES),
         first_seed=_seed("grid.first_seed", table.get("first_seed", 0)),
         steps=limits.check_steps(table.get("steps", 20000), "grid.steps"),
-        variants=dict(variants),
+        variants={vname: over for vname, (over, _) in checked.items()},
     )
     return grid
 
