@@ -440,9 +440,3 @@ def camera_poses(arena: Arena) -> dict[str, tuple[list[float], str]]:
         "overview": ([0.0, 0.0, 5.2 * scale], "1 0 0 0 1 0"),
         "perspective": ([0.0, -4.6 * scale, 3.6 * scale], "1 0 0 0 0.62 0.78"),
     }
-
-
-def describe(arena: Arena) -> str:
-    """One line for humans: kind, size and obstacles."""
-    n = len(obstacle_array(arena))
-    return f"{arena_kind(arena)} {arena.width:g} m x {arena.depth:g} m, {n} obstacles"
