@@ -24,8 +24,10 @@ then each target's (x [m], y [m]).
 
 Actions: with `action_mode="weight"` a `Discrete(A)` index into the paper's attraction
 weights (`scenario.learning.actions`, 0.5, 1.0, 1.5), the robot then driven by the APF, wander
-and drive law exactly as in `museum_mj.episode.run_episode` (the weight policy is the agents'
-choice, `ChosenWeights`); with `action_mode="wheels"` a `Box` of the (left, right) wheel speeds,
+and drive law of the experiments' own loop, `museum_mj.loop.EpisodeLoop`, which
+`museum_mj.episode.run_episodes` steps too (the weight policy is the agents' choice,
+`ChosenWeights`; the env is a thin adapter over the loop, so an env given an experiment's
+actions replays it exactly, `tests/test_loop.py`); with `action_mode="wheels"` a `Box` of the (left, right) wheel speeds,
 rad/s, within the robot's own limit (faster ones are scaled down, ratio kept, as in the
 backends); with `normalize_actions=True` as well, a `Box(-1, 1)` of the same speeds as
 fractions of the robot's limit (the convention of Gymnasium's MuJoCo tasks: a policy whose
@@ -62,7 +64,6 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from museum_mj.control import Controller
 from museum_mj.control.learner import learner_state, reward_terms
 from museum_mj.env_checks import (
     backend_snapshot,
@@ -73,7 +74,7 @@ from museum_mj.env_checks import (
     wheel_speeds,
 )
 from museum_mj.env_render import Rendering, check_human
-from museum_mj.metrics import EpisodeMetrics
+from museum_mj.loop import EpisodeLoop
 from museum_mj.sim.arena import wall_segments
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.scenario import ConfigError, Scenario, apply_overrides
@@ -177,7 +178,9 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         self.scenario = sc = make_scenario(scenario, group, config)
         self.backend, self.action_mode, self.render_mode = backend, action_mode, render_mode
         self.normalize_actions = normalize_actions
-        self._sim = make_batch(sc, backend, [0])
+        # the experiments' own loop; the agents choose the weights, or drive the wheels
+        chosen = f"{__name__}:ChosenWeights" if action_mode == "weight" else None
+        self._loop = EpisodeLoop(sc, chosen, make_batch(sc, backend, [0]))
         if render_mode == "human":
             check_human()
         n, m = sc.n_robots, sc.n_targets
@@ -246,14 +249,9 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         else:  # a copy, so that a reset the backend refuses does not use up a seed
             source = copy.deepcopy(self._seed_source)
         episode_seed = seed if seed is not None else int(source.integers(2**31))
-        self._sim.reset([episode_seed], poses)
+        self.readings = self._loop.reset([episode_seed], poses)
         self._seed_source, self.episode_seed = source, episode_seed
-        if self.action_mode == "weight":
-            self._controller = Controller(f"{__name__}:ChosenWeights", sc, self._sim.streams)
-        self._metrics = EpisodeMetrics(1, sc.n_robots, sc.n_targets, sc.control_dt)
-        self.readings = self._sim.sense()
         self._state = learner_state(self.readings, sc.learning.max_count)
-        self._observers = self.readings.target_seen.sum(axis=1)
         self.steps = 0
         self.agents = list(self.possible_agents)
         zeros = {k: np.zeros((1, sc.n_robots)) for k in REWARD_TERMS}
@@ -276,19 +274,17 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
                 f"actions: unknown agents {sorted(map(str, unknown))}; agents are {self.agents}"
             )
         sc = self.scenario
+        loop = self._loop
         if self.action_mode == "weight":
             chosen = weight_indices(actions, self.agents, len(self._actions))
-            self._controller.policy.weights[0] = self._actions[chosen]
-            wheels = self._controller.act(self.readings)
+            loop.controller.policy.weights[0] = self._actions[chosen]
+            readings = loop.step()
         else:
             wheels = wheel_speeds(actions, self.agents, self.normalize_actions)
             if self.normalize_actions:
                 wheels = np.clip(wheels, -1.0, 1.0) * self._top_speed
-            wheels = wheels[None]
-        self._sim.set_wheel_speeds(wheels)
-        self._sim.step()
-        readings = self.readings = self._sim.sense()
-        self._observers = self._metrics.record(readings)
+            readings = loop.step(wheels[None])
+        self.readings = readings
         state = learner_state(readings, sc.learning.max_count)
         terms = reward_terms(readings, state, self._state, sc.learning)
         self._state = state
@@ -298,7 +294,7 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         agents, done = self.agents, self.steps >= self.max_steps
         if done:
             self.agents = []
-        infos = self._infos(agents, terms, waste=bool((self._observers[0] >= 2).any()))
+        infos = self._infos(agents, terms, waste=bool((loop.observers[0] >= 2).any()))
         self._show()
         return (
             self._observe(),
@@ -319,8 +315,8 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
     def _infos(self, agents: list[str], terms: dict[str, np.ndarray], waste: bool) -> dict:
         per_robot = {f"reward_{k}": terms[k][0].tolist() for k in REWARD_TERMS}
         if self.action_mode == "weight":
-            per_robot["weight"] = self._controller.weights[0].tolist()
-        shared = {k: v[0].item() for k, v in self._metrics.values().items()}
+            per_robot["weight"] = self._loop.weights[0].tolist()
+        shared = {k: v[0].item() for k, v in self._loop.metrics.values().items()}
         shared["waste"] = waste
         return {
             a: {**{k: v[i] for k, v in per_robot.items()}, **shared} for i, a in enumerate(agents)
@@ -330,8 +326,8 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
         """(3 R + 2 M,) float32: each robot's x [m], y [m], yaw [rad], then each target's
         x [m], y [m], in the world frame."""
         self._require_reset("state()")
-        poses = self._sim.robot_poses()[0].ravel()
-        targets = self._sim.target_positions()[0].ravel()
+        poses = self._loop.sim.robot_poses()[0].ravel()
+        targets = self._loop.sim.target_positions()[0].ravel()
         return np.concatenate([poses, targets]).astype(np.float32)
 
     def _require_reset(self, what: str) -> None:
@@ -340,12 +336,14 @@ class MuseumParallelEnv(Rendering, ParallelEnv):
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["_sim"] = backend_snapshot(self._sim)
+        loop = state["_loop"] = copy.copy(self._loop)  # the loop, its backend as a snapshot
+        loop.sim = backend_snapshot(self._loop.sim)
         state["_renderer"] = state["_viewer"] = None  # GL contexts and windows stay here
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        state["_sim"] = restore_backend(state["scenario"], state["backend"], state["_sim"])
+        loop = state["_loop"]
+        loop.sim = restore_backend(state["scenario"], state["backend"], loop.sim)
         self.__dict__.update(state)
 
 

@@ -33,14 +33,14 @@ def check_human() -> None:
 
 class Rendering:
     """`render()`, `close()` and the human mode's drawing, for MuseumParallelEnv (which holds
-    the scenario, its backend `_sim`, `_observers`, `_renderer` and `_viewer`)."""
+    the scenario, its episode loop `_loop` (`museum_mj.loop.EpisodeLoop`: the backend, a batch
+    of one, and the robots observing each target), `_renderer` and `_viewer`)."""
 
     render_mode: str | None
     scenario: Scenario
     backend: str
     action_mode: str
-    _sim: Any  # the backend, a batch of one
-    _observers: np.ndarray  # (1, M) robots observing each target
+    _loop: Any  # museum_mj.loop.EpisodeLoop of a batch of one
     render_width = 640  # pixels
     render_height = 480
     render_speed = 1.0  # real-time factor of render_mode "human"
@@ -66,17 +66,17 @@ class Rendering:
             self._renderer = MuseumRenderer(
                 model, index, self.scenario, self.render_width, self.render_height
             )
-        line = f"t = {self._sim.time:7.1f} s   env {self.action_mode}   {self.backend}"
+        line = f"t = {self._loop.sim.time:7.1f} s   env {self.action_mode}   {self.backend}"
         return self._renderer.frame(
-            self._sim.robot_poses()[0],
-            self._sim.target_positions()[0],
+            self._loop.sim.robot_poses()[0],
+            self._loop.sim.target_positions()[0],
             self._weights(),
-            self._observers[0],
+            self._loop.observers[0],
             [line],
         )
 
     def _weights(self) -> np.ndarray | None:
-        return self._controller.weights[0] if self.action_mode == "weight" else None
+        return self._loop.weights[0] if self.action_mode == "weight" else None
 
     def _show(self) -> None:
         """render_mode "human": the current state in the live viewer (opened at first use)."""
@@ -94,11 +94,11 @@ class Rendering:
         weights = self._weights()
         self._viewer(
             SimpleNamespace(
-                time=self._sim.time,
-                robot_poses=self._sim.robot_poses(),
-                target_positions=self._sim.target_positions(),
+                time=self._loop.sim.time,
+                robot_poses=self._loop.sim.robot_poses(),
+                target_positions=self._loop.sim.target_positions(),
                 weights=np.ones((1, self.scenario.n_robots)) if weights is None else weights[None],
-                observers=self._observers,
+                observers=self._loop.observers,
             )
         )
 

@@ -1,7 +1,9 @@
-"""The loop: sense -> decide -> act -> step -> measure, for one episode or a batch.
+"""Whole episodes: sense -> decide -> act -> step -> measure, for one episode or a batch.
 
 `run_episodes` steps E episodes of one scenario together (one backend batch, one controller,
-one metrics accumulator, all (E, ...) arrays); `run_episode` is the batch of one. Both give
+one metrics accumulator, all (E, ...) arrays): on the compiled engine through
+`museum_mj.engine.episodes`, on the reference engine through `museum_mj.loop.EpisodeLoop`,
+the loop the PettingZoo env steps too. `run_episode` is the batch of one. Both give
 bit-identical results for the same seed.
 """
 
@@ -9,12 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-import numpy as np
-
-from museum_mj.control import Controller
-from museum_mj.control.weighting import policy_reports
+from museum_mj.loop import EpisodeLoop
 from museum_mj.metric_table import check_compiled
-from museum_mj.metrics import EpisodeMetrics
 from museum_mj.outcome import (
     ENGINES,
     RESERVED,
@@ -62,43 +60,13 @@ def run_episodes(
             scenario, mode, backend, seeds, steps, record_trace, on_step
         )  # fmt: skip
     sim = make_batch(scenario, backend, list(seeds)) if isinstance(backend, str) else backend
-    if isinstance(backend, BatchBackend):
-        sim.reset(list(seeds))
-    controller = Controller(mode, scenario, sim.streams, sim.seeds)
-    check_report_keys(controller.policy, mode, sim.n_episodes)  # refused before any step
-    metrics = EpisodeMetrics(
-        sim.n_episodes, scenario.n_robots, scenario.n_targets, scenario.control_dt
-    )
-    trace = (
-        np.empty((steps, sim.n_episodes, scenario.n_robots), np.float32) if record_trace else None
-    )
-    readings = sim.sense()
-    for k in range(steps):
-        sim.set_wheel_speeds(controller.act(readings))
-        if trace is not None:
-            trace[k] = controller.weights
-        sim.step()
-        readings = sim.sense()
-        observers = metrics.record(readings)
+    loop = EpisodeLoop(scenario, mode, sim, steps if record_trace else None)
+    loop.reset(list(seeds))
+    for _ in range(steps):
+        loop.step()
         if on_step is not None:
-            on_step(
-                StepView(
-                    k,
-                    sim.time,
-                    sim.robot_poses(),
-                    sim.target_positions(),
-                    controller.weights,
-                    observers,
-                    sim.wheel_speeds,
-                )
-            )
-    reports = policy_reports(controller.policy, sim.n_episodes, mode)
-    return [
-        episode_result(
-            scenario, mode, sim.name, "reference", sim.seeds, reports[e], metrics, trace, e, steps
-        )
-        for e in range(sim.n_episodes)
-    ]
+            on_step(loop.view())
+    return loop.results()
 
 
 def resolve_engine(mode: str, engine: str | None = None) -> str:

@@ -83,13 +83,13 @@ time.sleep(0.05)  # past the viewer's refresh interval: render() shows this very
 assert env.render() is None
 viewer = env._viewer
 deadline = time.monotonic() + 30  # the viewer may paint from a thread of its own
-while viewer.data.time != env._sim.time and time.monotonic() < deadline:
+while viewer.data.time != env._loop.sim.time and time.monotonic() < deadline:
     time.sleep(0.01)
 with viewer.handle.lock():
     shown = free_joint_to_pose(viewer.data.qpos[viewer._free])
     shown_time = viewer.data.time
 print(json.dumps({"shown": shown.tolist(), "state": env.state()[:6].tolist(),
-                  "shown_time": shown_time, "time": env._sim.time}))
+                  "shown_time": shown_time, "time": env._loop.sim.time}))
 env.close()
 """
 
