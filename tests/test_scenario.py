@@ -397,6 +397,27 @@ def test_followers_of_the_sensing_range_are_resolved():
     assert explicit == sc
 
 
+def test_the_sensing_range_is_the_one_home_of_its_followers():
+    """`replace(sc, sensing_range=...)` moves every follower with it (no stale copy), keeps
+    the explicit values, and gives the scenario (and fingerprint) of a fresh build."""
+    from museum_mj.lab.grid import fingerprint
+
+    sc = Scenario.preset("3t3r", apf=APFParams(robot_repulsion_range=0.4))
+    moved = dataclasses.replace(sc, sensing_range=0.7)
+    followers = (
+        moved.apf.target_fade, moved.all_adjust.robot_near_target, moved.learning.nearby,
+    )  # fmt: skip
+    assert followers == (0.7, 0.7, 0.7)
+    assert moved.apf.robot_repulsion_range == 0.4  # given, so it stays
+    fresh = Scenario.preset("3t3r", sensing_range=0.7, apf=APFParams(robot_repulsion_range=0.4))
+    assert moved == fresh and fingerprint(moved) == fingerprint(fresh)
+    assert fingerprint(dataclasses.replace(moved, sensing_range=0.5)) == fingerprint(sc)
+    # the wander strength follows the drive's force saturation the same way
+    saturated = dataclasses.replace(sc, drive=dataclasses.replace(sc.drive, force_saturation=2.0))
+    assert saturated.wander.strength == 2.0
+    assert dataclasses.replace(sc, wander=WanderParams(strength=1.0)).wander.strength == 1.0
+
+
 def test_toml_sets_the_open_choices(tmp_path):
     path = tmp_path / "old.toml"
     path.write_text(

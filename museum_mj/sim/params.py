@@ -9,6 +9,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+class Followed(float):
+    """A value that follows another parameter, not one given: the sensing range (in
+    `apf.robot_repulsion_range`, `apf.target_fade`, `all_adjust.robot_near_target`,
+    `learning.nearby`) or the drive's force saturation (`wander.strength`), wherever their
+    default None was left. `Scenario` derives it afresh each time it is built, so the
+    parameter it follows is the value's one home: `dataclasses.replace(sc, sensing_range=0.7)`
+    moves every followed value with it, while a value given explicitly stays. It is a float
+    everywhere else (arithmetic, JSON, fingerprints)."""
+
+    __slots__ = ()
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """Physical parameters of one differential-drive robot: the one documented place.

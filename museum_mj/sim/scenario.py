@@ -27,6 +27,7 @@ from museum_mj.sim.params import (
     AllAdjustParams,
     APFParams,
     DriveParams,
+    Followed,
     LearningParams,
     RobotSpec,
     TargetParams,
@@ -120,11 +121,11 @@ class Scenario:
         start_clearance: minimum free gap between robots' footprints at the start, m.
 
     Parameters whose default is None follow the sensing range (`apf.robot_repulsion_range`,
-    `all_adjust.robot_near_target`, `learning.nearby`): `__post_init__` resolves them, so a
-    `Scenario` always holds the effective values (what the sweep fingerprints) and an explicit
-    value is validated like any other. Because the resolved value is stored, a scenario made
-    with `dataclasses.replace(sc, sensing_range=...)` keeps the old resolved values: build it
-    with `Scenario.preset` / `custom` / `apply_overrides` instead.
+    `apf.target_fade`, `all_adjust.robot_near_target`, `learning.nearby`): `__post_init__`
+    resolves them to `museum_mj.sim.params.Followed` values, so a `Scenario` always holds the
+    effective values (what the sweep fingerprints) and an explicit value is validated like
+    any other. `sensing_range` stays their one home: every build derives them afresh, so
+    `dataclasses.replace(sc, sensing_range=0.7)` moves them all to 0.7 (explicit values stay).
     """
 
     name: str = "1t2r"
@@ -406,15 +407,26 @@ def _resolve_defaults(sc: Scenario) -> None:
         params = getattr(sc, section)
         if not dataclasses.is_dataclass(params):
             continue  # refused by _validate
-        unset = {n: sc.sensing_range for n in names if getattr(params, n) is None}
+        unset = {n: _follow(sc.sensing_range) for n in names if _follows(getattr(params, n))}
         if unset:
             object.__setattr__(sc, section, replace(params, **unset))
     # A searching robot drives at top speed whatever the drive's saturation (as before it
     # was a parameter): the saturation is about how weights pull, not how fast robots search.
-    if dataclasses.is_dataclass(sc.wander) and sc.wander.strength is None:
+    if dataclasses.is_dataclass(sc.wander) and _follows(sc.wander.strength):
         saturation = getattr(sc.drive, "force_saturation", None)
         if isinstance(saturation, int | float) and not isinstance(saturation, bool):
-            object.__setattr__(sc, "wander", replace(sc.wander, strength=float(saturation)))
+            object.__setattr__(sc, "wander", replace(sc.wander, strength=Followed(saturation)))
+
+
+def _follows(value: object) -> bool:
+    """Whether a field follows another parameter: left at None, or derived before."""
+    return value is None or isinstance(value, Followed)
+
+
+def _follow(value: object) -> object:
+    """The followed parameter's value, marked as followed (a bad value is left for
+    `_validate` to name)."""
+    return Followed(value) if _is_number(value) and math.isfinite(value) else value
 
 
 def _validate(sc: Scenario) -> None:
