@@ -137,7 +137,7 @@ def load_encounter_grid(path: Path) -> EncounterGrid:
     from museum_mj.sim.scenario import GROUPS
 
     table, name, readings = grids.read_grid(path, "encounter grid", _FIELDS, "readings")
-    backends = grids._strings("grid.backends", table.get("backends", ["kinematic"]),
+    backends = grids.string_list("grid.backends", table.get("backends", ["kinematic"]),
                               tuple(BACKENDS))  # fmt: skip
     weights = table.get("weights", [0.5, 1.0, 1.5])
     if (not isinstance(weights, list) or len(weights) < 2 or len(set(weights)) != len(weights)
@@ -150,19 +150,19 @@ def load_encounter_grid(path: Path) -> EncounterGrid:
     for rname, (over, mine) in grids.override_tables(readings, "readings", OWN).items():
         own = mine.get("backends", list(backends))
         groups = mine.get("groups")
-        own = grids._strings(f"grid.readings.{rname}.backends", own, tuple(BACKENDS))
+        own = grids.string_list(f"grid.readings.{rname}.backends", own, tuple(BACKENDS))
         if groups is not None:
-            groups = grids._strings(f"grid.readings.{rname}.groups", groups, GROUPS)
+            groups = grids.string_list(f"grid.readings.{rname}.groups", groups, GROUPS)
         parsed.append(Reading(rname, over, own, groups))
     return EncounterGrid(
         name=name,
         readings=tuple(parsed),
-        groups=grids._strings("grid.groups", table.get("groups", list(GROUPS)), GROUPS),
+        groups=grids.string_list("grid.groups", table.get("groups", list(GROUPS)), GROUPS),
         weights=tuple(float(w) for w in sorted(weights)),
         encounters=grids.positive_count(
             "grid.encounters", table.get("encounters", 200), grids.MAX_EPISODES
         ),  # fmt: skip
-        first_seed=grids._seed("grid.first_seed", table.get("first_seed", 0)),
+        first_seed=grids.seed_number("grid.first_seed", table.get("first_seed", 0)),
         cap=check_steps(table.get("cap", 20000), "grid.cap"),
         start_reach=float(reach),
     )

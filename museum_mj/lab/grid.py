@@ -103,7 +103,9 @@ def positive_count(where: str, value: Any, upper: int) -> int:
     return value
 
 
-def _strings(where: str, value: Any, allowed: tuple[str, ...] | None = None) -> tuple[str, ...]:
+def string_list(where: str, value: Any, allowed: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """A grid file's non-empty list of strings at `where`, each one of `allowed` if given, as
+    a tuple (ConfigError in one line otherwise); the sweep's and the encounter grid's reader."""
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise ConfigError(f"{where}: must be a non-empty list of strings, got {value!r}")
     if allowed is not None:
@@ -168,22 +170,23 @@ def load_grid(path: Path) -> Grid:
     checked = override_tables(variants, "variants")
     grid = Grid(
         name=name,
-        scenarios=_strings("grid.scenarios", table["scenarios"], tuple(PRESETS)),
-        groups=_strings("grid.groups", table.get("groups", list(GROUPS)), GROUPS),
-        modes=_strings("grid.modes", table.get("modes", list(Grid.modes))),
-        backends=_strings(
+        scenarios=string_list("grid.scenarios", table["scenarios"], tuple(PRESETS)),
+        groups=string_list("grid.groups", table.get("groups", list(GROUPS)), GROUPS),
+        modes=string_list("grid.modes", table.get("modes", list(Grid.modes))),
+        backends=string_list(
             "grid.backends", table.get("backends", list(Grid.backends)), tuple(BACKENDS)
         ),
         engine=engine,
         episodes=positive_count("grid.episodes", table.get("episodes", 100), MAX_EPISODES),
-        first_seed=_seed("grid.first_seed", table.get("first_seed", 0)),
+        first_seed=seed_number("grid.first_seed", table.get("first_seed", 0)),
         steps=limits.check_steps(table.get("steps", 20000), "grid.steps"),
         variants={vname: over for vname, (over, _) in checked.items()},
     )
     return grid
 
 
-def _seed(where: str, value: Any) -> int:
+def seed_number(where: str, value: Any) -> int:
+    """A grid file's seed at `where`: an integer in [0, 2^63) (ConfigError otherwise)."""
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
         raise ConfigError(f"{where}: must be a non-negative integer, got {value!r}")
     return value
