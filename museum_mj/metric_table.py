@@ -31,6 +31,9 @@ This module imports NumPy only: the report reads the table without any physics.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import functools
+import pickle
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -112,8 +115,13 @@ class Metric:
 
 def time_mean(key: str) -> Callable[[np.ndarray, Accumulated], dict[str, np.ndarray]]:
     """`finish` of a metric whose row value `key` is its sum over steps divided by the steps
-    (0 before the first step)."""
-    return lambda total, m: {key: total / max(m.steps, 1)}
+    (0 before the first step). It pickles (a partial of a module-level function), so a
+    registered metric that uses it can reach the sweep's worker processes (`snapshot`)."""
+    return functools.partial(_time_mean, key)
+
+
+def _time_mean(key: str, total: np.ndarray, m: Accumulated) -> dict[str, np.ndarray]:
+    return {key: total / max(m.steps, 1)}
 
 
 def _observers(readings: StepReadings) -> np.ndarray:
@@ -287,6 +295,39 @@ def unregister_metric(name: str) -> None:
     if any(m.name == name for m in BUILT_IN):
         raise ConfigError(f"metric {name}: a built-in metric cannot be removed")
     METRICS[:] = [m for m in METRICS if m.name != name]
+
+
+def snapshot() -> list[dict[str, Any]]:
+    """The metrics registered at run time, field by field, for worker processes (`restore`):
+    a sweep's workers start afresh and know only the built-in ones. A metric itself pickles
+    by name, so its fields travel instead; its functions travel by reference.
+
+    Raises:
+        ConfigError: a registered metric whose functions cannot reach another process
+            (a lambda or a local function: define them at module level, or run the sweep
+            with --workers 1).
+    """
+    out = []
+    for m in METRICS:
+        if m in BUILT_IN:
+            continue
+        values = {f.name: getattr(m, f.name) for f in dataclasses.fields(m)}
+        try:
+            pickle.dumps(values)
+        except (pickle.PicklingError, AttributeError, TypeError) as err:
+            raise ConfigError(
+                f"metric {m.name}: cannot reach the sweep's worker processes ({err}); define "
+                "its functions at module level, or run with --workers 1"
+            ) from None
+        out.append(values)
+    return out
+
+
+def restore(registered_here: list[dict[str, Any]]) -> None:
+    """Register every metric of a `snapshot` not in the table yet (a worker process)."""
+    for values in registered_here:
+        if all(known.name != values["name"] for known in METRICS):
+            register_metric(Metric(**values))
 
 
 @contextlib.contextmanager

@@ -295,3 +295,31 @@ def test_report_runs_with_mujoco_and_dm_control_blocked(tmp_path):
     assert "loaded: []" in result.stdout  # neither a backend nor the compiled engine
     assert (folder / "REPORT.md").is_file()
     assert "## Physics against the twin" in (folder / "REPORT.md").read_text()
+
+
+def test_a_registered_metric_reaches_the_sweeps_worker_processes(toy):
+    """Spawned workers start with the built-in table only; the sweep hands them its own, so
+    their rows carry the registered metric as this process's would."""
+    from dataclasses import replace
+
+    from museum_mj.lab.grid import Configuration, fingerprint
+    from museum_mj.lab.sweep import execute
+    from museum_mj.lab.tasks import Task
+
+    sc = replace(Scenario.preset("3t3r"), steps=STEPS)
+    c = Configuration("default", sc, {}, fingerprint(sc))
+    tasks = [Task(c, "apf", "kinematic", (s,), "toy", "reference") for s in SEEDS]
+    rows: list[dict] = []
+    execute(tasks, rows.extend, workers=2)
+    assert sorted(r["seed"] for r in rows) == SEEDS
+    by_seed = {r["seed"]: r for r in reference_rows()}
+    for r in rows:
+        assert r[TOY_KEY] == by_seed[r["seed"]][TOY_KEY] == r["mean_targets_observed"]
+
+
+def test_a_metric_that_cannot_reach_a_worker_is_named_before_the_sweep_starts():
+    from dataclasses import replace
+
+    local = replace(TOY, name="local_toy", summary=lambda row: "x")  # a lambda: no pickle
+    with registered(local), pytest.raises(ConfigError, match="metric local_toy: cannot reach"):
+        metric_table.snapshot()

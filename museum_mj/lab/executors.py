@@ -52,7 +52,6 @@ from museum_mj.lab import ray_reaper
 from museum_mj.lab.cli import ExecutorFailed, UsageError
 from museum_mj.lab.ray_reaper import OWNER_VARIABLE, REAP_S
 from museum_mj.sim import backend_table
-from museum_mj.sim.backend_table import Capabilities
 
 RAY_INSTALL = "pip install '.[ray]' in a museum_mj checkout, or pip install 'ray[default]'"
 POOL_TASK_CPUS = 2  # CPUs (and threads) of one thread-pool batch; mujoco 2 threads: 1.94x of 1
@@ -69,14 +68,13 @@ def import_ray() -> ModuleType:
     return ray
 
 
-def run_ray_task(
-    task: Any, nthread: int | None, table: list[tuple[str, str, Capabilities]] | None = None
-) -> list[dict[str, Any]]:
+def run_ray_task(task: Any, nthread: int | None, found: Any = None) -> list[dict[str, Any]]:
     """What one Ray task runs: `museum_mj.lab.tasks.run_task` with `nthread` threads of a
-    thread-pool backend, knowing the sweep's backends (`table`: `backend_table.snapshot()`)."""
-    from museum_mj.lab.tasks import run_task
+    thread-pool backend, knowing the sweep's backends and metrics (`found`:
+    `museum_mj.lab.tasks.registrations()`)."""
+    from museum_mj.lab.tasks import adopt, run_task
 
-    backend_table.restore(table or [])
+    adopt(found)
     return run_task(task, nthread=nthread)
 
 
@@ -142,7 +140,9 @@ class RayExecutor:
         ray = self.ray
         self._connect()
         threads = self._pool_threads()
-        table = backend_table.snapshot()
+        from museum_mj.lab.tasks import registrations
+
+        table = registrations()
         remote = ray.remote(run_ray_task)
         queue = list(reversed(tasks))
         running: dict[Any, Any] = {}

@@ -62,9 +62,8 @@ from museum_mj.lab.store import (
     row_key,
 )
 from museum_mj.lab.sweep_folder import MANIFEST, SweepFolder, forget_created
-from museum_mj.lab.tasks import Task, run_task
+from museum_mj.lab.tasks import Registrations, Task, adopt, registrations, run_task
 from museum_mj.sim import backend_table
-from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 
@@ -134,11 +133,11 @@ def _watch_parent(parent: int) -> None:
         time.sleep(0.2)
 
 
-def _worker_init(parent: int, table: list[tuple[str, str, Capabilities]]) -> None:
+def _worker_init(parent: int, found: Registrations) -> None:
     """Workers ignore Ctrl-C and SIGTERM sent to the whole process group (the sweep handles
-    them and stops its workers), exit when the sweep dies, and know every backend the sweep
-    knows (`table`: `backend_table.snapshot()`, a user's registrations included)."""
-    backend_table.restore(table)
+    them and stops its workers), exit when the sweep dies, and know every backend and metric
+    the sweep knows (`found`: `museum_mj.lab.tasks.registrations()`, a user's included)."""
+    adopt(found)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -173,7 +172,7 @@ def execute(
         workers,
         mp_context=context,
         initializer=_worker_init,
-        initargs=(os.getpid(), backend_table.snapshot()),
+        initargs=(os.getpid(), registrations()),
     )
     try:
         pending: set[Future[list[dict[str, Any]]]] = {pool.submit(run_task, t) for t in single}

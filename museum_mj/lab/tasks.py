@@ -6,8 +6,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from museum_mj import metric_table
 from museum_mj.episode import resolve_engine
 from museum_mj.lab.grid import Configuration
+from museum_mj.sim import backend_table
+
+# What a worker must be told of this process's run-time registrations: the backend table's
+# and the metric table's snapshots (a spawned process or a Ray task knows only the package's).
+Registrations = tuple[list[tuple[str, str, backend_table.Capabilities]], list[dict[str, Any]]]
+
+
+def registrations() -> Registrations:
+    """This process's user backends and metrics, for `adopt` in a worker."""
+    return backend_table.snapshot(), metric_table.snapshot()
+
+
+def adopt(found: Registrations | None) -> None:
+    """Register in this worker every backend and metric of `registrations()` it lacks, so
+    its rows are the rows this process would write."""
+    if found is not None:
+        backend_table.restore(found[0])
+        metric_table.restore(found[1])
 
 
 @dataclass(frozen=True)
@@ -38,7 +57,6 @@ def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
     """
     from museum_mj import __version__
     from museum_mj.episode import run_episodes
-    from museum_mj.sim import backend_table
 
     c = task.configuration
     backend: Any = task.backend
