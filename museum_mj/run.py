@@ -91,6 +91,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--backend", choices=sorted(BACKENDS), default="mujoco")
     p.add_argument(
+        "--device",
+        choices=backend_table.WARP_DEVICES,
+        default=None,
+        help="where a backend that can use a GPU computes (mjwarp): cuda or cpu (default: "
+        "cuda when Warp finds one, else cpu)",
+    )
+    p.add_argument(
         "--engine",
         choices=ENGINES,
         default=None,
@@ -244,7 +251,8 @@ def run_name(args: argparse.Namespace, sc: Scenario) -> str:
 def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         args = build_parser().parse_args(argv)
-        return _run(args, _check(args))
+        with backend_table.device(args.device):
+            return _run(args, _check(args))
 
     return cli_main("museum_mj.run", body)
 

@@ -18,6 +18,9 @@ on the very episodes then timed (a difference: one line, exit 1), then timed alt
 - team size: the compiled twin with R robots and R targets, R = 2, 4, .. 10, and the log-log
   slope of the cost against R;
 - step + render + encode frames/s at 640x480 (`measure_fps`).
+--backend B measures the physical backend B alone, its batch scaling on `--device`
+(`museum_mj.lab.bench_mjwarp`, made for MuJoCo Warp: `--backend mjwarp`, on a GPU when
+present; without one it reports the CPU's figures and says the GPU was absent).
 --engine E measures E alone (no equality check, no ratios; the team-size section needs the
 compiled engine). Timings on a shared machine are noisy: compare the ratios of one run. With
 --out FILE the report is also written, as JSON, to FILE (a temporary file, then a rename).
@@ -53,7 +56,14 @@ from museum_mj.lab.bench_twin import (
     team_scaling,
     twin_engines,
 )
-from museum_mj.lab.cli import EXIT_STATUS, Parser, check_output_file, cli_main, writing
+from museum_mj.lab.cli import (
+    EXIT_STATUS,
+    Parser,
+    UsageError,
+    check_output_file,
+    cli_main,
+    writing,
+)
 from museum_mj.sim import backend_table
 from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
 
@@ -250,6 +260,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="measure this engine alone (default: both, side by side, checked equal)",
     )
+    p.add_argument(
+        "--backend",
+        choices=sorted(backend_table.BACKENDS),
+        default=None,
+        help="measure this physical backend's batch scaling alone (museum_mj.lab.bench_mjwarp)",
+    )
+    p.add_argument(
+        "--device",
+        choices=backend_table.WARP_DEVICES,
+        default=None,
+        help="with --backend: where a backend that can use a GPU computes (default: cuda "
+        "when Warp finds one, else cpu)",
+    )
     return p
 
 
@@ -260,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_file(args.out, "--out")
+    if args.backend is not None:
+        return _backend_bench(args)
     # no --engine: run_bench's own default, so a stand-in without the argument still works
     engine = {} if args.engine is None else {"engine": args.engine}
     report = run_bench(args.quick, args.cold_compile, **engine)
@@ -267,6 +292,21 @@ def _main(args: argparse.Namespace) -> int:
         with writing(args.out):
             write_atomic(args.out, json.dumps(report, indent=2) + "\n")
     print(json.dumps(report) if args.json else format_report(report))
+    return 0
+
+
+def _backend_bench(args: argparse.Namespace) -> int:
+    """`--backend B`: B's batch scaling (`museum_mj.lab.bench_mjwarp`) on `--device`."""
+    from museum_mj.lab import bench_mjwarp
+
+    if not backend_table.is_physical(args.backend):
+        raise UsageError(f"--backend: {args.backend!r} is not a physical backend")
+    with backend_table.device(args.device):
+        report = bench_mjwarp.run(args.backend, args.quick)
+    if args.out is not None:
+        with writing(args.out):
+            write_atomic(args.out, json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report) if args.json else bench_mjwarp.format_report(report))
     return 0
 
 

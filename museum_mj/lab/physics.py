@@ -33,7 +33,7 @@ def paired_backends(rows: list[dict[str, Any]], variant: str = "default") -> lis
     twin = backend_table.twin()
     if twin not in present:
         return []
-    return [b for b in backend_table.physical() if b in present]
+    return [b for b in backend_table.physical(opt_in=True) if b in present]
 
 
 def paired_backend_table(

@@ -15,7 +15,9 @@ capabilities registered here).
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +26,10 @@ from museum_mj.sim.errors import ConfigError
 
 THREADS = ("process", "pool")
 DEVICES = ("cpu", "gpu")
+# The Warp device ("cuda" or "cpu") a backend that can use a GPU is asked for (mjwarp; unset:
+# a GPU when present), by `--device` of run and bench; the sweep's workers inherit it.
+DEVICE_VARIABLE = "MUSEUM_MJ_DEVICE"
+WARP_DEVICES = ("cuda", "cpu")
 
 
 @dataclass(frozen=True)
@@ -44,6 +50,10 @@ class Capabilities:
         float_bits: floating-point width of its state, 64 or 32 bits.
         max_batch: most episodes one batch holds (None: bounded only by memory,
             `museum_mj.sim.limits`).
+        opt_in: it runs only where it is named (`--backend NAME`, a grid's backends): it is
+            left out of `physical()`'s default list, so `--backend both`, `run
+            --side-by-side` and fidelity's defaults never start it (MuJoCo Warp, slow on a
+            CPU and a minute of kernel compilation the first time).
     """
 
     physical: bool
@@ -53,6 +63,7 @@ class Capabilities:
     chassis_velocity: bool = False
     float_bits: int = 64
     max_batch: int | None = None
+    opt_in: bool = False
 
     def __post_init__(self) -> None:
         if self.threads not in THREADS:
@@ -153,9 +164,14 @@ def is_physical(name: str) -> bool:
     return name in _TABLE and _TABLE[name].capabilities.physical
 
 
-def physical() -> tuple[str, ...]:
-    """The physical backends, in registration order."""
-    return tuple(n for n, b in _TABLE.items() if b.capabilities.physical)
+def physical(opt_in: bool = False) -> tuple[str, ...]:
+    """The physical backends, in registration order; those of `Capabilities.opt_in` only with
+    `opt_in` True (the report pairs any physical backend whose rows it finds)."""
+    return tuple(
+        n
+        for n, b in _TABLE.items()
+        if b.capabilities.physical and (opt_in or not b.capabilities.opt_in)
+    )
 
 
 def twin() -> str:
@@ -168,8 +184,32 @@ def twin() -> str:
 
 
 def paired() -> tuple[str, ...]:
-    """The twin, then every physical backend: what `--backend both` runs."""
+    """The twin, then every physical backend not opt-in: what `--backend both` runs."""
     return (twin(), *physical())
+
+
+@contextlib.contextmanager
+def device(choice: str | None) -> Iterator[None]:
+    """While the block runs, ask backends that can use a GPU for Warp device `choice`
+    ("cuda" or "cpu"; None changes nothing), through `DEVICE_VARIABLE`, restored after.
+
+    Raises:
+        ConfigError: an unknown device.
+    """
+    if choice is None:
+        yield
+        return
+    if choice not in WARP_DEVICES:
+        raise ConfigError(f"--device: one of {WARP_DEVICES}, got {choice!r}")
+    before = os.environ.get(DEVICE_VARIABLE)
+    os.environ[DEVICE_VARIABLE] = choice
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(DEVICE_VARIABLE, None)
+        else:
+            os.environ[DEVICE_VARIABLE] = before
 
 
 def snapshot() -> list[tuple[str, str, Capabilities]]:
@@ -214,4 +254,9 @@ register(
     "kinematic",
     "museum_mj.sim.backends.kinematic:KinematicBackend",
     Capabilities(physical=False, twin=True, threads="process"),
+)
+register(
+    "mjwarp",
+    "museum_mj.sim.backends.mjwarp:MjwarpBackend",
+    Capabilities(physical=True, threads="pool", chassis_velocity=True, float_bits=32, opt_in=True),
 )
