@@ -33,7 +33,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import pickle
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -312,15 +312,26 @@ def snapshot() -> list[dict[str, Any]]:
         if m in BUILT_IN:
             continue
         values = {f.name: getattr(m, f.name) for f in dataclasses.fields(m)}
-        try:
-            pickle.dumps(values)
-        except (pickle.PicklingError, AttributeError, TypeError) as err:
-            raise ConfigError(
-                f"metric {m.name}: cannot reach the sweep's worker processes ({err}); define "
-                "its functions at module level, or run with --workers 1"
-            ) from None
+        for field, value in values.items():
+            if callable(value) and not _by_reference(value):
+                raise ConfigError(
+                    f"metric {m.name}: cannot reach the sweep's worker processes ({field} is "
+                    f"{value!r}, not a module-level function); define its functions at module "
+                    "level, or run with --workers 1"
+                )
         out.append(values)
     return out
+
+
+def _by_reference(f: Callable[..., Any]) -> bool:
+    """Whether another process can find `f` by its module and name (a module-level function,
+    or a `functools.partial` of one): what its pickle holds."""
+    if isinstance(f, functools.partial):
+        return _by_reference(f.func)
+    found: Any = sys.modules.get(getattr(f, "__module__", None) or "")
+    for part in getattr(f, "__qualname__", "<lambda>").split("."):
+        found = getattr(found, part, None)
+    return found is f
 
 
 def restore(registered_here: list[dict[str, Any]]) -> None:
