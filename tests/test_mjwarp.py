@@ -6,12 +6,14 @@ from Warp's kernel cache), and `tests/test_backend_table.py` builds every backen
 
 Per-step tolerances (`test_one_physics_step_agrees_with_c_mujoco`): both engines step once
 from the same state (C MuJoCo's, after 40 control steps of random wheel commands, rounded to
-float32). Positions within 1e-5 m: float32 spacing is 2.4e-7 m at 2 m, the walls, and an
-integration step moves them by v dt with dt = 0.016 s; measured 4e-7. Velocities within
-1e-4 m/s or rad/s: float32 keeps 7 digits of wheel speeds up to 10 rad/s (1e-6), and the
-constraint solver's float32 residual changes a step's velocity by dt f_err / m, about 1e-5
-with f_err ~ 1e-5 N on a 0.05 kg wheel; measured 1.3e-6. Wheel and caster normal forces
-within 1e-3 N of loads near 1 and 2 N (1e-3 relative; measured 1e-5 N).
+float32), robots on the floor only. Positions within 1e-5 m: float32 spacing is 2.4e-7 m at
+2 m, the walls; measured at most 2.5e-7 over 1226 such states (experiments/results/mjwarp).
+Velocities within 1e-3 m/s or rad/s: float32 keeps 7 digits of wheel speeds up to 10 rad/s
+(1e-6), and the solver's float32 residual changes a step's velocity by dt f_err / m; measured
+median 1e-6, at most 2.1e-4 (a wheel between sticking and slipping). Normal forces of each
+wheel and caster within 1e-2 N of loads near 1 and 2 N: measured median 1e-5 N, at most
+2.2e-3 N. A chassis touching a wall or another chassis is not compared: MuJoCo Warp's own
+collision code makes other contacts there (FIDELITY.md).
 """
 
 from __future__ import annotations
@@ -140,12 +142,12 @@ def test_one_physics_step_agrees_with_c_mujoco(mjwarp, sc):
         got = sim.get_data(e)
         free = ix.root_qpos[:, None] + np.arange(3)
         assert np.abs(got.qpos[free] - x.qpos[free]).max() < 1e-5
-        assert np.abs(got.qvel - x.qvel).max() < 1e-4
+        assert np.abs(got.qvel - x.qvel).max() < 1e-3
         mine, theirs = _normal_forces(sim.model, got), _normal_forces(ref.model, x)
         assert mine.keys() == theirs.keys() and len(mine) == 4 * sc.n_robots
         for pair, force in theirs.items():
             assert force > 0.5  # each wheel and caster carries part of the robot
-            assert mine[pair] == pytest.approx(force, abs=1e-3)
+            assert mine[pair] == pytest.approx(force, abs=1e-2)
 
 
 def test_the_same_seeds_give_the_same_episodes_twice(mjwarp, sc):

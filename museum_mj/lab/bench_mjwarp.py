@@ -8,8 +8,9 @@ stepped together on a GPU; it measures any registered physical backend the same 
   physics step of one world: `substeps` per control step). A size runs only while its
   predicted time, from the last size's rate, stays under `BUDGET_S` (on a CPU the big sizes
   would take hours): the report says which sizes ran and which did not;
-- pipeline / raw: at the smallest size, the pipeline against a replay of its own recorded
-  commands with no controller, physics only (`museum_mj.lab.bench_mujoco.replay`);
+- pipeline / raw: at the smallest size, the pipeline's rate over a replay of its own
+  recorded commands with no controller, physics only (`museum_mj.lab.bench_mujoco.replay`),
+  the median of `ROUNDS` alternating rounds' ratios (1: the controllers cost nothing);
 - host traffic: bytes written to and read from the worlds per control step and the time
   `write_commands` + `robot_poses` + the checks take (`host_bytes` of a backend that has it);
 - paper grid: the estimated minutes of the paper's grid (2400 episodes x 20000 steps) from
@@ -33,6 +34,7 @@ import numpy as np
 from museum_mj.episode import run_episodes
 from museum_mj.lab import grid as grids
 from museum_mj.lab.bench_mujoco import Recorder, replay
+from museum_mj.lab.bench_twin import paired_ratio
 from museum_mj.sim.backends import make_batch
 from museum_mj.sim.scenario import Scenario
 
@@ -41,6 +43,7 @@ BATCHES = (64, 256, 1024, 4096, 16384)
 BUDGET_S = 120.0  # most predicted seconds of one size's timed run
 STEPS = 20  # control steps per timed run (QUICK: 4)
 WARM_UP = 3
+ROUNDS = 3  # of pipeline / raw
 
 
 def _cuda() -> str | None:
@@ -126,14 +129,16 @@ def run(backend: str, quick: bool = False) -> dict[str, Any]:
             sim = make_batch(sc, backend, seeds)
             rec = Recorder(sc, n, steps)
             run_episodes(sc, "learning", sim, seeds, steps, on_step=rec)  # recorded
-            t0 = time.perf_counter()
-            run_episodes(sc, "learning", sim, seeds, steps)
-            piped = time.perf_counter() - t0
-            raw = replay(sim, rec, steps)
+            piped, raw = [], []
+            for _ in range(ROUNDS):  # alternately: the machine's load moves both alike
+                t0 = time.perf_counter()
+                run_episodes(sc, "learning", sim, seeds, steps)
+                piped.append(time.perf_counter() - t0)
+                raw.append(replay(sim, rec, steps))
             same = bool(np.array_equal(sim.robot_poses(), rec.poses))
             section["pipeline_to_raw"] = {
-                "batch": n, "pipeline_s": piped, "raw_s": raw, "ratio": piped / raw,
-                "same_trajectory": same,
+                "batch": n, "pipeline_s": piped, "raw_s": raw,
+                "ratio": paired_ratio(raw, piped), "same_trajectory": same,
             }  # fmt: skip
             section["host_traffic"] = {"batch": n, **host_traffic(sim, steps)}
         out["scenarios"][name] = section

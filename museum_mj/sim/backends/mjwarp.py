@@ -16,8 +16,10 @@ batch is built: `device=` "cuda" or "cpu", else the environment variable `MUSEUM
 it), else "cuda" when Warp finds a CUDA device and "cpu" otherwise. The instance's `device`
 says where it runs, in the table's words ("gpu" or "cpu").
 
-Opt-in. On a CPU MuJoCo Warp steps about 50 times slower than C MuJoCo, and its kernels
-compile for about a minute the first time (then load from Warp's kernel cache in about 5 s).
+Opt-in. On a CPU MuJoCo Warp is slow: 15 control steps/s for one world, 2000-3600
+episode-steps/s at 100 worlds against C MuJoCo's 15000-25000 on 2 threads
+(experiments/results/mjwarp); its kernels compile for about a minute per model the first
+time (then load from Warp's kernel cache in about 5 s).
 It is registered with `Capabilities.opt_in`, so it runs only where it is named
 (`--backend mjwarp`): `--backend both`, `run --side-by-side` and fidelity's defaults take
 the physical backends that are not opt-in (`museum_mj.sim.backend_table.physical`).
@@ -41,7 +43,13 @@ device and drives this backend through `step_with` and `robot_poses`: per contro
 wheel speeds and target positions go in (ctrl (E, nu) and mocap_pos (E, nmocap, 3) as
 float32) and the poses come out (qpos (E, nq)) with the status flags (E,) (`host_bytes`).
 On the CPU device these arrays are the worlds' own memory (zero-copy views); on CUDA they are
-copies.
+copies (about 200 B per world and control step for 3t3r). Keeping them on the device needs
+the engine's kernels to read and write MuJoCo Warp's float32 arrays where they are, as they
+do C MuJoCo's float64 ones (`museum_mj.engine.state.Link`): not done yet.
+
+Not run here: the CUDA path (the device, the captured graph), written to MuJoCo Warp's
+documented use; no machine of the project has a GPU. `python -m museum_mj.bench --backend
+mjwarp` measures it where one exists.
 """
 
 from __future__ import annotations
@@ -87,10 +95,12 @@ def contact_buffers(n_robots: int) -> tuple[int, int]:
     Each robot rests on 4 contacts (2 wheels of condim 3, 4 pyramid rows each; 2 frictionless
     casters, 1 row each: 10 rows). A chassis (cylinder) touching a wall or another chassis
     makes up to 4 contacts of condim 3. The allocation is the resting need plus 3 such
-    touches per robot: 16 contacts and 58 rows per robot, 4 times the measured need of 3t3r
-    and 1t2r (at most 4 contacts and 10 rows per robot in 100 episodes of 1000 steps each,
-    experiments/results/mjwarp/FIDELITY.md); an episode that needs more overflows and is
-    refused, never truncated.
+    touches per robot: 16 contacts and 58 rows per robot. Measured in 1200 episodes of 2000
+    steps (experiments/results/mjwarp/FIDELITY.md): contacts 4.0-4.05 per robot on average
+    over a batch's worlds (the contact buffer is shared by all worlds of a batch), at most
+    38 rows in one world of 3t3r (30 resting) and 36 of 1t2r (20 resting): 4 times margin
+    on contacts, 3 to 4 on rows. An episode that needs more overflows and is refused
+    (`SimulationDiverged`), never truncated.
     """
     contacts = n_robots * (4 + 3 * 4)
     rows = n_robots * (10 + 3 * 4 * 4)
