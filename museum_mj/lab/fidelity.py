@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     physical = backend_table.physical()
     p.add_argument(
         "--backend",
-        choices=sorted(physical),
+        choices=sorted(backend_table.physical(opt_in=True)),  # an opt-in one when named
         default=physical[0],
         help="the physical backend measured against the twin",
     )
