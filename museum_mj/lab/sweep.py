@@ -295,7 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend",
         choices=[*sorted(backend_table.names()), "both"],
         default=None,
-        help="backends to run (default: the grid's); both: the twin and every physical backend",
+        help="backends to run (default: the grid's); both: the twin and every physical "
+        "backend but the opt-in ones (mjwarp: name it)",
     )
     p.add_argument(
         "--engine",
