@@ -211,3 +211,24 @@ def test_bench_of_mjwarp_reports_cpu_figures_and_the_absent_gpu(mjwarp, monkeypa
         assert "GPU absent" in text
     assert bench.main(["--backend", "kinematic"]) == 2  # the twin has no batch physics
     assert "not a physical backend" in capsys.readouterr().err
+
+
+def test_step_arrays_retraces_step_with_bit_for_bit(mjwarp, sc):
+    """Commands and poses as Warp arrays (the engine's float64, its CPU device), copied by
+    kernels: the same worlds and the same poses as through NumPy."""
+    from museum_mj.engine._warp import wp
+
+    seeds = list(range(E))
+    host, linked = (mjwarp.MjwarpBackend(sc, seeds, device="cpu") for _ in range(2))
+    wheels = wp.zeros((E, sc.n_robots, 2), dtype=wp.float64, device="cpu")
+    targets = wp.zeros((E, sc.n_targets, 2), dtype=wp.float64, device="cpu")
+    poses = wp.zeros((E, sc.n_robots, 3), dtype=wp.float64, device="cpu")
+    rng = np.random.default_rng(2)
+    for _ in range(STEPS):
+        w, t = rng.uniform(-8, 8, wheels.shape), rng.uniform(-1.5, 1.5, targets.shape)
+        wheels.numpy()[:], targets.numpy()[:] = w, t
+        host.step_with(w, t)
+        linked.step_arrays(wheels, targets, poses)
+        assert np.array_equal(poses.numpy(), host.robot_poses())
+    assert np.array_equal(linked.data.qpos.numpy(), host.data.qpos.numpy())
+    assert linked.step_count == host.step_count == STEPS

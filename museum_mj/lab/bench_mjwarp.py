@@ -12,7 +12,9 @@ stepped together on a GPU; it measures any registered physical backend the same 
   recorded commands with no controller, physics only (`museum_mj.lab.bench_mujoco.replay`),
   the median of `ROUNDS` alternating rounds' ratios (1: the controllers cost nothing);
 - host traffic: bytes written to and read from the worlds per control step and the time
-  `write_commands` + `robot_poses` + the checks take (`host_bytes` of a backend that has it);
+  `write_commands` + `robot_poses` + the checks take (`host_bytes` of a backend that has it),
+  and a control step through NumPy against one through `step_arrays` (Warp arrays in and
+  out, copied by kernels on the device);
 - paper grid: the estimated minutes of the paper's grid (2400 episodes x 20000 steps) from
   both scenarios' rates at the sweep's batch (`museum_mj.lab.grid.BATCH_EPISODES`, 100) and
   at the best batch measured (what batching several configurations' seeds would reach);
@@ -68,8 +70,11 @@ def _pipeline(sc: Scenario, backend: str, n: int, steps: int) -> tuple[float, An
 
 
 def host_traffic(sim: Any, steps: int) -> dict[str, Any]:
-    """Per control step of `sim`: bytes in and out (`host_bytes`, when the backend has it)
-    and the seconds of writing the commands, reading the poses and the checks."""
+    """Per control step of `sim`: bytes in and out (`host_bytes`, when the backend has it),
+    the seconds of writing the commands, reading the poses and the checks through NumPy
+    ("seconds"), and for a backend with `step_arrays` (the commands and poses in Warp arrays,
+    copied by kernels) the seconds of a whole control step each way, alternately
+    ("step_numpy_s", "step_arrays_s")."""
     sc = sim.scenario
     sim.reset()
     wheels = np.zeros((sim.n_episodes, sc.n_robots, 2))
@@ -86,7 +91,27 @@ def host_traffic(sim: Any, steps: int) -> dict[str, Any]:
             sim.status()
         spent += time.perf_counter() - t0
     bytes_ = sim.host_bytes() if hasattr(sim, "host_bytes") else None
-    return {"bytes": bytes_, "seconds": spent / steps}
+    out: dict[str, Any] = {"bytes": bytes_, "seconds": spent / steps}
+    if hasattr(sim, "step_arrays"):
+        from museum_mj.engine._warp import wp
+
+        def array(values: np.ndarray) -> Any:
+            return wp.array(values, dtype=wp.float64, device="cpu")  # the engine's device
+
+        w, t = array(wheels), array(targets)
+        p = array(np.zeros((sim.n_episodes, sc.n_robots, 3)))
+        sim.reset()
+        sim.step_arrays(w, t, p)  # the kernels load
+        numpy_s = arrays_s = 0.0
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            sim.step_with(wheels, targets)
+            sim.robot_poses()
+            t1 = time.perf_counter()
+            sim.step_arrays(w, t, p)
+            numpy_s, arrays_s = numpy_s + t1 - t0, arrays_s + time.perf_counter() - t1
+        out |= {"step_numpy_s": numpy_s / steps, "step_arrays_s": arrays_s / steps}
+    return out
 
 
 def run(backend: str, quick: bool = False) -> dict[str, Any]:
@@ -179,6 +204,10 @@ def format_report(r: dict[str, Any]) -> str:
             moved = f"{b['in']} B in, {b['out']} B out" if b else "bytes unknown"
             lines.append(f"    host traffic per control step at {h['batch']} worlds: {moved}, "
                          f"{h['seconds'] * 1e6:.0f} us")  # fmt: skip
+            if "step_arrays_s" in h:
+                lines.append(f"    a control step with NumPy commands and poses "
+                             f"{h['step_numpy_s'] * 1e3:.2f} ms, with Warp arrays and kernels "
+                             f"(step_arrays) {h['step_arrays_s'] * 1e3:.2f} ms")  # fmt: skip
     g = r["paper_grid_minutes"]
     if g is not None:
         lines.append("paper grid (2400 episodes x 20000 steps), estimated: "

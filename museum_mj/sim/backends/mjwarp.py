@@ -41,11 +41,14 @@ control step brings back E integers and the poses, not the whole state.
 Host traffic. The compiled engine (`museum_mj.engine`) computes in float64 on Warp's CPU
 device and drives this backend through `step_with` and `robot_poses`: per control step the
 wheel speeds and target positions go in (ctrl (E, nu) and mocap_pos (E, nmocap, 3) as
-float32) and the poses come out (qpos (E, nq)) with the status flags (E,) (`host_bytes`).
-On the CPU device these arrays are the worlds' own memory (zero-copy views); on CUDA they are
-copies (about 200 B per world and control step for 3t3r). Keeping them on the device needs
-the engine's kernels to read and write MuJoCo Warp's float32 arrays where they are, as they
-do C MuJoCo's float64 ones (`museum_mj.engine.state.Link`): not done yet.
+float32) and the poses come out (qpos (E, nq)) with the status flags (E,) (`host_bytes`;
+60 B in and 112 B out per world of 3t3r). On the CPU device these arrays are the worlds' own
+memory (zero-copy views, written and read through NumPy); on CUDA they are copies.
+`step_arrays` is the same step on Warp arrays, for a caller whose state lives in them: two
+kernels copy the commands in and the poses out on the worlds' device (one cross-device copy
+each way when the caller's arrays are elsewhere), bit for bit the same trajectory; only the
+status flags reach the host. The engine does not call it yet (`museum_mj.engine.episodes`
+steps a non-MuJoCo backend through `step_with`).
 
 Not run here: the CUDA path (the device, the captured graph), written to MuJoCo Warp's
 documented use; no machine of the project has a GPU. `python -m museum_mj.bench --backend
@@ -153,6 +156,47 @@ def _status_kernel(
     status[w] = flags
 
 
+@wp.kernel
+def _commands_kernel(
+    wheels: wp.array3d(dtype=wp.float64),
+    targets: wp.array3d(dtype=wp.float64),
+    wheel_ctrl: wp.array2d(dtype=wp.int32),
+    target_mocap: wp.array(dtype=wp.int32),
+    ctrl: wp.array2d(dtype=wp.float32),
+    mocap: wp.array2d(dtype=wp.vec3),
+):
+    """Per world: wheel speeds (R, 2) rad/s into the motors' ctrl, targets (M, 2) m into
+    their mocap bodies on the floor, as `write_commands` does on the host."""
+    e = wp.tid()
+    for r in range(wheels.shape[1]):
+        for side in range(2):
+            ctrl[e, wheel_ctrl[r, side]] = wp.float32(wheels[e, r, side])
+    for j in range(targets.shape[1]):
+        x = wp.float32(targets[e, j, 0])
+        y = wp.float32(targets[e, j, 1])
+        mocap[e, target_mocap[j]] = wp.vec3(x, y, wp.float32(0.0))
+
+
+@wp.kernel
+def _poses_kernel(
+    qpos: wp.array2d(dtype=wp.float32),
+    root_qpos: wp.array(dtype=wp.int32),
+    poses: wp.array3d(dtype=wp.float64),
+):
+    """Per (world, robot): x [m], y [m] and the yaw [rad] of its free joint, in float64, as
+    `museum_mj.sim.diffdrive.free_joint_to_pose` computes them."""
+    e, r = wp.tid()
+    a = root_qpos[r]
+    w = wp.float64(qpos[e, a + 3])
+    qx = wp.float64(qpos[e, a + 4])
+    qy = wp.float64(qpos[e, a + 5])
+    qz = wp.float64(qpos[e, a + 6])
+    two = wp.float64(2.0)
+    poses[e, r, 0] = wp.float64(qpos[e, a])
+    poses[e, r, 1] = wp.float64(qpos[e, a + 1])
+    poses[e, r, 2] = wp.atan2(two * (w * qz + qx * qy), wp.float64(1.0) - two * (qy * qy + qz * qz))
+
+
 class MjwarpBackend(BatchBackend):
     """E episodes as E MuJoCo Warp worlds of one model, on `device` (see the module doc)."""
 
@@ -188,6 +232,7 @@ class MjwarpBackend(BatchBackend):
         self._dt = np.float32(self.model.opt.timestep)
         self._clock = np.float32(0.0)  # the float32 sum of the physics steps taken
         self._graph = None
+        self._linked: dict | None = None
         super().__init__(scenario, seeds)
 
     @property
@@ -259,6 +304,48 @@ class MjwarpBackend(BatchBackend):
         self.write_commands(self.wheel_speeds, self._target_positions)
         self.step_physics()
         self._check()
+
+    def step_arrays(self, wheels: wp.array, targets: wp.array, poses: wp.array) -> None:
+        """`step_with` and `robot_poses` on Warp arrays, for a caller whose state lives in
+        them (the compiled engine): wheel speeds (E, R, 2) rad/s, already saturated, and
+        target positions (E, M, 2) m, float64, go into the worlds by a kernel, and after the
+        physics and the checks the poses (E, R, 3) are written into `poses` by another. On
+        one device nothing crosses to the host but the status flags (E,); from another
+        device (the engine on the CPU, the worlds on CUDA) the arrays are copied between the
+        devices. `wheel_speeds` and `target_positions()` are not updated."""
+        dev = self.warp_device
+        links = self._links(wheels, targets, poses)
+        if links["wheels"] is not wheels:
+            wp.copy(links["wheels"], wheels)
+            wp.copy(links["targets"], targets)
+        ix, d = links["index"], self._d
+        wp.launch(_commands_kernel, dim=self.n_episodes,
+                  inputs=[links["wheels"], links["targets"], ix[0], ix[1]],
+                  outputs=[d.ctrl, d.mocap_pos], device=dev)  # fmt: skip
+        self.step_physics()
+        self._check()
+        wp.launch(_poses_kernel, dim=(self.n_episodes, self.scenario.n_robots),
+                  inputs=[d.qpos, ix[2]], outputs=[links["poses"]], device=dev)  # fmt: skip
+        if links["poses"] is not poses:
+            wp.copy(poses, links["poses"])
+        self.step_count += 1
+
+    def _links(self, wheels: wp.array, targets: wp.array, poses: wp.array) -> dict:
+        """The arrays `step_arrays` launches on: the caller's when they are on the worlds'
+        device, else staging arrays there (made once); and the index arrays."""
+        dev = wp.get_device(self.warp_device)
+        if self._linked is None:
+            ix = self.index
+            index = [wp.array(np.asarray(a, dtype=np.int32), dtype=wp.int32, device=dev)
+                     for a in (ix.wheel_ctrl, ix.target_mocap, ix.root_qpos)]  # fmt: skip
+            self._linked = {"index": index}
+        linked = self._linked
+        for key, a in (("wheels", wheels), ("targets", targets), ("poses", poses)):
+            if a.device == dev:
+                linked[key] = a
+            elif linked.get(key) is None or linked[key].device != dev:
+                linked[key] = wp.empty(a.shape, dtype=a.dtype, device=dev)
+        return linked
 
     def status(self) -> np.ndarray:
         """(E,) each world's check flags after the last control step: its fatal MuJoCo Warp
