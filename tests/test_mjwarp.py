@@ -154,8 +154,10 @@ def test_the_same_seeds_give_the_same_episodes_twice(mjwarp, sc):
     from museum_mj.episode import run_episodes
 
     seeds = [3, 1, 4, 1]
-    first, second = (run_episodes(sc, "learning", mjwarp.MjwarpBackend(sc, seeds), seeds, STEPS)
-                     for _ in range(2))  # fmt: skip
+    first, second = (
+        run_episodes(sc, "learning", mjwarp.MjwarpBackend(sc, seeds, device="cpu"), seeds, STEPS)
+        for _ in range(2)
+    )
     assert [r.metrics for r in first] == [r.metrics for r in second]
     assert [r.seed for r in first] == seeds
     assert first[1].metrics == first[3].metrics  # seed 1 twice in one batch: one episode
@@ -232,3 +234,16 @@ def test_step_arrays_retraces_step_with_bit_for_bit(mjwarp, sc):
         assert np.array_equal(poses.numpy(), host.robot_poses())
     assert np.array_equal(linked.data.qpos.numpy(), host.data.qpos.numpy())
     assert linked.step_count == host.step_count == STEPS
+
+
+def test_cuda_asked_for_without_one_is_exit_2_in_one_line(mjwarp, tmp_path, capsys):
+    from museum_mj.engine._warp import wp
+    from museum_mj.run import main
+
+    if wp.is_cuda_available():
+        pytest.skip("this machine has a CUDA device")
+    assert main(["--backend", "mjwarp", "--device", "cuda", "--steps", "5",
+                 "--out", str(tmp_path)]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["museum_mj.run: error: device: 'cuda' asked for, but Warp finds no CUDA "
+                   "device here"]  # fmt: skip
