@@ -51,6 +51,38 @@ def test_without_the_extra_mjwarp_exits_2_in_one_line_naming_the_install(tmp_pat
     assert "mjwarp" in lines[0] and "pip install 'museum_mj[warp]'" in lines[0]
 
 
+SWEEP_WITHOUT_THE_EXTRA = """
+import sys
+sys.modules["mujoco_warp"] = None
+from museum_mj.sweep import main
+sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
+"""
+
+GRID = """
+name = "mjwarp_smoke"
+scenarios = ["1t2r"]
+groups = ["homogeneous"]
+modes = ["learning"]
+backends = ["kinematic", "mjwarp"]
+episodes = 2
+steps = 20
+"""
+
+
+def test_a_sweep_naming_mjwarp_without_the_extra_exits_2_in_one_line(tmp_path):
+    (tmp_path / "grid.toml").write_text(GRID)
+    result = subprocess.run(
+        [sys.executable, "-c", SWEEP_WITHOUT_THE_EXTRA, str(tmp_path / "grid.toml"),
+         str(tmp_path / "out")],
+        capture_output=True, text=True, timeout=120, cwd=REPO,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        "museum_mj.sweep: error: backend 'mjwarp': needs MuJoCo Warp, which is not installed: "
+        "pip install 'museum_mj[warp]'"
+    ]
+
+
 def test_mjwarp_is_opt_in_physical_float32_and_not_part_of_both():
     caps = backend_table.capabilities("mjwarp")
     assert caps.physical and caps.opt_in and caps.float_bits == 32 and caps.threads == "pool"
