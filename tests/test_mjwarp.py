@@ -279,3 +279,17 @@ def test_cuda_asked_for_without_one_is_exit_2_in_one_line(mjwarp, tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["museum_mj.run: error: device: 'cuda' asked for, but Warp finds no CUDA "
                    "device here"]  # fmt: skip
+
+
+def test_both_engines_give_the_same_mjwarp_episodes(mjwarp, sc):
+    """The compiled engine steps MuJoCo Warp on its own arrays (`step_arrays`); the
+    reference engine through `step_with`: the same episodes, every metric and the trace."""
+    from museum_mj.episode import run_episodes
+
+    runs = {
+        e: run_episodes(sc, "learning", "mjwarp", [0, 1], 60, record_trace=True, engine=e)
+        for e in ("compiled", "reference")
+    }
+    for a, b in zip(runs["compiled"], runs["reference"], strict=True):
+        assert {**a.summary(), "engine": ""} == {**b.summary(), "engine": ""}
+        np.testing.assert_array_equal(a.weight_trace, b.weight_trace)

@@ -224,6 +224,8 @@ def _run_stepwise(
     n = len(streams)
     launch = {"dim": n, "device": DEVICE, "record_cmd": True}
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
+    # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
+    on_arrays = sim is not None and hasattr(sim, "step_arrays")
     link = st.link(sim.bound_arrays() if linked else None)
     if sim is None:
         act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, c, d, s], **launch)
@@ -243,6 +245,9 @@ def _run_stepwise(
             trace[t] = views["weights"]
         if linked:
             sim.step_written(views["wheels"].copy(), views["target_pos"].copy())
+            observe.launch()
+        elif on_arrays:
+            sim.step_arrays(s.wheels, s.target_pos, s.poses)
             observe.launch()
         elif sim is not None:
             sim.step_with(views["wheels"].copy(), views["target_pos"].copy())

@@ -31,18 +31,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from museum_mj.atomic import write_atomic
 from museum_mj.episode import ENGINES
 from museum_mj.lab import grid as grids
+from museum_mj.lab.bench_machine import PAPER_EPISODES, machine, paper_grid_minutes
 from museum_mj.lab.bench_mujoco import format_mujoco, mujoco_engines
 from museum_mj.lab.bench_render import measure_fps as measure_fps  # re-exported, as before
 from museum_mj.lab.bench_render import render_fps
@@ -66,30 +64,6 @@ from museum_mj.lab.cli import (
 )
 from museum_mj.sim import backend_table
 from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
-
-PAPER_EPISODES = 100
-PAPER_STEPS = 20000
-PAPER_CONFIGS_PER_SCENARIO = 6  # 3 modes x 2 groups
-
-
-def machine() -> dict[str, Any]:
-    import mujoco
-
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
-        "gl": os.environ.get("MUJOCO_GL"),
-    }
 
 
 def pipeline(
@@ -130,12 +104,6 @@ def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, worker
                                [batch] * workers, [steps] * workers, [e] * workers)))
             for sc, e in jobs
         ]  # fmt: skip
-
-
-def paper_grid_minutes(rate_3t3r: float, rate_1t2r: float) -> float:
-    """Estimated minutes of the paper's grid from the episode-steps/s of both scenarios."""
-    per_scenario = PAPER_CONFIGS_PER_SCENARIO * PAPER_EPISODES * PAPER_STEPS
-    return per_scenario * (1 / rate_3t3r + 1 / rate_1t2r) / 60
 
 
 @dataclass(frozen=True)

@@ -116,7 +116,7 @@ def host_traffic(sim: Any, steps: int) -> dict[str, Any]:
 
 def run(backend: str, quick: bool = False) -> dict[str, Any]:
     """Every figure of the module docstring for `backend`, as one JSON-ready dict."""
-    from museum_mj.lab.bench import machine, paper_grid_minutes
+    from museum_mj.lab.bench_machine import machine, paper_grid_minutes
 
     steps = 4 if quick else STEPS
     batches = BATCHES[:1] if quick else BATCHES

@@ -90,6 +90,7 @@ STATUS_NOT_FINITE, STATUS_CLOCK = 1, 2  # the status kernel's bits beside the ov
 # rotated geom positions turns into +1e-9 m for some: no contact, and that robot pitches onto
 # the floor in its first step. 1e-6 m is 2000 times less than a resting robot's penetration.
 SEAT = 1e-6
+Z_OFFSET = 2  # a free joint's qpos is x y z qw qx qy qz
 
 
 def contact_buffers(n_robots: int) -> tuple[int, int]:
@@ -259,7 +260,7 @@ class MjwarpBackend(BatchBackend):
             mjw.reset_data(self._m, self._d)
         qpos = np.tile(self._qpos0, (self.n_episodes, 1))
         qpos[:, self._free] = pose_to_free_joint(poses)
-        qpos[:, self._free[:, 2]] = -SEAT
+        qpos[:, self.index.root_qpos + Z_OFFSET] = -SEAT  # each free joint's z
         self._d.qpos.assign(qpos)
         self._d.ctrl.zero_()
         self._write_targets(self._target_positions)
