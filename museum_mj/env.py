@@ -27,11 +27,12 @@ weights (`scenario.learning.actions`, 0.5, 1.0, 1.5), the robot then driven by t
 and drive law of the experiments' own loop, `museum_mj.loop.EpisodeLoop`, which
 `museum_mj.episode.run_episodes` steps too (the weight policy is the agents' choice,
 `ChosenWeights`; the env is a thin adapter over the loop, so an env given an experiment's
-actions replays it exactly, `tests/test_loop.py`); with `action_mode="wheels"` a `Box` of the (left, right) wheel speeds,
-rad/s, within the robot's own limit (faster ones are scaled down, ratio kept, as in the
-backends); with `normalize_actions=True` as well, a `Box(-1, 1)` of the same speeds as
-fractions of the robot's limit (the convention of Gymnasium's MuJoCo tasks: a policy whose
-actions start with a standard deviation of 1 moves the robots at once).
+actions replays it exactly, `tests/test_loop.py`); with `action_mode="wheels"` a `Box` of
+the (left, right) wheel speeds, rad/s, within the robot's own limit (faster ones are scaled
+down, ratio kept, as in the backends); with `normalize_actions=True` as well, a
+`Box(-1, 1)` of the same speeds as fractions of the robot's limit (the convention of
+Gymnasium's MuJoCo tasks: a policy whose actions start with a standard deviation of 1 moves
+the robots at once).
 
 Rewards: the paper's per-robot terms of the step (`museum_mj.control.learner.reward_terms`,
 the learner's own function) summed; `infos[agent]` holds each term (`reward_track_target`,
