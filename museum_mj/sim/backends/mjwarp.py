@@ -63,13 +63,13 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from museum_mj.engine._warp import wp  # Warp initialised quietly, as the engine does it
 from museum_mj.sim.backend_table import DEVICE_VARIABLE, WARP_DEVICES, Capabilities
 from museum_mj.sim.backends.base import BatchBackend, SimulationDiverged
 from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to_free_joint
 from museum_mj.sim.errors import ConfigError
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import compile_world
+from museum_mj.warp_init import wp  # Warp initialised quietly, as the engine has it
 
 INSTALL = "pip install 'museum_mj[warp]'"
 try:
