@@ -41,7 +41,7 @@ from museum_mj.atomic import write_atomic
 from museum_mj.episode import StepView, run_episodes
 from museum_mj.lab import stats
 from museum_mj.sim.backends import SimulationDiverged, make_batch
-from museum_mj.sim.backends.mjwarp import contact_buffers
+from museum_mj.sim.backends.mjwarp import contact_buffers, contact_normal_forces
 from museum_mj.sim.diffdrive import free_joint_to_pose
 from museum_mj.sim.scenario import Scenario
 
@@ -88,19 +88,6 @@ PER_STEP_EPISODES, PER_STEP_STEPS, EVERY = 16, 400, 10
 STATE = ("qpos", "qvel", "ctrl", "qacc_warmstart", "mocap_pos")
 
 
-def _normal_forces(model: Any, data: Any) -> dict[tuple[int, int], float]:
-    """Normal force, N, of each contact pair of `data` (pairs with several contacts summed)."""
-    import mujoco
-
-    forces: dict[tuple[int, int], float] = {}
-    f = np.zeros(6)
-    for i in range(data.ncon):
-        pair = tuple(sorted(int(g) for g in data.contact[i].geom))
-        mujoco.mj_contactForce(model, data, i, f)
-        forces[pair] = forces.get(pair, 0.0) + f[0]
-    return forces
-
-
 def per_step(name: str) -> dict[str, Any]:
     """Errors of one MuJoCo Warp physics step against C MuJoCo's from the same states."""
     import mujoco
@@ -140,7 +127,7 @@ def per_step(name: str) -> dict[str, Any]:
             mjw.step(sim.warp_model, sim.data)
         for e, x in enumerate(datas):
             got = sim.get_data(e)
-            theirs, mine = _normal_forces(model, x), _normal_forces(model, got)
+            theirs, mine = contact_normal_forces(model, x), contact_normal_forces(model, got)
             kind = "chassis contact" if any(chassis & set(p) for p in theirs) else "floor only"
             err = errors[kind]
             a, b = (

@@ -130,18 +130,6 @@ def test_a_batch_runs_on_the_cpu_and_reports_its_device(mjwarp, sc):
     assert sim.host_bytes()["out"] == E * (sim.model.nq + 1) * 4
 
 
-def _normal_forces(model, data) -> dict[tuple[int, int], float]:
-    import mujoco
-
-    forces: dict[tuple[int, int], float] = {}
-    f = np.zeros(6)
-    for i in range(data.ncon):
-        pair = tuple(sorted(int(g) for g in data.contact[i].geom))
-        mujoco.mj_contactForce(model, data, i, f)
-        forces[pair] = forces.get(pair, 0.0) + f[0]
-    return forces
-
-
 def test_one_physics_step_agrees_with_c_mujoco(mjwarp, sc):
     """Poses, velocities and wheel contact forces after one step from the same state, within
     the float32 tolerances of the module docstring."""
@@ -175,7 +163,8 @@ def test_one_physics_step_agrees_with_c_mujoco(mjwarp, sc):
         free = ix.root_qpos[:, None] + np.arange(3)
         assert np.abs(got.qpos[free] - x.qpos[free]).max() < 1e-5
         assert np.abs(got.qvel - x.qvel).max() < 1e-3
-        mine, theirs = _normal_forces(sim.model, got), _normal_forces(ref.model, x)
+        forces = mjwarp.contact_normal_forces
+        mine, theirs = forces(sim.model, got), forces(ref.model, x)
         assert mine.keys() == theirs.keys() and len(mine) == 4 * sc.n_robots
         for pair, force in theirs.items():
             assert force > 0.5  # each wheel and caster carries part of the robot

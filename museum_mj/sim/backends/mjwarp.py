@@ -85,6 +85,8 @@ FATAL = int(mjw.OverflowType.ALL) & ~int(
     mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
 )
 STATUS_NOT_FINITE, STATUS_CLOCK = 1, 2  # the status kernel's bits beside the overflow's
+_NOT_FINITE_FLAG = wp.constant(STATUS_NOT_FINITE << 16)  # the same bits, in the kernel
+_CLOCK_FLAG = wp.constant(STATUS_CLOCK << 16)
 # m: robots start this far into the floor. Placed on it (z = 0, as C MuJoCo places them) the
 # wheels and casters touch it at a distance of exactly 0, which float32 rounding of the
 # rotated geom positions turns into +1e-9 m for some: no contact, and that robot pitches onto
@@ -109,6 +111,20 @@ def contact_buffers(n_robots: int) -> tuple[int, int]:
     contacts = n_robots * (4 + 3 * 4)
     rows = n_robots * (10 + 3 * 4 * 4)
     return contacts, rows
+
+
+def contact_normal_forces(
+    model: mujoco.MjModel, data: mujoco.MjData
+) -> dict[tuple[int, int], float]:
+    """Normal force, N, of each contact pair (geom ids, sorted) of `data`, pairs with several
+    contacts summed: what the fidelity comparison and its test set side by side."""
+    forces: dict[tuple[int, int], float] = {}
+    f = np.zeros(6)
+    for i in range(data.ncon):
+        pair = tuple(sorted(int(g) for g in data.contact[i].geom))
+        mujoco.mj_contactForce(model, data, i, f)
+        forces[pair] = forces.get(pair, 0.0) + f[0]
+    return forces
 
 
 def resolve_device(device: str | None = None) -> str:
@@ -151,9 +167,9 @@ def _status_kernel(
             bad = 1
     flags = overflow[w] & fatal
     if bad != 0:
-        flags = flags | (1 << 16)
+        flags = flags | _NOT_FINITE_FLAG
     if not (wp.abs(time[w] - expected) <= tolerance):
-        flags = flags | (2 << 16)
+        flags = flags | _CLOCK_FLAG
     status[w] = flags
 
 
