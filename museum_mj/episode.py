@@ -40,6 +40,7 @@ def run_episodes(
     record_trace: bool = False,
     on_step: Callable[[StepView], None] | None = None,
     engine: str | None = None,
+    threads: int | None = None,
 ) -> list[EpisodeResult]:
     """Run len(seeds) episodes together; returns one result per seed, in order.
 
@@ -51,13 +52,17 @@ def run_episodes(
         engine: what runs the controllers (`resolve_engine`): "compiled" (`museum_mj.engine`,
             the default for the paper's modes) or "reference" (the NumPy controllers, the
             only engine of plug-in policies). Both give the same numbers for the same seeds.
+        threads: host threads the compiled engine runs the kinematic twin's episodes on, each
+            a contiguous share of them (default `museum_mj.engine.episodes.kernel_threads`:
+            one per core this process may use). The results do not depend on it; the
+            reference engine and the other backends (their own thread pools) ignore it.
     """
     steps = check_steps(scenario.steps if steps is None else steps)
     if resolve_engine(mode, engine) == "compiled":
         from museum_mj.engine.episodes import run_compiled_episodes
 
         return run_compiled_episodes(
-            scenario, mode, backend, seeds, steps, record_trace, on_step
+            scenario, mode, backend, seeds, steps, record_trace, on_step, threads
         )  # fmt: skip
     sim = make_batch(scenario, backend, list(seeds)) if isinstance(backend, str) else backend
     loop = EpisodeLoop(scenario, mode, sim, steps if record_trace else None)

@@ -109,6 +109,62 @@ def test_a_batch_equals_its_episodes_alone() -> None:
         assert_same_result(alone, together)
 
 
+def test_the_twins_episodes_are_the_same_on_any_number_of_host_threads() -> None:
+    """Each thread runs a contiguous share of the batch (3 threads: 2, 2 and 3 of the 7
+    episodes): every result and the whole final state equal the one-thread run's."""
+    sc = Scenario.preset("3t3r", "heterogeneous")
+    seeds = [7, 3, 11, 0, 5, 2, 9]
+    one, one_state = run_compiled_state(sc, "learning", "kinematic", seeds, BLOCK + 20, threads=1)
+    for threads in (2, 3, 16):  # 16: capped at one thread per episode
+        got, state = run_compiled_state(sc, "learning", "kinematic", seeds, BLOCK + 20,
+                                        threads=threads)  # fmt: skip
+        for g, w in zip(got, one, strict=True):
+            assert_same_result(g, w)
+        for key, want in one_state.items():
+            np.testing.assert_array_equal(state[key], want, err_msg=f"{key}, {threads} threads")
+
+
+def test_the_host_threads_come_from_the_call_the_variable_or_the_cores(monkeypatch) -> None:
+    import os
+
+    from museum_mj.engine.episodes import THREADS_VARIABLE, kernel_threads
+
+    monkeypatch.delenv(THREADS_VARIABLE, raising=False)
+    assert kernel_threads(100) == len(os.sched_getaffinity(0))
+    assert kernel_threads(1) == 1 and kernel_threads(100, 3) == 3 and kernel_threads(2, 5) == 2
+    monkeypatch.setenv(THREADS_VARIABLE, "1")
+    assert kernel_threads(100) == 1 and kernel_threads(100, 2) == 2  # the call decides first
+    for bad in ("0", "two", "-1", ""):
+        monkeypatch.setenv(THREADS_VARIABLE, bad)
+        with pytest.raises(ConfigError, match=f"^{THREADS_VARIABLE}: need a positive integer"):
+            kernel_threads(10)
+    monkeypatch.delenv(THREADS_VARIABLE)
+    for bad in (0, -2, 1.5, True):
+        with pytest.raises(ConfigError, match="^threads: need a positive integer"):
+            kernel_threads(10, bad)
+
+
+def test_the_sweeps_worker_processes_run_the_twin_on_one_thread_each(monkeypatch) -> None:
+    """Two workers are already a process per core: each batch's kernels get one thread."""
+    import museum_mj.episode
+    from museum_mj.lab.grid import Configuration
+    from museum_mj.lab.tasks import Task, run_task
+
+    seen = []
+    real = museum_mj.episode.run_episodes
+
+    def spy(*args, threads=None, **kw):
+        seen.append(threads)
+        return real(*args, threads=threads, **kw)
+
+    monkeypatch.setattr(museum_mj.episode, "run_episodes", spy)
+    sc = Scenario.preset("1t2r", steps=5)
+    task = Task(Configuration("default", sc, {}, "f" * 16), "apf", "kinematic", (0, 1), "g")
+    run_task(task, 1)
+    run_task(task)
+    assert seen == [1, None]
+
+
 def views_of(sc: Scenario, mode: str, backend: object, seeds: list[int], steps: int,
              engine: str) -> tuple[list[EpisodeResult], list[StepView]]:  # fmt: skip
     views: list[StepView] = []

@@ -9,7 +9,9 @@ gives the same result alone or in any batch, and the same as the reference engin
 Two ways to run (`museum_mj.engine.step`):
 
 - the kinematic twin by name, without per-step hooks: one `step_kernel` launch per block of
-  steps, nothing else on the host;
+  steps, nothing else on the host; the episodes split into contiguous shares, one per host
+  thread (`kernel_threads`), each thread launching its share (Warp's CPU kernels run on the
+  calling thread, and its native call releases the GIL);
 - any backend (MuJoCo, or a batch passed in), or the twin with `record_trace` or `on_step`:
   per step `act_kernel`, then the backend's physics with those wheels and targets, then
   `observe_kernel` on its poses. On MuJoCo the kernels write the commands into MuJoCo's
@@ -24,7 +26,9 @@ sums and, for the learner, its values, visits and (1, 1) trace.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -53,6 +57,8 @@ from museum_mj.sim.seeding import episode_streams
 from museum_mj.sim.targets import start_uniforms
 from museum_mj.sim.world import check_start_poses, start_poses
 
+THREADS_VARIABLE = "MUSEUM_MJ_KERNEL_THREADS"  # the default of `kernel_threads`, if set
+
 MODES = {"apf": kernel.MODE_APF, "all-adjust": kernel.MODE_ALL_ADJUST,
          "learning": kernel.MODE_LEARNING}  # fmt: skip
 
@@ -65,16 +71,17 @@ def run_compiled_episodes(
     steps: int | None = None,
     record_trace: bool = False,
     on_step: Callable[[StepView], None] | None = None,
+    threads: int | None = None,
 ) -> list[EpisodeResult]:
     """`museum_mj.episode.run_episodes` with `engine="compiled"`: the same arguments and the
-    same results, field for field, but `engine`.
+    same results, field for field, but `engine`; `threads` as there (`kernel_threads`).
 
     Raises:
         ConfigError: a mode other than the built-in three, an unknown backend, bad steps, or
             a batch too large for memory.
         ValueError: no seeds, or a negative one.
     """
-    return _run(scenario, mode, backend, seeds, steps, record_trace, on_step)[0]
+    return _run(scenario, mode, backend, seeds, steps, record_trace, on_step, threads)[0]
 
 
 def run_compiled_state(
@@ -85,10 +92,11 @@ def run_compiled_state(
     steps: int | None = None,
     record_trace: bool = False,
     on_step: Callable[[StepView], None] | None = None,
+    threads: int | None = None,
 ) -> tuple[list[EpisodeResult], dict[str, np.ndarray]]:
     """`run_compiled_episodes` and the final `engine.state.Episodes` arrays by name (for the
     tests): "poses" (E, R, 3), "target_pos" (E, M, 2), "wheels" (E, R, 2) saturated, ..."""
-    results, s = _run(scenario, mode, backend, seeds, steps, record_trace, on_step)
+    results, s = _run(scenario, mode, backend, seeds, steps, record_trace, on_step, threads)
     return results, st.as_numpy(s)
 
 
@@ -100,10 +108,12 @@ def _run(
     steps: int | None = None,
     record_trace: bool = False,
     on_step: Callable[[StepView], None] | None = None,
+    threads: int | None = None,
 ) -> tuple[list[EpisodeResult], st.Episodes]:
     """The episodes' results and the engine's final state (its arrays, not copied)."""
     sc = scenario
     seeds, steps = _checked(sc, mode, seeds, steps)
+    threads = kernel_threads(len(seeds), threads)
     sim: BatchBackend | None = None
     if isinstance(backend, BatchBackend):
         sim = backend
@@ -115,7 +125,7 @@ def _run(
     c, d, s, streams = _prepare(sc, seeds, steps, learning, poses)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
     if sim is None and not record_trace and on_step is None:
-        _run_blocks(*args)
+        _run_blocks(*args, threads)
         trace = None
     else:
         trace = _run_stepwise(*args, sim, record_trace, on_step)
@@ -203,13 +213,48 @@ def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
 
 
 def _run_blocks(sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws,
-                s: st.Episodes, streams: list, learning: bool) -> None:  # fmt: skip
-    """The twin alone: one launch per block of steps."""
+                s: st.Episodes, streams: list, learning: bool, threads: int) -> None:  # fmt: skip
+    """The twin alone: per block of steps, the host draws every episode's numbers, then each
+    of `threads` threads launches `step_kernel` on its contiguous share of the episodes."""
     n = len(streams)
-    for t0 in range(0, steps, BLOCK):
-        st.draw_into(d, sc, streams, learning)
-        inputs = [mode, t0, 0, min(BLOCK, steps - t0), c, d, s]
-        wp.launch(kernel.step_kernel, dim=n, inputs=inputs, device=DEVICE)
+    bounds = [n * i // threads for i in range(threads + 1)]
+    launches = [
+        wp.launch(kernel.step_kernel, dim=stop - start, inputs=[mode, 0, 0, 1, start, c, d, s],
+                  device=DEVICE, record_cmd=True)
+        for start, stop in zip(bounds, bounds[1:], strict=False)
+    ]  # fmt: skip
+    with ThreadPoolExecutor(max(1, threads - 1)) as pool:  # no thread starts before a submit
+        for t0 in range(0, steps, BLOCK):
+            st.draw_into(d, sc, streams, learning)
+            for launch in launches:
+                launch.set_param_at_index(1, t0)
+                launch.set_param_at_index(3, min(BLOCK, steps - t0))
+            others = [pool.submit(launch.launch) for launch in launches[1:]]
+            launches[0].launch()  # this thread's share
+            for other in others:
+                other.result()
+
+
+def kernel_threads(n_episodes: int, threads: int | None = None) -> int:
+    """Host threads running the compiled twin's `n_episodes`: `threads`, else the variable
+    `MUSEUM_MJ_KERNEL_THREADS`, else one per core this process may use; at most one per
+    episode. The episodes' results do not depend on it.
+
+    Raises:
+        ConfigError: a count or a variable that is not a positive integer.
+    """
+    if threads is None:
+        chosen = os.environ.get(THREADS_VARIABLE)
+        if chosen is None:
+            threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+                os.cpu_count() or 1)  # fmt: skip
+        elif not chosen.strip().isdigit() or int(chosen) < 1:
+            raise ConfigError(f"{THREADS_VARIABLE}: need a positive integer, got {chosen!r}")
+        else:
+            threads = int(chosen)
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ConfigError(f"threads: need a positive integer, got {threads!r}")
+    return min(threads, max(1, n_episodes))
 
 
 def _run_stepwise(
@@ -228,7 +273,7 @@ def _run_stepwise(
     on_arrays = sim is not None and hasattr(sim, "step_arrays")
     link = st.link(sim.bound_arrays() if linked else None)
     if sim is None:
-        act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, c, d, s], **launch)
+        act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, 0, c, d, s], **launch)
     else:
         act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, linked, c, d, s, link], **launch)
         observe = wp.launch(kernel.observe_kernel, inputs=[linked, c, s, link], **launch)

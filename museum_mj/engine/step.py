@@ -15,7 +15,8 @@ Per step, in the order of `museum_mj.episode.run_episodes` (reference engine):
 A step at t == 0 first places the targets and senses the start (`start_episode`), as the
 backend's reset and the loop's first `sense` do.
 
-Kernels: `step_kernel` runs the twin's steps t0 .. t0 + n_steps - 1 in one launch;
+Kernels: `step_kernel` runs the twin's steps t0 .. t0 + n_steps - 1 in one launch, for the
+episodes from e0 on (so that host threads can each run a share of a batch);
 `act_kernel` and `observe_kernel` are steps 1 and 3 of one step, around physics stepped on
 the host. The state is an `engine.state.Episodes`, the numbers one block of `Draws` (index
 k0 + k within the block).
@@ -107,11 +108,12 @@ def act_episode(e: wp.int32, mode: wp.int32, k: wp.int32, c: Constants, d: Draws
 
 @wp.kernel
 def step_kernel(
-    mode: wp.int32, t0: wp.int32, k0: wp.int32, n_steps: wp.int32, c: Constants, d: Draws,
-    s: Episodes,
+    mode: wp.int32, t0: wp.int32, k0: wp.int32, n_steps: wp.int32, e0: wp.int32, c: Constants,
+    d: Draws, s: Episodes,
 ):  # fmt: skip
-    """The twin's steps t0 .. t0 + n_steps - 1 of episode e = tid, numbers from index k0."""
-    e = wp.tid()
+    """The twin's steps t0 .. t0 + n_steps - 1 of episode e = e0 + tid, numbers from index
+    k0 (a launch of dim n runs episodes e0 .. e0 + n - 1: host threads each launch a share)."""
+    e = e0 + wp.tid()
     if t0 == 0:
         start_episode(e, c, s)
     for k in range(n_steps):

@@ -5,8 +5,8 @@ Every figure is for learning mode (the paper's costliest), in episode-steps/s (o
 step of one episode); each configuration's engines are first checked to give equal results
 on the very episodes then timed (a difference: one line, exit 1), then timed alternately.
 - twin: 1t2r and 3t3r on the kinematic twin, one process, at batch 100 and at the sweep's
-  batch (`museum_mj.lab.grid.BATCH_EPISODES`), compiled beside reference
-  (`museum_mj.lab.bench_twin`);
+  batch (`museum_mj.lab.grid.BATCH_EPISODES`), compiled (on a host thread per core, and on
+  one) beside reference (`museum_mj.lab.bench_twin`);
 - mujoco: both scenarios at batch 100 on 2 threads, and the 3t3r pipeline against a replay of
   its own recorded commands with no controller, physics only (pipeline / replay; the replay's
   thread scaling from 1 to 2 threads; `museum_mj.lab.bench_mujoco`);
@@ -15,8 +15,8 @@ on the very episodes then timed (a difference: one line, exit 1), then timed alt
   the sweep's worker processes at its batch, on mujoco from one process's rates;
 - compile: the engine kernels' first call in this process, cached or compiled now
   (--cold-compile: also with an empty kernel cache, in a subprocess, ~10 s);
-- team size: the compiled twin with R robots and R targets, R = 2, 4, .. 10, and the log-log
-  slope of the cost against R;
+- team size: the compiled twin with R robots and R targets, R = 2, 4, .. 32, on one thread,
+  and the log-log slope of the cost against R;
 - step + render + encode frames/s at 640x480 (`measure_fps`).
 --backend B measures the physical backend B alone, its batch scaling on `--device`
 (`museum_mj.lab.bench_mjwarp`, made for MuJoCo Warp: `--backend mjwarp`, on a GPU when
@@ -67,22 +67,24 @@ from museum_mj.sim.scenario import MAX_ROBOTS, Scenario
 
 
 def pipeline(
-    sc: Scenario, backend: str, nsim: int, control_steps: int, engine: str | None = None
-) -> float:
+    sc: Scenario, backend: str, nsim: int, control_steps: int, engine: str | None = None,
+    threads: int | None = None,
+) -> float:  # fmt: skip
     """Episode control steps/s of the full learning pipeline on a batch of nsim episodes, on
     `engine` (None: the default, `museum_mj.episode.resolve_engine`), run as the sweep runs
     it (`museum_mj.lab.tasks.run_task`): the twin (`Capabilities.twin`) by name, so that the
     compiled engine steps it in its kernel (a batch object would be stepped on the host), any
-    other backend (mujoco) as a batch built before the timing."""
+    other backend (mujoco) as a batch built before the timing; `threads` the compiled twin's
+    host threads (`museum_mj.episode.run_episodes`; the sweep's workers run one each)."""
     from museum_mj.episode import run_episodes
     from museum_mj.sim.backends import make_batch
 
     seeds = list(range(nsim))
     sim = backend if backend_table.capabilities(backend).twin else make_batch(sc, backend, seeds)
     warm_up = min(50, control_steps)
-    run_episodes(sc, "learning", sim, seeds, steps=warm_up, engine=engine)
+    run_episodes(sc, "learning", sim, seeds, steps=warm_up, engine=engine, threads=threads)
     start = time.perf_counter()
-    run_episodes(sc, "learning", sim, seeds, steps=control_steps, engine=engine)
+    run_episodes(sc, "learning", sim, seeds, steps=control_steps, engine=engine, threads=threads)
     return nsim * control_steps / (time.perf_counter() - start)
 
 
@@ -90,7 +92,7 @@ def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, worker
                 ) -> list[float]:  # fmt: skip
     """For each (scenario, engine) of `jobs`, the summed episode-steps/s of `workers`
     processes each running `pipeline` on the kinematic twin at once, as the sweep does (one
-    process per core); one pool of spawned processes serves every job."""
+    process per core, one thread each); one pool of spawned processes serves every job."""
     twin = backend_table.twin()
     if workers == 1:
         return [pipeline(sc, twin, batch, steps, e) for sc, e in jobs]
@@ -100,8 +102,8 @@ def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, worker
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         return [
-            float(sum(pool.map(pipeline, [sc] * workers, [twin] * workers,
-                               [batch] * workers, [steps] * workers, [e] * workers)))
+            float(sum(pool.map(pipeline, [sc] * workers, [twin] * workers, [batch] * workers,
+                               [steps] * workers, [e] * workers, [1] * workers)))
             for sc, e in jobs
         ]  # fmt: skip
 

@@ -6,9 +6,11 @@ compile time.
   `EngineMismatch` (one line, exit 1 through `museum_mj.lab.cli`) and nothing is timed; then
   the runs are timed alternately (compiled, reference, compiled, ...) in this process.
 - `twin_engines`: 1t2r and 3t3r learning on the kinematic twin at each batch size asked for
-  (the bench: 100 and the sweep's `BATCH_EPISODES`), episode-steps/s of one process.
-- `team_scaling`: the compiled twin with R robots and R targets, R = 2, 4, ... `MAX_ROBOTS`: cost
-  per episode-step and the log-log slope of cost against R (all-pairs sensing: near 2).
+  (the bench: 100 and the sweep's `BATCH_EPISODES`), episode-steps/s of one process: the
+  compiled engine on its host threads (one per core) and on one;
+- `team_scaling`: the compiled twin with R robots and R targets, R = 2, 4, ... `MAX_ROBOTS`:
+  cost per episode-step on one thread and the log-log slope of cost against R (all-pairs
+  sensing: near 2).
 - `first_call`, `cold_first_call`: the engine kernels' first call, with Warp's kernel cache as
   it is and (in a subprocess pointed at an empty cache, `WARP_CACHE_PATH`) cold.
 """
@@ -103,9 +105,19 @@ def alternate_times(runs: dict[str, Run], repeats: int) -> dict[str, list[float]
     return times
 
 
+ONE_THREAD = "compiled_1_thread"  # the compiled twin on one host thread, beside its default
+
+
 def side_by_side(runs: dict[str, Run], repeats: int, what: str) -> dict[str, list[float]]:
-    """`alternate_times` of each engine's run, after `check_equal` on a first, untimed run."""
-    check_equal({engine: run() for engine, run in runs.items()}, what)
+    """`alternate_times` of each engine's run, after `check_equal` on a first, untimed run
+    (and, with a `ONE_THREAD` run, the check that it equals the compiled run on its threads)."""
+    first = {engine: run() for engine, run in runs.items()}
+    check_equal(first, what)
+    if ONE_THREAD in first and not same_results(first[ONE_THREAD], first["compiled"]):
+        raise EngineMismatch(
+            f"the compiled engine's results on one thread differ from those on its threads on "
+            f"{what}: no speed is reported"
+        )
     return alternate_times(runs, repeats)
 
 
@@ -135,10 +147,13 @@ def twin_engines(
         engines: from `museum_mj.episode.ENGINES`; batches: episodes per batch;
         work: about the episode-steps per timed run (`run_steps`); repeats: rounds.
     Returns: {"mode", "batches", "episode_steps_per_s": {scenario: {str(batch): {"steps",
-        each engine's rate (episode-steps/s of one process), "ratio"}}}}.
+        "threads" (the compiled engine's host threads, `kernel_threads`), each engine's rate
+        (episode-steps/s of one process), "ratio", and `ONE_THREAD`'s rate when the
+        compiled engine runs on more than one}}}}.
     Raises:
         EngineMismatch: the engines' results differ on a configuration.
     """
+    from museum_mj.engine.episodes import kernel_threads
     from museum_mj.episode import run_episodes
 
     out: dict[str, dict[str, Any]] = {}
@@ -148,13 +163,18 @@ def twin_engines(
             seeds, steps = list(range(batch)), run_steps(work, batch)
             runs = {e: partial(run_episodes, sc, mode, "kinematic", seeds, steps, engine=e)
                     for e in engines}  # fmt: skip
+            threads = kernel_threads(batch)
+            if "compiled" in runs and threads > 1:
+                runs[ONE_THREAD] = partial(runs["compiled"], threads=1)
             times = side_by_side(runs, repeats, f"{name} {mode}, kinematic, batch of {batch}")
-            out[name][str(batch)] = {"steps": steps, **rates(times, batch * steps)}
+            out[name][str(batch)] = {"steps": steps, "threads": threads,
+                                     **rates(times, batch * steps)}  # fmt: skip
     return {"mode": mode, "batches": list(batches), "episode_steps_per_s": out}
 
 
 def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> dict[str, Any]:
-    """The compiled twin, learning, R robots and R targets for each R in `robots`.
+    """The compiled twin, learning, R robots and R targets for each R in `robots`, on one
+    host thread (the cost of an episode-step, not the process's throughput).
 
     Returns: {"robots", "batch_episodes", "steps", "episode_steps_per_s" and
         "us_per_episode_step" (one per R, one process), "exponent" (the fitted slope of log
@@ -169,7 +189,7 @@ def team_scaling(robots: Sequence[int], batch: int, work: int, repeats: int) -> 
         sc = Scenario.custom(r, r)
         run_episodes(sc, "learning", "kinematic", seeds, 1, engine="compiled")  # warm-up
         runs[str(r)] = partial(run_episodes, sc, "learning", "kinematic", seeds, steps,
-                               engine="compiled")  # fmt: skip
+                               engine="compiled", threads=1)  # fmt: skip
     seconds = [float(np.median(t)) for t in alternate_times(runs, repeats).values()]
     us = [1e6 * s / (batch * steps) for s in seconds]
     slope = float(np.polyfit(np.log(robots), np.log(us), 1)[0]) if len(robots) > 1 else None
@@ -252,8 +272,11 @@ def compile_times(cold: bool) -> dict[str, Any]:
 
 def _vs(r: dict[str, float]) -> str:
     engines = [e for e in ("compiled", "reference") if e in r]
-    text = ", ".join(f"{e} {r[e]:10.0f}" for e in engines)
-    return text + (f" ({r['ratio']:.1f}x)" if "ratio" in r else "")
+    threads = r.get("threads", 1)
+    named = {"compiled": f"compiled ({threads} threads)" if threads > 1 else "compiled"}
+    text = ", ".join(f"{named.get(e, e)} {r[e]:10.0f}" for e in engines)
+    text += f" ({r['ratio']:.1f}x)" if "ratio" in r else ""
+    return text + (f"; compiled on 1 thread {r[ONE_THREAD]:10.0f}" if ONE_THREAD in r else "")
 
 
 def format_twin(t: dict[str, Any]) -> list[str]:

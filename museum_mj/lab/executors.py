@@ -155,7 +155,7 @@ class RayExecutor:
                     options = remote.options(
                         num_cpus=threads if pooled else 1, name=task_name(task)
                     )
-                    running[options.remote(task, threads if pooled else None, table)] = task
+                    running[options.remote(task, threads if pooled else 1, table)] = task
                 done, _ = ray.wait(list(running), num_returns=1, timeout=WAIT_S)
                 for ref in done:
                     del running[ref]

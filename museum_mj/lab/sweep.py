@@ -175,7 +175,8 @@ def execute(
         initargs=(os.getpid(), registrations()),
     )
     try:
-        pending: set[Future[list[dict[str, Any]]]] = {pool.submit(run_task, t) for t in single}
+        # a process per core, so one thread each (`run_task`'s nthread)
+        pending: set[Future[list[dict[str, Any]]]] = {pool.submit(run_task, t, 1) for t in single}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:

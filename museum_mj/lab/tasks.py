@@ -53,7 +53,10 @@ def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
     """Run one batch; returns its rows, in seed order.
 
     nthread: threads of a batch of a thread-pool backend (`Capabilities.threads` "pool";
-    default: its own, one per core, at most one per episode); the rows do not depend on it.
+    default: its own, one per core, at most one per episode), or the host threads the
+    compiled engine runs the twin's episodes on (a "process" backend: the sweep's workers
+    pass 1, being a process per core already; default one per core). The rows do not depend
+    on it.
     """
     from museum_mj import __version__
     from museum_mj.episode import run_episodes
@@ -64,9 +67,8 @@ def run_task(task: Task, nthread: int | None = None) -> list[dict[str, Any]]:
         from museum_mj.sim.backends import make_batch
 
         backend = make_batch(c.scenario, task.backend, task.seeds, nthread=nthread)
-    results = run_episodes(
-        c.scenario, task.mode, backend, task.seeds, c.scenario.steps, engine=task.engine
-    )
+    results = run_episodes(c.scenario, task.mode, backend, task.seeds, c.scenario.steps,
+                           engine=task.engine, threads=nthread)  # fmt: skip
     meta = {
         "grid": task.grid,
         "variant": c.variant,
