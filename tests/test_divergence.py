@@ -135,3 +135,65 @@ def test_run_refuses_the_configurations_that_used_to_diverge(tmp_path, config, f
     assert res.returncode == 2, (res.stdout, res.stderr)
     lines = res.stderr.splitlines()
     assert len(lines) == 1 and field in lines[0], res.stderr
+
+
+def _corrupted(batch, at_step: int, corrupt) -> None:
+    """Make MuJoCo's `at_step`-th control step (0-based) end with `corrupt(batch)` applied."""
+    step, calls = batch._batch.step, []
+
+    def step_then_corrupt(**kwargs):
+        step(**kwargs)
+        calls.append(1)
+        if len(calls) == at_step + 1:
+            corrupt(batch)
+
+    batch._batch.step = step_then_corrupt
+
+
+def _nan_velocity(batch) -> None:
+    batch._qvel[1, batch.index.root_qvel[0]] = np.nan
+
+
+def _inf_position(batch) -> None:
+    batch._qpos[1, batch.index.root_qpos[1] + 1] = np.inf
+
+
+def _clock_reset(batch) -> None:
+    batch._time[1] = 0.0
+
+
+def _warning(batch) -> None:
+    batch._warnings[1, int(mujoco.mjtWarning.mjWARN_BADQACC), 0] += 1
+
+
+@pytest.mark.parametrize("corrupt", [_nan_velocity, _inf_position, _clock_reset, _warning])
+def test_the_compiled_engine_stops_a_failing_episode_as_the_host_checks_do(corrupt):
+    """The compiled engine's observe kernel flags the episode (`engine.step.physics_flag`),
+    and the host's checks then name it: the reference engine's error, word for word."""
+    from museum_mj.episode import run_episodes
+
+    sc, seeds = Scenario.preset("1t2r"), [5, 6, 7]
+    messages = {}
+    for engine in ("reference", "compiled"):
+        batch = make_batch(sc, "mujoco", seeds)
+        _corrupted(batch, 3, corrupt)
+        with pytest.raises(SimulationDiverged) as info:
+            run_episodes(sc, "apf", batch, seeds, 10, engine=engine)
+        messages[engine] = str(info.value)
+    assert messages["compiled"] == messages["reference"]
+    assert "episode 1 (seed 6) at control step 3," in messages["compiled"]
+
+
+def test_the_compiled_engine_leaves_a_healthy_batch_to_its_kernel(monkeypatch):
+    """No host check runs while no episode is flagged: the kernel's pass is the check."""
+    from museum_mj.episode import run_episodes
+
+    sc, seeds = Scenario.preset("3t3r", group="heterogeneous"), [1, 2]
+    batch = make_batch(sc, "mujoco", seeds)
+    host = []
+    monkeypatch.setattr(batch, "_check_state", lambda: host.append("state"))
+    monkeypatch.setattr(batch, "_check_warnings", lambda: host.append("warnings"))
+    run_episodes(sc, "learning", batch, seeds, 60, engine="compiled")
+    assert host == []
+    run_episodes(sc, "learning", batch, seeds, 2, engine="reference")
+    assert host == ["warnings", "state"] * 2  # the reference engine's path checks on the host

@@ -276,7 +276,15 @@ def _run_stepwise(
         act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, 0, c, d, s], **launch)
     else:
         act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, linked, c, d, s, link], **launch)
-        observe = wp.launch(kernel.observe_kernel, inputs=[linked, c, s, link], **launch)
+        observe = wp.launch(kernel.observe_kernel, inputs=[linked, 0.0, c, s, link], **launch)
+    flags = link.flags.numpy()
+
+    def observe_flags(clock: float) -> np.ndarray:
+        """The observe kernel after MuJoCo's step, and its flags for the checks (s)."""
+        observe.set_param_at_index(1, clock)
+        observe.launch()
+        return flags
+
     views = {key: getattr(s, key).numpy() for key in
              ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")}  # fmt: skip
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
@@ -289,8 +297,7 @@ def _run_stepwise(
         if trace is not None:
             trace[t] = views["weights"]
         if linked:
-            sim.step_written(views["wheels"].copy(), views["target_pos"].copy())
-            observe.launch()
+            sim.step_written(views["wheels"].copy(), views["target_pos"].copy(), observe_flags)
         elif on_arrays:
             sim.step_arrays(s.wheels, s.target_pos, s.poses)
             observe.launch()

@@ -8,7 +8,8 @@
   targets, the readings, wheels, wander, the policies' state and the metric sums.
 - `Link`: where the physics lives when it is not the twin: MuJoCo's own qpos, ctrl and
   mocap arrays, seen in place (`link`), so the kernels read the robots' poses and write the
-  wheel and target commands with no copies on the host.
+  wheel and target commands with no copies on the host, and what MuJoCo's checks read
+  (qvel, time, warning counters), so that the observe kernel flags a failing episode.
 
 On Warp's CPU device, `array.numpy()` is a view of the same memory: the host reads results
 and writes poses (from MuJoCo) without copies.
@@ -106,8 +107,9 @@ class Episodes:
 
 @wp.struct
 class Link:
-    """MuJoCo's bound arrays of a batch (strided views of its data, never copied) and the
-    addresses of each robot's and target's entries in them."""
+    """MuJoCo's bound arrays of a batch (strided views of its data, never copied), the
+    addresses of each robot's and target's entries in them, what the backend's checks read
+    (`MujocoBackend.bound_arrays`) and the flags the observe kernel writes for them."""
 
     qpos: wp.array2d(dtype=F64)  # (E, nq)
     ctrl: wp.array2d(dtype=F64)  # (E, nu)
@@ -115,20 +117,33 @@ class Link:
     root_qpos: wp.array(dtype=wp.int32)  # (R,) first qpos address of each free joint
     wheel_ctrl: wp.array2d(dtype=wp.int32)  # (R, 2) left, right motor
     target_mocap: wp.array(dtype=wp.int32)  # (M,)
+    qvel: wp.array2d(dtype=F64)  # (E, nv)
+    time: wp.array(dtype=F64)  # (E,) s
+    warnings: wp.array2d(dtype=wp.int32)  # (E, mjNWARNING) MuJoCo's warning counters
+    warnings_seen: wp.array2d(dtype=wp.int64)  # (E, mjNWARNING) their values at reset
+    clock_tolerance: F64  # s
+    flags: wp.array(dtype=wp.int32)  # (E,) output: nonzero where a check may fail
+
+
+_VIEWS = {"qpos": (2, F64), "ctrl": (2, F64), "mocap": (3, F64), "qvel": (2, F64),
+          "time": (1, F64), "warnings": (2, wp.int32), "warnings_seen": (2, wp.int64)}  # fmt: skip
+_ADDRESSES = {"root_qpos": 1, "wheel_ctrl": 2, "target_mocap": 1}
 
 
 def link(bound: dict[str, np.ndarray] | None) -> Link:
-    """The `Link` of a backend's `bound_arrays()` ("qpos", "ctrl", "mocap", "root_qpos",
-    "wheel_ctrl", "target_mocap"); with None an empty one, which the kernels never touch."""
+    """The `Link` of a backend's `bound_arrays()`, its arrays seen in place; with None an
+    empty one, which the kernels never touch."""
     k = Link()
-    for key, dims in (("qpos", 2), ("ctrl", 2), ("mocap", 3)):
+    for key, (dims, dtype) in _VIEWS.items():
         a = None if bound is None else bound[key]
-        empty = np.zeros((0,) * dims)
-        setattr(k, key, wp.array(empty if a is None else a, dtype=F64, device=DEVICE,
+        empty = np.zeros((0,) * dims, dtype=wp.dtype_to_numpy(dtype))
+        setattr(k, key, wp.array(empty if a is None else a, dtype=dtype, device=DEVICE,
                                  copy=a is None))  # fmt: skip
-    for key, dims in (("root_qpos", 1), ("wheel_ctrl", 2), ("target_mocap", 1)):
+    for key, dims in _ADDRESSES.items():
         a = np.zeros((0,) * dims) if bound is None else bound[key]
         setattr(k, key, _array(np.asarray(a, dtype=np.int32), wp.int32))
+    k.clock_tolerance = 0.0 if bound is None else float(bound["clock_tolerance"])
+    k.flags = _zeros((0 if bound is None else len(bound["qpos"]),), wp.int32)
     return k
 
 

@@ -159,12 +159,34 @@ def free_joint_pose(e: wp.int32, r: wp.int32, link: Link, poses: wp.array3d(dtyp
     poses[e, r, 2] = wp.atan2(two * (w * qz + qx * qy), wp.float64(1.0) - two * (qy * qy + qz * qz))
 
 
+@wp.func
+def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
+    """1 where episode e may fail `MujocoBackend`'s checks after its step, else 0: a qpos or
+    qvel not finite, a time off `clock` s by more than the tolerance, a warning counter
+    above its value at reset (the host's checks then name it)."""
+    for i in range(link.qpos.shape[1]):
+        if not wp.isfinite(link.qpos[e, i]):
+            return 1
+    for i in range(link.qvel.shape[1]):
+        if not wp.isfinite(link.qvel[e, i]):
+            return 1
+    if wp.abs(link.time[e] - clock) > link.clock_tolerance:
+        return 1
+    for k in range(link.warnings.shape[1]):
+        if wp.int64(link.warnings[e, k]) > link.warnings_seen[e, k]:
+            return 1
+    return 0
+
+
 @wp.kernel
-def observe_kernel(linked: wp.bool, c: Constants, s: Episodes, link: Link):
+def observe_kernel(linked: wp.bool, clock: wp.float64, c: Constants, s: Episodes, link: Link):
     """The readings and metric sums of episode e = tid after physics on the host; `linked`:
-    first the poses from MuJoCo's qpos (else the host wrote them)."""
+    first the poses from MuJoCo's qpos (else the host wrote them), and last the flags of
+    MuJoCo's checks at time `clock` s (`physics_flag`)."""
     e = wp.tid()
     if linked:
         for r in range(s.poses.shape[1]):
             free_joint_pose(e, r, link, s.poses)
     observe_episode(e, c, s)
+    if linked:
+        link.flags[e] = physics_flag(e, clock, link)

@@ -17,7 +17,7 @@ episode, its seed and the control step:
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import mujoco.batch
@@ -89,32 +89,59 @@ class MujocoBackend(BatchBackend):
         self.write_commands(self.wheel_speeds, self._target_positions)
         self._checked_physics()
 
-    def _checked_physics(self) -> None:
+    def _checked_physics(self, flags: Callable[[float], np.ndarray] | None = None) -> None:
         try:
             self.step_physics()
         except mujoco.batch.SimulationError as err:
             raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
-        self._check_warnings()
-        self._check_state()
+        if flags is None or flags(self._clock()).any():
+            self._check_warnings()
+            self._check_state()
 
     def bound_arrays(self) -> dict[str, np.ndarray]:
         """MuJoCo's arrays of this batch, in place (views, never copies): "qpos" (E, nq),
         "ctrl" (E, nu), "mocap" (E, nmocap, 3), and the addresses in them: "root_qpos" (R,)
-        each robot's free joint, "wheel_ctrl" (R, 2) its motors, "target_mocap" (M,). The
-        compiled engine reads and writes them directly (`step_written`)."""
+        each robot's free joint, "wheel_ctrl" (R, 2) its motors, "target_mocap" (M,). Then
+        what the checks read: "qvel" (E, nv), "time" (E,) s, "warnings" (E, mjNWARNING)
+        MuJoCo's warning counters and "warnings_seen" (E, mjNWARNING) their values at reset,
+        and "clock_tolerance" (s, how far time may be from `_clock`). The compiled engine
+        reads and writes them directly (`step_written`)."""
         ix = self.index
         return {"qpos": self._qpos, "ctrl": self._ctrl, "mocap": self._mocap,
                 "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
-                "target_mocap": ix.target_mocap}  # fmt: skip
+                "target_mocap": ix.target_mocap, "qvel": self._qvel, "time": self._time,
+                "warnings": self._warnings[..., 0], "warnings_seen": self._warnings_seen,
+                "clock_tolerance": self._clock_tolerance}  # fmt: skip
 
-    def step_written(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
+    def step_written(
+        self,
+        wheel_speeds: np.ndarray,
+        target_positions: np.ndarray,
+        flags: Callable[[float], np.ndarray] | None = None,
+    ) -> None:
         """`step_with` for commands the caller has already written into `bound_arrays()`:
         physics, the checks and the step count. wheel_speeds (E, R, 2) rad/s and target
-        positions (E, M, 2) m are what it wrote, kept as the batch's state."""
+        positions (E, M, 2) m are what it wrote, kept as the batch's state.
+
+        flags: None, the host checks every episode (`_check_warnings`, `_check_state`); else
+        the caller's own pass over the bound arrays after physics, given the clock every
+        episode must show (s), returning (E,) flags, nonzero where an episode may fail a
+        check (the compiled engine's observe kernel, `museum_mj.engine.step.physics_flag`).
+        The host's checks then run only when one is flagged, to name it and raise.
+        """
         self.wheel_speeds = wheel_speeds
         self._target_positions = target_positions
-        self._checked_physics()
+        self._checked_physics(flags)
         self.step_count += 1
+
+    @property
+    def _clock_tolerance(self) -> float:
+        return 0.5 * self.scenario.physics_dt
+
+    def _clock(self) -> float:
+        """Every episode's simulation time after the step being taken, s."""
+        sc = self.scenario
+        return (self.step_count + 1) * sc.substeps * sc.physics_dt
 
     def _where(self, episode: int) -> str:
         """'episode e (seed s) at control step k, t = ... s' for the step just taken."""
@@ -140,9 +167,8 @@ class MujocoBackend(BatchBackend):
             raise SimulationDiverged(
                 f"non-finite robot pose or velocity (qpos/qvel) in {self._where(episode)}"
             )
-        sc = self.scenario
-        expected = (self.step_count + 1) * sc.substeps * sc.physics_dt
-        behind = np.abs(self._time - expected) > 0.5 * sc.physics_dt
+        expected = self._clock()
+        behind = np.abs(self._time - expected) > self._clock_tolerance
         if behind.any():
             episode = int(np.argmax(behind))
             raise SimulationDiverged(
