@@ -52,10 +52,10 @@ def run_episodes(
         engine: what runs the controllers (`resolve_engine`): "compiled" (`museum_mj.engine`,
             the default for the paper's modes) or "reference" (the NumPy controllers, the
             only engine of plug-in policies). Both give the same numbers for the same seeds.
-        threads: host threads the compiled engine runs the kinematic twin's episodes on, each
-            a contiguous share of them (default `museum_mj.engine.episodes.kernel_threads`:
-            one per core this process may use). The results do not depend on it; the
-            reference engine and the other backends (their own thread pools) ignore it.
+        threads: host threads the compiled engine runs its kernels on, each on a contiguous
+            share of the episodes (default `museum_mj.engine.shares.kernel_threads`: one per
+            core this process may use). The results do not depend on it; the reference
+            engine ignores it, and a backend's physics keeps its own threads.
     """
     steps = check_steps(scenario.steps if steps is None else steps)
     if resolve_engine(mode, engine) == "compiled":

@@ -124,13 +124,38 @@ def test_the_twins_episodes_are_the_same_on_any_number_of_host_threads() -> None
             np.testing.assert_array_equal(state[key], want, err_msg=f"{key}, {threads} threads")
 
 
+@pytest.mark.parametrize("backend", ["mujoco", "kinematic"])
+def test_the_step_by_step_path_is_the_same_on_any_number_of_host_threads(backend: str) -> None:
+    """Act and observe launched per share around the physics (MuJoCo, or the twin with a
+    per-step hook): every view, result and MuJoCo's own final state as on one thread."""
+    from museum_mj.sim.backends import make_batch
+
+    sc = Scenario.preset("3t3r")
+    seeds, steps = [4, 1, 8, 2, 6], 40
+    runs = {}
+    for threads in (1, 3):
+        sim = make_batch(sc, backend, seeds) if backend == "mujoco" else backend
+        views: list[StepView] = []
+        results = run_episodes(sc, "learning", sim, seeds, steps, on_step=views.append,
+                               engine="compiled", threads=threads)  # fmt: skip
+        runs[threads] = results, views, None if isinstance(sim, str) else sim.robot_poses()
+    (want, want_views, want_poses), (got, got_views, got_poses) = runs[1], runs[3]
+    for g, w in zip(got, want, strict=True):
+        assert_same_result(g, w)
+    assert_same_views(got_views, want_views)
+    if want_poses is not None:
+        np.testing.assert_array_equal(got_poses, want_poses)
+
+
 def test_the_host_threads_come_from_the_call_the_variable_or_the_cores(monkeypatch) -> None:
     import os
 
-    from museum_mj.engine.episodes import THREADS_VARIABLE, kernel_threads
+    from museum_mj.engine.shares import MIN_SHARE, THREADS_VARIABLE, kernel_threads
 
     monkeypatch.delenv(THREADS_VARIABLE, raising=False)
-    assert kernel_threads(100) == len(os.sched_getaffinity(0))
+    cores = len(os.sched_getaffinity(0))
+    assert kernel_threads(100 * MIN_SHARE) == cores
+    assert kernel_threads(2 * MIN_SHARE - 1) == 1  # a share of fewer is not worth a thread
     assert kernel_threads(1) == 1 and kernel_threads(100, 3) == 3 and kernel_threads(2, 5) == 2
     monkeypatch.setenv(THREADS_VARIABLE, "1")
     assert kernel_threads(100) == 1 and kernel_threads(100, 2) == 2  # the call decides first

@@ -9,16 +9,19 @@ gives the same result alone or in any batch, and the same as the reference engin
 Two ways to run (`museum_mj.engine.step`):
 
 - the kinematic twin by name, without per-step hooks: one `step_kernel` launch per block of
-  steps, nothing else on the host; the episodes split into contiguous shares, one per host
-  thread (`kernel_threads`), each thread launching its share (Warp's CPU kernels run on the
-  calling thread, and its native call releases the GIL);
+  steps, nothing else on the host;
 - any backend (MuJoCo, or a batch passed in), or the twin with `record_trace` or `on_step`:
   per step `act_kernel`, then the backend's physics with those wheels and targets, then
   `observe_kernel` on its poses. On MuJoCo the kernels write the commands into MuJoCo's
-  ctrl and mocap and read the poses from its qpos, in place (`engine.state.Link`,
-  `MujocoBackend.step_written`); other backends go through `BatchBackend.step_with` and
-  `robot_poses`. Launches are recorded once and replayed, and on Warp's CPU device the host
-  reads and writes the engine's state in place.
+  ctrl and mocap, read the poses from its qpos and flag what its checks would refuse, in
+  place (`engine.state.Link`, `MujocoBackend.step_written`); other backends go through
+  `BatchBackend.step_with` and `robot_poses`. Launches are recorded once and replayed; the
+  step's number and MuJoCo's clock reach them through arrays the host writes in place, and
+  on Warp's CPU device the host reads and writes the engine's state in place.
+
+Every launch is split into contiguous shares of the episodes, one per host thread
+(`engine.shares`, `kernel_threads`: one per core by default); the results do not depend on
+it.
 
 The results are the reference's `EpisodeResult`s, built by the same code from the metric
 sums and, for the learner, its values, visits and (1, 1) trace.
@@ -26,9 +29,7 @@ sums and, for the learner, its values, visits and (1, 1) trace.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,7 @@ from museum_mj.engine import state as st
 from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.shares import Shares, kernel_threads
 from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.metric_table import check_compiled
 from museum_mj.metrics import EpisodeMetrics
@@ -56,8 +58,6 @@ from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import episode_streams
 from museum_mj.sim.targets import start_uniforms
 from museum_mj.sim.world import check_start_poses, start_poses
-
-THREADS_VARIABLE = "MUSEUM_MJ_KERNEL_THREADS"  # the default of `kernel_threads`, if set
 
 MODES = {"apf": kernel.MODE_APF, "all-adjust": kernel.MODE_ALL_ADJUST,
          "learning": kernel.MODE_LEARNING}  # fmt: skip
@@ -128,7 +128,7 @@ def _run(
         _run_blocks(*args, threads)
         trace = None
     else:
-        trace = _run_stepwise(*args, sim, record_trace, on_step)
+        trace = _run_stepwise(*args, sim, record_trace, on_step, threads=threads)
     name = "kinematic" if sim is None else sim.name
     return _results(sc, mode, name, seeds, steps, s, trace), s
 
@@ -179,7 +179,8 @@ def run_fixed_weights(
         sim.reset(seeds, robot_poses=poses)
     c, d, s, streams = _prepare(sc, seeds, steps, False, poses)
     s.weights.numpy()[:] = w
-    _run_stepwise(sc, kernel.MODE_FIXED, steps, c, d, s, streams, False, sim, False, None, until)
+    _run_stepwise(sc, kernel.MODE_FIXED, steps, c, d, s, streams, False, sim, False, None, until,
+                  kernel_threads(len(seeds)))  # fmt: skip
 
 
 def _prepare(sc: Scenario, seeds: list[int], steps: int, learning: bool,
@@ -215,74 +216,58 @@ def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
 def _run_blocks(sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws,
                 s: st.Episodes, streams: list, learning: bool, threads: int) -> None:  # fmt: skip
     """The twin alone: per block of steps, the host draws every episode's numbers, then each
-    of `threads` threads launches `step_kernel` on its contiguous share of the episodes."""
-    n = len(streams)
-    bounds = [n * i // threads for i in range(threads + 1)]
-    launches = [
-        wp.launch(kernel.step_kernel, dim=stop - start, inputs=[mode, 0, 0, 1, start, c, d, s],
-                  device=DEVICE, record_cmd=True)
-        for start, stop in zip(bounds, bounds[1:], strict=False)
-    ]  # fmt: skip
-    with ThreadPoolExecutor(max(1, threads - 1)) as pool:  # no thread starts before a submit
+    share's thread launches `step_kernel` on its episodes (`engine.shares`)."""
+    with Shares(len(streams), threads) as shares:
+        launches = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])
         for t0 in range(0, steps, BLOCK):
             st.draw_into(d, sc, streams, learning)
             for launch in launches:
                 launch.set_param_at_index(1, t0)
                 launch.set_param_at_index(3, min(BLOCK, steps - t0))
-            others = [pool.submit(launch.launch) for launch in launches[1:]]
-            launches[0].launch()  # this thread's share
-            for other in others:
-                other.result()
-
-
-def kernel_threads(n_episodes: int, threads: int | None = None) -> int:
-    """Host threads running the compiled twin's `n_episodes`: `threads`, else the variable
-    `MUSEUM_MJ_KERNEL_THREADS`, else one per core this process may use; at most one per
-    episode. The episodes' results do not depend on it.
-
-    Raises:
-        ConfigError: a count or a variable that is not a positive integer.
-    """
-    if threads is None:
-        chosen = os.environ.get(THREADS_VARIABLE)
-        if chosen is None:
-            threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
-                os.cpu_count() or 1)  # fmt: skip
-        elif not chosen.strip().isdigit() or int(chosen) < 1:
-            raise ConfigError(f"{THREADS_VARIABLE}: need a positive integer, got {chosen!r}")
-        else:
-            threads = int(chosen)
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise ConfigError(f"threads: need a positive integer, got {threads!r}")
-    return min(threads, max(1, n_episodes))
+            shares.launch(launches)
 
 
 def _run_stepwise(
     sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
     streams: list, learning: bool, sim: BatchBackend | None, record_trace: bool,
     on_step: Callable[[StepView], None] | None,
-    until: Callable[[int, dict[str, np.ndarray]], bool] | None = None,
+    until: Callable[[int, dict[str, np.ndarray]], bool] | None = None, threads: int = 1,
 ) -> np.ndarray | None:  # fmt: skip
     """One step at a time: the twin in the kernel (sim None) or the backend's physics on
-    the host between act and observe; the (steps, E, R) weight trace if asked for; stops
-    early when `until(t, views)` is True (`run_fixed_weights`)."""
+    the host between act and observe, each kernel launched by `threads` threads on their
+    shares of the episodes; the (steps, E, R) weight trace if asked for; stops early when
+    `until(t, views)` is True (`run_fixed_weights`)."""
+    with Shares(len(streams), threads) as shares:
+        return _stepwise(sc, mode, steps, c, d, s, streams, learning, sim, record_trace,
+                         on_step, until, shares)  # fmt: skip
+
+
+def _stepwise(
+    sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
+    streams: list, learning: bool, sim: BatchBackend | None, record_trace: bool,
+    on_step: Callable[[StepView], None] | None,
+    until: Callable[[int, dict[str, np.ndarray]], bool] | None, shares: Shares,
+) -> np.ndarray | None:  # fmt: skip
     n = len(streams)
-    launch = {"dim": n, "device": DEVICE, "record_cmd": True}
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
     # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
     on_arrays = sim is not None and hasattr(sim, "step_arrays")
     link = st.link(sim.bound_arrays() if linked else None)
+    tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the draw block
+    clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after the step
+    ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()  # views, in place
     if sim is None:
-        act = wp.launch(kernel.step_kernel, inputs=[mode, 0, 0, 1, 0, c, d, s], **launch)
+        act = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])
     else:
-        act = wp.launch(kernel.act_kernel, inputs=[mode, 0, 0, linked, c, d, s, link], **launch)
-        observe = wp.launch(kernel.observe_kernel, inputs=[linked, 0.0, c, s, link], **launch)
-    flags = link.flags.numpy()
+        act = shares.record(kernel.act_kernel,
+                            lambda e0: [mode, tick, e0, linked, c, d, s, link])  # fmt: skip
+        observe = shares.record(kernel.observe_kernel,
+                                lambda e0: [linked, clock, e0, c, s, link])  # fmt: skip
 
-    def observe_flags(clock: float) -> np.ndarray:
-        """The observe kernel after MuJoCo's step, and its flags for the checks (s)."""
-        observe.set_param_at_index(1, clock)
-        observe.launch()
+    def observe_flags(now: float) -> np.ndarray:
+        """The observe kernel after MuJoCo's step, and its flags for the checks at `now` s."""
+        clocks[0] = now
+        shares.launch(observe)
         return flags
 
     views = {key: getattr(s, key).numpy() for key in
@@ -291,20 +276,23 @@ def _run_stepwise(
     for t in range(steps):
         if t % BLOCK == 0:
             st.draw_into(d, sc, streams, learning)
-        act.set_param_at_index(1, t)
-        act.set_param_at_index(2, t % BLOCK)
-        act.launch()
+        ticks[:] = t, t % BLOCK
+        if sim is None:  # the twin's step_kernel takes them as parameters
+            for launch in act:
+                launch.set_param_at_index(1, t)
+                launch.set_param_at_index(2, t % BLOCK)
+        shares.launch(act)
         if trace is not None:
             trace[t] = views["weights"]
         if linked:
             sim.step_written(views["wheels"].copy(), views["target_pos"].copy(), observe_flags)
         elif on_arrays:
             sim.step_arrays(s.wheels, s.target_pos, s.poses)
-            observe.launch()
+            shares.launch(observe)
         elif sim is not None:
             sim.step_with(views["wheels"].copy(), views["target_pos"].copy())
             views["poses"][:] = sim.robot_poses()
-            observe.launch()
+            shares.launch(observe)
         if on_step is not None:
             on_step(StepView(t, (t + 1) * sc.control_dt, views["poses"].copy(),
                              views["target_pos"].copy(), views["weights"].copy(),

@@ -18,8 +18,8 @@ backend's reset and the loop's first `sense` do.
 Kernels: `step_kernel` runs the twin's steps t0 .. t0 + n_steps - 1 in one launch, for the
 episodes from e0 on (so that host threads can each run a share of a batch);
 `act_kernel` and `observe_kernel` are steps 1 and 3 of one step, around physics stepped on
-the host. The state is an `engine.state.Episodes`, the numbers one block of `Draws` (index
-k0 + k within the block).
+the host, for the episodes from e0 on likewise. The state is an `engine.state.Episodes`,
+the numbers one block of `Draws` (index k0 + k within the block).
 """
 
 from __future__ import annotations
@@ -125,12 +125,15 @@ def step_kernel(
 
 @wp.kernel
 def act_kernel(
-    mode: wp.int32, t: wp.int32, k: wp.int32, linked: wp.bool, c: Constants, d: Draws,
-    s: Episodes, link: Link,
+    mode: wp.int32, tick: wp.array(dtype=wp.int32), e0: wp.int32, linked: wp.bool,
+    c: Constants, d: Draws, s: Episodes, link: Link,
 ):  # fmt: skip
-    """Step t's act of episode e = tid (numbers at index k), before physics on the host;
-    `linked`: also write the wheels and targets into MuJoCo's ctrl and mocap."""
-    e = wp.tid()
+    """Step t = tick[0]'s act of episode e = e0 + tid (numbers at index k = tick[1]), before
+    physics on the host; `linked`: also write the wheels and targets into MuJoCo's ctrl and
+    mocap. The host writes `tick` in place each step (no launch parameter to repack)."""
+    e = e0 + wp.tid()
+    t = tick[0]
+    k = tick[1]
     if t == 0:
         start_episode(e, c, s)
     act_episode(e, mode, k, c, d, s)
@@ -179,14 +182,17 @@ def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
 
 
 @wp.kernel
-def observe_kernel(linked: wp.bool, clock: wp.float64, c: Constants, s: Episodes, link: Link):
-    """The readings and metric sums of episode e = tid after physics on the host; `linked`:
-    first the poses from MuJoCo's qpos (else the host wrote them), and last the flags of
-    MuJoCo's checks at time `clock` s (`physics_flag`)."""
-    e = wp.tid()
+def observe_kernel(
+    linked: wp.bool, clock: wp.array(dtype=wp.float64), e0: wp.int32, c: Constants,
+    s: Episodes, link: Link,
+):  # fmt: skip
+    """The readings and metric sums of episode e = e0 + tid after physics on the host;
+    `linked`: first the poses from MuJoCo's qpos (else the host wrote them), and last the
+    flags of MuJoCo's checks at time clock[0] s (`physics_flag`)."""
+    e = e0 + wp.tid()
     if linked:
         for r in range(s.poses.shape[1]):
             free_joint_pose(e, r, link, s.poses)
     observe_episode(e, c, s)
     if linked:
-        link.flags[e] = physics_flag(e, clock, link)
+        link.flags[e] = physics_flag(e, clock[0], link)

@@ -153,7 +153,7 @@ def twin_engines(
     Raises:
         EngineMismatch: the engines' results differ on a configuration.
     """
-    from museum_mj.engine.episodes import kernel_threads
+    from museum_mj.engine.shares import kernel_threads
     from museum_mj.episode import run_episodes
 
     out: dict[str, dict[str, Any]] = {}
