@@ -110,13 +110,15 @@ def test_a_batch_equals_its_episodes_alone() -> None:
 
 
 def test_the_twins_episodes_are_the_same_on_any_number_of_host_threads() -> None:
-    """Each thread runs a contiguous share of the batch (3 threads: 2, 2 and 3 of the 7
-    episodes): every result and the whole final state equal the one-thread run's."""
+    """The threads take the batch's contiguous shares as they come, while a pool thread
+    draws the next block into the other of two buffers (three blocks: both buffers, then
+    the first again): every result and the whole final state equal the one-thread run's."""
     sc = Scenario.preset("3t3r", "heterogeneous")
     seeds = [7, 3, 11, 0, 5, 2, 9]
-    one, one_state = run_compiled_state(sc, "learning", "kinematic", seeds, BLOCK + 20, threads=1)
+    steps = 2 * BLOCK + 20
+    one, one_state = run_compiled_state(sc, "learning", "kinematic", seeds, steps, threads=1)
     for threads in (2, 3, 16):  # 16: capped at one thread per episode
-        got, state = run_compiled_state(sc, "learning", "kinematic", seeds, BLOCK + 20,
+        got, state = run_compiled_state(sc, "learning", "kinematic", seeds, steps,
                                         threads=threads)  # fmt: skip
         for g, w in zip(got, one, strict=True):
             assert_same_result(g, w)
@@ -145,6 +147,30 @@ def test_the_step_by_step_path_is_the_same_on_any_number_of_host_threads(backend
     assert_same_views(got_views, want_views)
     if want_poses is not None:
         np.testing.assert_array_equal(got_poses, want_poses)
+
+
+def test_the_shares_cover_the_batch_once_in_order_and_every_launch_runs() -> None:
+    from museum_mj.engine.shares import Shares
+
+    for n, threads, per_thread in ((7, 2, 4), (100, 2, 4), (3, 2, 4), (10, 1, 1), (5, 3, 1)):
+        with Shares(n, threads, per_thread) as shares:
+            starts = [a for a, _ in shares.bounds]
+            assert [b for _, b in shares.bounds] == [*starts[1:], n] and starts[0] == 0
+            assert len(shares.bounds) == min(n, threads * per_thread)
+            assert all(b > a for a, b in shares.bounds)
+            ran: list[int] = []
+            shares.launch([Recorded(i, ran) for i in range(len(shares.bounds))])
+            assert sorted(ran) == list(range(len(shares.bounds)))
+
+
+class Recorded:
+    """A stand-in for a recorded launch: appends its number to `ran` when launched."""
+
+    def __init__(self, i: int, ran: list[int]):
+        self.i, self.ran = i, ran
+
+    def launch(self) -> None:
+        self.ran.append(self.i)
 
 
 def test_the_host_threads_come_from_the_call_the_variable_or_the_cores(monkeypatch) -> None:

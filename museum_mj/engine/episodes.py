@@ -8,8 +8,9 @@ gives the same result alone or in any batch, and the same as the reference engin
 
 Two ways to run (`museum_mj.engine.step`):
 
-- the kinematic twin by name, without per-step hooks: one `step_kernel` launch per block of
-  steps, nothing else on the host;
+- the kinematic twin by name, without per-step hooks: per block of steps one `step_kernel`
+  launch per share (`PIECES_PER_THREAD` shares per thread), while a pool thread draws the
+  next block into a second `Draws`;
 - any backend (MuJoCo, or a batch passed in), or the twin with `record_trace` or `on_step`:
   per step `act_kernel`, then the backend's physics with those wheels and targets, then
   `observe_kernel` on its poses. On MuJoCo the kernels write the commands into MuJoCo's
@@ -213,18 +214,33 @@ def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
     return seeds, steps
 
 
+PIECES_PER_THREAD = 4  # the twin's shares per thread: blocks are long, a launch is cheap
+
+
 def _run_blocks(sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws,
                 s: st.Episodes, streams: list, learning: bool, threads: int) -> None:  # fmt: skip
-    """The twin alone: per block of steps, the host draws every episode's numbers, then each
-    share's thread launches `step_kernel` on its episodes (`engine.shares`)."""
-    with Shares(len(streams), threads) as shares:
-        launches = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])
-        for t0 in range(0, steps, BLOCK):
-            st.draw_into(d, sc, streams, learning)
-            for launch in launches:
+    """The twin alone: per block of steps, the threads launch `step_kernel` on the shares of
+    the episodes (`engine.shares`) while a pool thread draws every episode's numbers for the
+    next block into the other of two `Draws` (then takes shares too)."""
+    blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
+    buffers = [d, st.draws(sc, len(streams), learning)] if len(blocks) > 1 else [d]
+    with Shares(len(streams), threads, PIECES_PER_THREAD) as shares:
+        launches = [shares.record(kernel.step_kernel,
+                                  lambda e0, b=b: [mode, 0, 0, 1, e0, c, b, s])
+                    for b in buffers]  # fmt: skip
+        st.draw_into(buffers[0], sc, streams, learning)
+        for i, (t0, n_steps) in enumerate(blocks):
+            now = launches[i % len(buffers)]
+            for launch in now:
                 launch.set_param_at_index(1, t0)
-                launch.set_param_at_index(3, min(BLOCK, steps - t0))
-            shares.launch(launches)
+                launch.set_param_at_index(3, n_steps)
+            ahead = None
+            if i + 1 < len(blocks):
+                after = buffers[(i + 1) % len(buffers)]
+                ahead = shares.submit(lambda b=after: st.draw_into(b, sc, streams, learning))
+            shares.launch(now)
+            if ahead is not None:
+                ahead.result()
 
 
 def _run_stepwise(

@@ -3,9 +3,12 @@ kernel on its own share.
 
 Warp's CPU kernels run on the thread that launches them, one episode after another, and the
 native call releases the GIL: T threads each launching a kernel over 1/T of the episodes run
-it T times as fast, on T cores. Every engine kernel takes the first episode of its launch
-(`e0`), so share i is a launch of dim `stop - start` from `start`. The episodes are
-independent, so the results do not depend on the number of shares.
+it up to T times as fast, on T cores. Every engine kernel takes the first episode of its
+launch (`e0`), so share i is a launch of dim `stop - start` from `start`. With several
+shares per thread each thread takes the next share left, so a core that another job slows
+takes fewer; the pool also runs other work beside the launches (`submit`: the twin's next
+block of draws). The episodes are independent, so the results do not depend on the number
+of shares or threads.
 """
 
 from __future__ import annotations
@@ -51,13 +54,15 @@ def kernel_threads(n_episodes: int, threads: int | None = None) -> int:
 
 
 class Shares:
-    """`threads` contiguous shares of `n_episodes` and the threads that launch on them (this
-    thread runs the first share; a pool of threads - 1 the others). Use as a context."""
+    """Contiguous shares of `n_episodes`, `per_thread` for each of `threads` threads, and
+    the threads that launch on them: this one and a pool of threads - 1, each taking the
+    next share not yet taken until none is left (so that a core slowed by another job takes
+    fewer). Use as a context."""
 
-    def __init__(self, n_episodes: int, threads: int):
-        self.bounds = [
-            (n_episodes * i // threads, n_episodes * (i + 1) // threads) for i in range(threads)
-        ]
+    def __init__(self, n_episodes: int, threads: int, per_thread: int = 1):
+        n = max(1, min(n_episodes, threads * per_thread))
+        self.bounds = [(n_episodes * i // n, n_episodes * (i + 1) // n) for i in range(n)]
+        self.threads = threads
         self._pool = ThreadPoolExecutor(max(1, threads - 1))  # no thread starts before a submit
 
     def record(self, kernel: Any, inputs: Callable[[int], Sequence[Any]]) -> list[Any]:
@@ -70,11 +75,16 @@ class Shares:
         ]  # fmt: skip
 
     def launch(self, launches: Sequence[Any]) -> None:
-        """Every share's launch at once; returns when all have ended."""
-        others = [self._pool.submit(launch.launch) for launch in launches[1:]]
-        launches[0].launch()
+        """Every share's launch, on the threads at once; returns when all have ended."""
+        queue = iter(launches)  # one share per next(): atomic under the GIL
+        others = [self._pool.submit(_drain, queue) for _ in range(self.threads - 1)]
+        _drain(queue)
         for other in others:
             other.result()
+
+    def submit(self, work: Callable[[], Any]) -> Any:
+        """`work` on one of the pool's threads (a Future), beside the launches."""
+        return self._pool.submit(work)
 
     def __enter__(self) -> Shares:
         return self
@@ -83,3 +93,8 @@ class Shares:
         self, kind: type[BaseException] | None, err: BaseException | None, tb: TracebackType | None
     ) -> None:
         self._pool.shutdown(wait=True)
+
+
+def _drain(queue: Any) -> None:
+    for launch in queue:
+        launch.launch()

@@ -105,7 +105,8 @@ def alternate_times(runs: dict[str, Run], repeats: int) -> dict[str, list[float]
     return times
 
 
-ONE_THREAD = "compiled_1_thread"  # the compiled twin on one host thread, beside its default
+# the compiled twin's kernels on one host thread (its draws still on a second), beside its default
+ONE_THREAD = "compiled_1_thread"
 
 
 def side_by_side(runs: dict[str, Run], repeats: int, what: str) -> dict[str, list[float]]:
