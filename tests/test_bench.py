@@ -60,7 +60,10 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     for by_batch in twin["episode_steps_per_s"].values():
         assert by_batch.keys() == {"2", "3"}
         for batch, r in by_batch.items():
-            assert r["steps"] == bench_twin.run_steps(TINY.twin_work, int(batch))
+            short = bench_twin.run_steps(TINY.twin_work, int(batch))
+            long = bench_twin.run_steps(TINY.twin_work * bench_twin.LONG_RUN, int(batch))
+            assert r["steps"] == {"reference": short, "compiled": long, **(
+                {bench_twin.ONE_THREAD: long} if bench_twin.ONE_THREAD in r else {})}  # fmt: skip
             check_rates(r, ENGINES)
     mj = report["mujoco"]
     assert mj["batch_episodes"] == TINY.batch and mj["threads"] == 2

@@ -6,7 +6,7 @@ step of one episode); each configuration's engines are first checked to give equ
 on the very episodes then timed (a difference: one line, exit 1), then timed alternately.
 - twin: 1t2r and 3t3r on the kinematic twin, one process, at batch 100 and at the sweep's
   batch (`museum_mj.lab.grid.BATCH_EPISODES`), compiled (on a host thread per core, and on
-  one) beside reference (`museum_mj.lab.bench_twin`);
+  one; its timed runs `LONG_RUN` times longer) beside reference (`museum_mj.lab.bench_twin`);
 - mujoco: both scenarios at batch 100 on 2 threads, and the 3t3r pipeline against a replay of
   its own recorded commands with no controller, physics only (pipeline / replay; the replay's
   thread scaling from 1 to 2 threads; `museum_mj.lab.bench_mujoco`);
@@ -45,6 +45,7 @@ from museum_mj.lab.bench_mujoco import format_mujoco, mujoco_engines
 from museum_mj.lab.bench_render import measure_fps as measure_fps  # re-exported, as before
 from museum_mj.lab.bench_render import render_fps
 from museum_mj.lab.bench_twin import (
+    LONG_RUN,
     SCENARIOS,
     compile_times,
     format_compile,
@@ -88,14 +89,16 @@ def pipeline(
     return nsim * control_steps / (time.perf_counter() - start)
 
 
-def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, workers: int
-                ) -> list[float]:  # fmt: skip
+def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int | dict[str, int],
+                workers: int) -> list[float]:  # fmt: skip
     """For each (scenario, engine) of `jobs`, the summed episode-steps/s of `workers`
     processes each running `pipeline` on the kinematic twin at once, as the sweep does (one
-    process per core, one thread each); one pool of spawned processes serves every job."""
+    process per core, one thread each), for `steps` control steps (or per engine); one pool
+    of spawned processes serves every job."""
     twin = backend_table.twin()
+    per = steps if isinstance(steps, dict) else {e: steps for _, e in jobs}
     if workers == 1:
-        return [pipeline(sc, twin, batch, steps, e) for sc, e in jobs]
+        return [pipeline(sc, twin, batch, per[e], e) for sc, e in jobs]
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -103,7 +106,7 @@ def sweep_rates(jobs: list[tuple[Scenario, str]], batch: int, steps: int, worker
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         return [
             float(sum(pool.map(pipeline, [sc] * workers, [twin] * workers, [batch] * workers,
-                               [steps] * workers, [e] * workers, [1] * workers)))
+                               [per[e]] * workers, [e] * workers, [1] * workers)))
             for sc, e in jobs
         ]  # fmt: skip
 
@@ -146,7 +149,8 @@ def run_bench(quick: bool, cold_compile: bool = False, engine: str | None = None
     batches = sorted({size.batch, sweep_batch})
     twin = twin_engines(engines, batches, size.twin_work, size.repeats)
     mj = mujoco_engines(engines, size.batch, size.mujoco_steps, size.repeats)
-    steps = run_steps(size.twin_work, sweep_batch)
+    steps = {e: run_steps(size.twin_work * (LONG_RUN if e == "compiled" else 1), sweep_batch)
+             for e in engines}  # fmt: skip
     jobs = [(Scenario.preset(n), e) for n in SCENARIOS for e in engines]
     swept = iter(sweep_rates(jobs, sweep_batch, steps, size.workers))
     sweep = {n: {e: next(swept) for e in engines} for n in SCENARIOS}

@@ -107,12 +107,20 @@ def alternate_times(runs: dict[str, Run], repeats: int) -> dict[str, list[float]
 
 # the compiled twin's kernels on one host thread (its draws still on a second), beside its default
 ONE_THREAD = "compiled_1_thread"
+# The compiled twin's timed runs do this many times the reference's work: a run's set-up and
+# results (each episode's streams, start poses, the learner's report: ~50 ms for 100
+# episodes on either engine) would be a quarter of a 2048-step run at ~1 M episode-steps/s,
+# and are 2-3 % of the sweep's 20000-step episodes, which the rate is for.
+LONG_RUN = 10
 
 
-def side_by_side(runs: dict[str, Run], repeats: int, what: str) -> dict[str, list[float]]:
-    """`alternate_times` of each engine's run, after `check_equal` on a first, untimed run
-    (and, with a `ONE_THREAD` run, the check that it equals the compiled run on its threads)."""
-    first = {engine: run() for engine, run in runs.items()}
+def side_by_side(
+    checks: dict[str, Run], runs: dict[str, Run], repeats: int, what: str
+) -> dict[str, list[float]]:
+    """`alternate_times` of each engine's run, after `check_equal` on the `checks` (untimed
+    runs of the same episodes and steps on each engine; with a `ONE_THREAD` one, also the
+    check that it equals the compiled run on its threads)."""
+    first = {engine: run() for engine, run in checks.items()}
     check_equal(first, what)
     if ONE_THREAD in first and not same_results(first[ONE_THREAD], first["compiled"]):
         raise EngineMismatch(
@@ -122,13 +130,16 @@ def side_by_side(runs: dict[str, Run], repeats: int, what: str) -> dict[str, lis
     return alternate_times(runs, repeats)
 
 
-def rates(times: dict[str, list[float]], work: int) -> dict[str, float]:
-    """{engine: `work` (episode-steps per run) / median time, episode-steps/s}, and "ratio"
-    (compiled / reference) when both engines ran: the median of each round's ratio, which the
-    machine's drifting load moves less than the ratio of the medians (the same in one round)."""
-    out = {k: work / float(np.median(v)) for k, v in times.items()}
+def rates(times: dict[str, list[float]], work: int | dict[str, int]) -> dict[str, float]:
+    """{engine: `work` (episode-steps per run, or per engine) / median time, episode-steps/s},
+    and "ratio" (compiled / reference) when both engines ran: the median of each round's
+    ratio, which the machine's drifting load moves less than the ratio of the medians (the
+    same in one round)."""
+    per = work if isinstance(work, dict) else dict.fromkeys(times, work)
+    out = {k: per[k] / float(np.median(v)) for k, v in times.items()}
     if {"compiled", "reference"} <= times.keys():
-        out["ratio"] = paired_ratio(times["reference"], times["compiled"])
+        scale = per["compiled"] / per["reference"]
+        out["ratio"] = scale * paired_ratio(times["reference"], times["compiled"])
     return out
 
 
@@ -147,10 +158,11 @@ def twin_engines(
     Args:
         engines: from `museum_mj.episode.ENGINES`; batches: episodes per batch;
         work: about the episode-steps per timed run (`run_steps`); repeats: rounds.
-    Returns: {"mode", "batches", "episode_steps_per_s": {scenario: {str(batch): {"steps",
-        "threads" (the compiled engine's host threads, `kernel_threads`), each engine's rate
-        (episode-steps/s of one process), "ratio", and `ONE_THREAD`'s rate when the
-        compiled engine runs on more than one}}}}.
+    Returns: {"mode", "batches", "episode_steps_per_s": {scenario: {str(batch): {"steps"
+        (control steps of each timed run, per engine: the compiled engine's `LONG_RUN`
+        times longer), "threads" (the compiled engine's host threads, `kernel_threads`),
+        each engine's rate (episode-steps/s of one process), "ratio", and `ONE_THREAD`'s
+        rate when the compiled engine runs on more than one}}}}.
     Raises:
         EngineMismatch: the engines' results differ on a configuration.
     """
@@ -161,15 +173,23 @@ def twin_engines(
     for name in SCENARIOS:
         sc, out[name] = Scenario.preset(name), {}
         for batch in batches:
-            seeds, steps = list(range(batch)), run_steps(work, batch)
-            runs = {e: partial(run_episodes, sc, mode, "kinematic", seeds, steps, engine=e)
+            seeds, short = list(range(batch)), run_steps(work, batch)
+            steps = {e: run_steps(work * LONG_RUN, batch) if e == "compiled" else short
+                     for e in engines}  # fmt: skip
+            checks = {e: partial(run_episodes, sc, mode, "kinematic", seeds, short, engine=e)
+                      for e in engines}  # fmt: skip
+            runs = {e: partial(run_episodes, sc, mode, "kinematic", seeds, steps[e], engine=e)
                     for e in engines}  # fmt: skip
             threads = kernel_threads(batch)
             if "compiled" in runs and threads > 1:
                 runs[ONE_THREAD] = partial(runs["compiled"], threads=1)
-            times = side_by_side(runs, repeats, f"{name} {mode}, kinematic, batch of {batch}")
+                checks[ONE_THREAD] = partial(checks["compiled"], threads=1)
+                steps[ONE_THREAD] = steps["compiled"]
+            what = f"{name} {mode}, kinematic, batch of {batch}"
+            times = side_by_side(checks, runs, repeats, what)
+            work_of = {k: batch * steps[k] for k in times}
             out[name][str(batch)] = {"steps": steps, "threads": threads,
-                                     **rates(times, batch * steps)}  # fmt: skip
+                                     **rates(times, work_of)}  # fmt: skip
     return {"mode": mode, "batches": list(batches), "episode_steps_per_s": out}
 
 
