@@ -180,6 +180,15 @@ def test_ratios_are_medians_of_paired_rounds():
     assert r["ratio"] == pytest.approx(20 / 3)  # rounds: 30, 5, 6.67; the medians' ratio: 10
 
 
+def test_a_ratio_of_runs_of_different_lengths_is_one_of_rates():
+    """The compiled twin's runs do `LONG_RUN` times the reference's work: each round's ratio
+    is of the two rates, not of the two times."""
+    times = {"compiled": [1.0, 2.0, 3.0], "reference": [30.0, 10.0, 20.0]}
+    r = bench_twin.rates(times, {"compiled": 60, "reference": 6})
+    assert r["compiled"] == 30.0 and r["reference"] == 0.3
+    assert r["ratio"] == pytest.approx(10 * 20 / 3)
+
+
 def test_first_call_reports_the_kernel_cache_it_used(tmp_path):
     """The probe runs against the cache it is given: here a copy of this process's filled
     cache (Warp keeps one folder per version under it), since an empty one compiles ~10 s."""
