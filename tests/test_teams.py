@@ -15,7 +15,7 @@ import pytest
 from museum_mj import ConfigError, Scenario
 from museum_mj.episode import EpisodeResult, run_episodes
 from museum_mj.metrics import component_cover, minimum_cover_size
-from museum_mj.sim.limits import MAX_BATCH_BYTES, batch_bytes, check_memory
+from museum_mj.sim.limits import DRAWN_BYTES, MAX_BATCH_BYTES, batch_bytes, check_memory
 from museum_mj.sim.scenario import MAX_ROBOTS, MAX_TARGETS, PRESETS
 
 
@@ -143,7 +143,10 @@ def test_memory_is_estimated_before_anything_is_built():
 
     learner = ConcurrentLearner.memory_bytes(sc, 100)
     total = sum(batch_bytes(sc, 100).values()) + sum(learner.values())
-    assert total < 100 * 2**20  # 100 episodes of 32 + 32 with the learner: under 100 MiB
+    # 100 episodes of 32 + 32 with the learner: under 256 MiB, two blocks of pre-drawn
+    # numbers included (the compiled twin draws the next while it uses one)
+    drawn = DRAWN_BYTES * 100 * (sc.n_targets + 2 * sc.n_robots + 3 * sc.n_robots)
+    assert drawn < total < 256 * 2**20
     check_memory(sc, 100, learner)
     episodes = MAX_BATCH_BYTES // (total // 100) + 1000
     with pytest.raises(ConfigError, match="GiB limit"):

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from museum_mj.sim.limits import check_memory
+from museum_mj.sim.limits import DRAWN_BYTES, check_memory
 from museum_mj.sim.scenario import LearningParams, Scenario
 from museum_mj.sim.seeding import BlockNoise
 from museum_mj.sim.sensing import Readings
@@ -99,10 +99,13 @@ class ConcurrentLearner:
     @staticmethod
     def memory_bytes(scenario: Scenario, n_episodes: int) -> dict[str, int]:
         """Bytes of the value table, its visit counts and the report's copy, by parameter:
-        (E, R, S, S, A) float64 values and (E, R, S, S) int64 visits, S = max_count + 1."""
+        (E, R, S, S, A) float64 values and (E, R, S, S) int64 visits, S = max_count + 1; and
+        its pre-drawn uniforms, A per robot per step (`museum_mj.sim.limits.DRAWN_BYTES`)."""
         size = scenario.learning.max_count + 1
+        actions = len(scenario.learning.actions)
         cells = n_episodes * scenario.n_robots * size * size
-        return {"learning.max_count": cells * (16 * len(scenario.learning.actions) + 8)}
+        drawn = DRAWN_BYTES * n_episodes * scenario.n_robots * actions
+        return {"learning.max_count": cells * (16 * actions + 8), "learning.actions": drawn}
 
     @property
     def weights(self) -> np.ndarray:

@@ -26,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from museum_mj.sim.errors import ConfigError
+from museum_mj.sim.seeding import DRAW_BLOCK
 
 
 class Museum(Protocol):
@@ -73,6 +74,7 @@ PHYSICAL_RANGES: dict[str, Range] = {
 MAX_SUBSTEPS = 1000  # physics steps per control step; the default is 2
 MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memory does not grow
 MAX_BATCH_BYTES = 2 * 1024**3  # bytes of arrays for one batch of episodes stepped together
+DRAWN_BYTES = 2 * 8 * DRAW_BLOCK  # per episode and number drawn per step: two float64 blocks
 
 
 def check_steps(value: object, where: str = "steps") -> int:
@@ -125,16 +127,20 @@ def batch_bytes(sc: Museum, n_episodes: int) -> dict[str, int]:
     exact cover (`museum_mj.metrics.minimum_cover_size`) an (E, R, M) int64 copy of the
     coverage and (E, R) bitmasks, nothing that grows with 2^R. At the bound
     (`museum_mj.sim.scenario.MAX_ROBOTS` = `MAX_TARGETS` = 32) a batch of 100 episodes is
-    about 44 MB here, 59 MB with the learner's tables (`ConcurrentLearner.memory_bytes`: 15
-    MB), far below MAX_BATCH_BYTES. Not counted: MuJoCo's own buffers, which its backend
-    allocates per episode; for 32 robots and 32 targets (measured, MuJoCo 3) the model is
-    0.6 MB, each MjData 1 MB when made and about 6 MB resident once robots touch, within a
-    29 MB reserve for contacts.
+    about 44 MB of these. Then each episode's numbers pre-drawn for `DRAW_BLOCK` steps
+    (`DRAWN_BYTES` per number drawn per step: the compiled twin holds two blocks, one drawn
+    while the other is used): the targets' heading steps and wander's uniforms, 78 MB at the
+    bound, and the learner's uniforms with its tables (`ConcurrentLearner.memory_bytes`: 93
+    MB); 216 MB in all, far below MAX_BATCH_BYTES. Not counted: MuJoCo's own buffers, which
+    its backend allocates per episode; for 32 robots and 32 targets (measured, MuJoCo 3) the
+    model is 0.6 MB, each MjData 1 MB when made and about 6 MB resident once robots touch,
+    within a 29 MB reserve for contacts.
     """
     R, M = sc.n_robots, sc.n_targets
+    drawn = DRAWN_BYTES * n_episodes  # per number drawn per step: targets' M, wander's 2 R
     return {
-        "n_targets": 208 * n_episodes * R * M,
-        "n_robots": 200 * n_episodes * R * (R + 4) + 8 * n_episodes * R,
+        "n_targets": 208 * n_episodes * R * M + drawn * M,
+        "n_robots": 200 * n_episodes * R * (R + 4) + 8 * n_episodes * R + drawn * 2 * R,
     }
 
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+DRAW_BLOCK = 512  # steps of each episode's numbers drawn at once (`BlockNoise`)
+
 STREAMS = ("start", "targets", "wander", "learner")
 
 
@@ -47,7 +49,7 @@ class BlockNoise:
         self,
         generators: Sequence[np.random.Generator],
         shape: tuple[int, ...],
-        block: int = 512,
+        block: int = DRAW_BLOCK,
         normal: bool = False,
     ):
         self._normal = normal
