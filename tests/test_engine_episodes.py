@@ -182,9 +182,13 @@ def test_the_host_threads_come_from_the_call_the_variable_or_the_cores(monkeypat
     cores = len(os.sched_getaffinity(0))
     assert kernel_threads(100 * MIN_SHARE) == cores
     assert kernel_threads(2 * MIN_SHARE - 1) == 1  # a share of fewer is not worth a thread
+    assert kernel_threads(100 * MIN_SHARE, per_step=True) == 1  # a hand-off every step
+    assert kernel_threads(100, 2, per_step=True) == 2  # unless asked for
     assert kernel_threads(1) == 1 and kernel_threads(100, 3) == 3 and kernel_threads(2, 5) == 2
     monkeypatch.setenv(THREADS_VARIABLE, "1")
     assert kernel_threads(100) == 1 and kernel_threads(100, 2) == 2  # the call decides first
+    monkeypatch.setenv(THREADS_VARIABLE, "2")
+    assert kernel_threads(100, per_step=True) == 2  # the variable is asking
     for bad in ("0", "two", "-1", ""):
         monkeypatch.setenv(THREADS_VARIABLE, bad)
         with pytest.raises(ConfigError, match=f"^{THREADS_VARIABLE}: need a positive integer"):

@@ -21,8 +21,8 @@ Two ways to run (`museum_mj.engine.step`):
   on Warp's CPU device the host reads and writes the engine's state in place.
 
 Every launch is split into contiguous shares of the episodes, one per host thread
-(`engine.shares`, `kernel_threads`: one per core by default); the results do not depend on
-it.
+(`engine.shares`, `kernel_threads`: by default one per core for the twin's blocks, one for
+launches made every step); the results do not depend on it.
 
 The results are the reference's `EpisodeResult`s, built by the same code from the metric
 sums and, for the learner, its values, visits and (1, 1) trace.
@@ -114,18 +114,19 @@ def _run(
     """The episodes' results and the engine's final state (its arrays, not copied)."""
     sc = scenario
     seeds, steps = _checked(sc, mode, seeds, steps)
-    threads = kernel_threads(len(seeds), threads)
     sim: BatchBackend | None = None
     if isinstance(backend, BatchBackend):
         sim = backend
         sim.reset(seeds)
     elif backend != backend_table.twin():  # the twin itself runs in the kernels
         sim = make_batch(sc, backend, seeds)
+    blocks = sim is None and not record_trace and on_step is None  # the twin, in blocks
+    threads = kernel_threads(len(seeds), threads, per_step=not blocks)
     learning = mode == "learning"
     poses = sim.robot_poses() if sim else None
     c, d, s, streams = _prepare(sc, seeds, steps, learning, poses)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
-    if sim is None and not record_trace and on_step is None:
+    if blocks:
         _run_blocks(*args, threads)
         trace = None
     else:
@@ -181,7 +182,7 @@ def run_fixed_weights(
     c, d, s, streams = _prepare(sc, seeds, steps, False, poses)
     s.weights.numpy()[:] = w
     _run_stepwise(sc, kernel.MODE_FIXED, steps, c, d, s, streams, False, sim, False, None, until,
-                  kernel_threads(len(seeds)))  # fmt: skip
+                  kernel_threads(len(seeds), per_step=True))  # fmt: skip
 
 
 def _prepare(sc: Scenario, seeds: list[int], steps: int, learning: bool,

@@ -29,11 +29,13 @@ THREADS_VARIABLE = "MUSEUM_MJ_KERNEL_THREADS"  # the default of `kernel_threads`
 MIN_SHARE = 16
 
 
-def kernel_threads(n_episodes: int, threads: int | None = None) -> int:
+def kernel_threads(n_episodes: int, threads: int | None = None, per_step: bool = False) -> int:
     """Host threads running the compiled engine's kernels on `n_episodes`: `threads`, else the
     variable `MUSEUM_MJ_KERNEL_THREADS`, else one per core this process may use but at most
-    one per `MIN_SHARE` episodes; always at most one per episode. The episodes' results do
-    not depend on it.
+    one per `MIN_SHARE` episodes, or one for launches made every control step (`per_step`:
+    MuJoCo's act and observe, a hooked twin), whose hand-off to another thread each step
+    costs what it saves (measured: the same step time on MuJoCo, 10 % slower on the twin
+    step by step); always at most one per episode. The results do not depend on it.
 
     Raises:
         ConfigError: a count or a variable that is not a positive integer.
@@ -43,7 +45,7 @@ def kernel_threads(n_episodes: int, threads: int | None = None) -> int:
         if chosen is None:
             cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
                 os.cpu_count() or 1)  # fmt: skip
-            threads = max(1, min(cores, n_episodes // MIN_SHARE))
+            threads = 1 if per_step else max(1, min(cores, n_episodes // MIN_SHARE))
         elif not chosen.strip().isdigit() or int(chosen) < 1:
             raise ConfigError(f"{THREADS_VARIABLE}: need a positive integer, got {chosen!r}")
         else:
