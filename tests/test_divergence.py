@@ -44,15 +44,13 @@ def test_nan_velocity_raises_naming_episode_seed_and_step():
     assert "\n" not in message
 
 
-def test_non_finite_state_is_caught_even_if_mujoco_says_nothing(monkeypatch):
+def test_non_finite_state_is_caught_even_if_mujoco_says_nothing():
     batch = make_batch(Scenario.preset("1t2r"), "mujoco", seeds=[7])
-    step = batch._batch.step
 
-    def step_then_corrupt(**kwargs):
-        step(**kwargs)
-        batch._qpos[0, batch.index.root_qpos[0]] = np.inf  # robot 0's x
+    def robot_0_x(b) -> None:
+        b._qpos[0, b.index.root_qpos[0]] = np.inf
 
-    monkeypatch.setattr(batch._batch, "step", step_then_corrupt)
+    _corrupted(batch, 0, robot_0_x)
     with pytest.raises(SimulationDiverged, match=r"non-finite .* episode 0 \(seed 7\) at control"):
         batch.step()
     assert batch._warnings[..., 0].sum() == 0  # no warning counter would have told

@@ -254,17 +254,6 @@ def _run_stepwise(
     the host between act and observe, each kernel launched by `threads` threads on their
     shares of the episodes; the (steps, E, R) weight trace if asked for; stops early when
     `until(t, views)` is True (`run_fixed_weights`)."""
-    with Shares(len(streams), threads) as shares:
-        return _stepwise(sc, mode, steps, c, d, s, streams, learning, sim, record_trace,
-                         on_step, until, shares)  # fmt: skip
-
-
-def _stepwise(
-    sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
-    streams: list, learning: bool, sim: BatchBackend | None, record_trace: bool,
-    on_step: Callable[[StepView], None] | None,
-    until: Callable[[int, dict[str, np.ndarray]], bool] | None, shares: Shares,
-) -> np.ndarray | None:  # fmt: skip
     n = len(streams)
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
     # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
@@ -273,51 +262,52 @@ def _stepwise(
     tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the draw block
     clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after the step
     ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()  # views, in place
-    if sim is None:
-        act = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])
-    else:
-        act = shares.record(kernel.act_kernel,
-                            lambda e0: [mode, tick, e0, linked, c, d, s, link])  # fmt: skip
-        observe = shares.record(kernel.observe_kernel,
-                                lambda e0: [linked, clock, e0, c, s, link])  # fmt: skip
-
-    def observe_flags(now: float) -> np.ndarray:
-        """The observe kernel after MuJoCo's step, and its flags for the checks at `now` s."""
-        clocks[0] = now
-        shares.launch(observe)
-        return flags
-
-    views = {key: getattr(s, key).numpy() for key in
-             ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")}  # fmt: skip
+    keys = ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")
+    views = {key: getattr(s, key).numpy() for key in keys}  # in place
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
-    for t in range(steps):
-        if t % BLOCK == 0:
-            st.draw_into(d, sc, streams, learning)
-        ticks[:] = t, t % BLOCK
-        if sim is None:  # the twin's step_kernel takes them as parameters
-            for launch in act:
-                launch.set_param_at_index(1, t)
-                launch.set_param_at_index(2, t % BLOCK)
-        shares.launch(act)
-        if trace is not None:
-            trace[t] = views["weights"]
-        if linked:
-            sim.step_written(views["wheels"].copy(), views["target_pos"].copy(), observe_flags)
-        elif on_arrays:
-            sim.step_arrays(s.wheels, s.target_pos, s.poses)
+    with Shares(n, threads) as shares:
+        if sim is None:
+            act = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])
+        else:
+            act = shares.record(kernel.act_kernel,
+                                lambda e0: [mode, tick, e0, linked, c, d, s, link])  # fmt: skip
+            observe = shares.record(kernel.observe_kernel,
+                                    lambda e0: [linked, clock, e0, c, s, link])  # fmt: skip
+
+        def observe_flags(now: float) -> np.ndarray:
+            """The observe kernel after MuJoCo's step, and its flags for the checks at `now` s."""
+            clocks[0] = now
             shares.launch(observe)
-        elif sim is not None:
-            sim.step_with(views["wheels"].copy(), views["target_pos"].copy())
-            views["poses"][:] = sim.robot_poses()
-            shares.launch(observe)
-        if on_step is not None:
-            on_step(StepView(t, (t + 1) * sc.control_dt, views["poses"].copy(),
-                             views["target_pos"].copy(), views["weights"].copy(),
-                             views["target_seen"].sum(axis=1),
-                             views["wheels"].copy()))  # fmt: skip
-        if until is not None and until(t, views):
-            break
-    return trace
+            return flags
+
+        for t in range(steps):
+            if t % BLOCK == 0:
+                st.draw_into(d, sc, streams, learning)
+            ticks[:] = t, t % BLOCK
+            if sim is None:  # the twin's step_kernel takes them as parameters
+                for launch in act:
+                    launch.set_param_at_index(1, t)
+                    launch.set_param_at_index(2, t % BLOCK)
+            shares.launch(act)
+            if trace is not None:
+                trace[t] = views["weights"]
+            if linked:
+                sim.step_written(views["wheels"].copy(), views["target_pos"].copy(), observe_flags)
+            elif on_arrays:
+                sim.step_arrays(s.wheels, s.target_pos, s.poses)
+                shares.launch(observe)
+            elif sim is not None:
+                sim.step_with(views["wheels"].copy(), views["target_pos"].copy())
+                views["poses"][:] = sim.robot_poses()
+                shares.launch(observe)
+            if on_step is not None:
+                on_step(StepView(t, (t + 1) * sc.control_dt, views["poses"].copy(),
+                                 views["target_pos"].copy(), views["weights"].copy(),
+                                 views["target_seen"].sum(axis=1),
+                                 views["wheels"].copy()))  # fmt: skip
+            if until is not None and until(t, views):
+                break
+        return trace
 
 
 def _results(sc: Scenario, mode: str, backend: str, seeds: list[int], steps: int,

@@ -176,10 +176,9 @@ def twin_engines(
             seeds, short = list(range(batch)), run_steps(work, batch)
             steps = {e: run_steps(work * LONG_RUN, batch) if e == "compiled" else short
                      for e in engines}  # fmt: skip
-            checks = {e: partial(run_episodes, sc, mode, "kinematic", seeds, short, engine=e)
-                      for e in engines}  # fmt: skip
-            runs = {e: partial(run_episodes, sc, mode, "kinematic", seeds, steps[e], engine=e)
-                    for e in engines}  # fmt: skip
+            run = partial(run_episodes, sc, mode, "kinematic", seeds)
+            checks = {e: partial(run, short, engine=e) for e in engines}
+            runs = {e: partial(run, steps[e], engine=e) for e in engines}
             threads = kernel_threads(batch)
             if "compiled" in runs and threads > 1:
                 runs[ONE_THREAD] = partial(runs["compiled"], threads=1)
