@@ -17,30 +17,13 @@ from typing import Any
 import numpy as np
 
 from museum_mj.sim.backends import BatchBackend, make_batch
+from museum_mj.sim.backends.mujoco import STATE_FIELDS
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 DEFAULT_MAX_CYCLES = 20000  # control steps: the paper's 640 s
-# MjData fields of mjSTATE_INTEGRATION, the state rows of a mujoco.batch.Batch
-STATE_FIELDS = (
-    "time",
-    "qpos",
-    "qvel",
-    "act",
-    "history",
-    "qacc_warmstart",
-    "ctrl",
-    "qfrc_applied",
-    "xfrc_applied",
-    "eq_active",
-    "mocap_pos",
-    "mocap_quat",
-    "userdata",
-    "plugin_state",
-    "plastic",
-)
 # what MujocoBackend.__init__ builds from the scenario and binds to its batch
 REBUILT = frozenset(
-    {"model", "index", "_batch", "_qpos", "_qvel", "_ctrl", "_mocap", "_time", "_warnings"}
+    {"model", "index", "_batch", "_qpos", "_qvel", "_ctrl", "_mocap", "_time", "_warnings", "_lanes"}
 )
 
 

@@ -72,10 +72,13 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     replay = mj["replay"]
     assert replay["same_trajectory"] is True  # the replay retraces the pipeline's motion
     raw = replay["control_steps_per_s"]
-    assert positive(raw["1_thread"]) and positive(raw["2_threads"])
+    assert positive(raw["1_thread"]) and positive(raw["2_threads"]) and positive(raw["2_lanes"])
     assert replay["thread_scaling"] == pytest.approx(raw["2_threads"] / raw["1_thread"])
+    fastest = max(raw["2_threads"], raw["2_lanes"])  # one round: its faster replay
     for e, ratio in mj["pipeline_to_replay_ratio"].items():
-        assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / raw["2_threads"])
+        assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / fastest)
+        assert mj["pipeline_to_batch_replay_ratio"][e] == pytest.approx(
+            mj["episode_steps_per_s"]["3t3r"][e] / raw["2_threads"])  # fmt: skip
     grid = report["paper_grid"]
     assert grid["kinematic_batch_episodes"] == SWEEP_BATCH and grid["kinematic_workers"] == 2
     sweep, mj_rates = grid["kinematic_sweep_episode_steps_per_s"], mj["episode_steps_per_s"]
@@ -97,7 +100,7 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     assert positive(report["render_fps"]) or report["render_fps"] is None
     text = bench.format_report(report)
     for line in ("results equal on every configuration timed", "3t3r  batch     3",
-                 "same trajectory as the pipeline: yes", "pipeline / replay: compiled",
+                 "same trajectory as the pipeline: yes", "pipeline / replay (the faster): compiled",
                  "kinematic (2 sweep workers, batch of 3)", "R  3:",
                  "up to the bound of 32"):  # fmt: skip
         assert line in text, line

@@ -20,6 +20,7 @@ import pytest
 from museum_mj import Scenario, make_batch
 from museum_mj.sim.backends import SimulationDiverged
 from museum_mj.sim.backends import mujoco as mujoco_backend
+from museum_mj.sim.backends.mujoco import MujocoBackend
 
 # Inside every documented range (museum_mj.sim.limits), yet unstable at the 16 ms timestep:
 # the stiffest velocity servo (10 N m s/rad, 100 N m) on a near-weightless wheel (1e-6 kg m^2
@@ -47,10 +48,10 @@ def test_nan_velocity_raises_naming_episode_seed_and_step():
 def test_non_finite_state_is_caught_even_if_mujoco_says_nothing():
     batch = make_batch(Scenario.preset("1t2r"), "mujoco", seeds=[7])
 
-    def robot_0_x(b) -> None:
-        b._qpos[0, b.index.root_qpos[0]] = np.inf
+    def robot_0_x(arrays, row, index) -> None:
+        arrays["qpos"][row, index.root_qpos[0]] = np.inf
 
-    _corrupted(batch, 0, robot_0_x)
+    _corrupted(batch, 0, robot_0_x, episode=0)
     with pytest.raises(SimulationDiverged, match=r"non-finite .* episode 0 \(seed 7\) at control"):
         batch.step()
     assert batch._warnings[..., 0].sum() == 0  # no warning counter would have told
@@ -135,63 +136,119 @@ def test_run_refuses_the_configurations_that_used_to_diverge(tmp_path, config, f
     assert len(lines) == 1 and field in lines[0], res.stderr
 
 
-def _corrupted(batch, at_step: int, corrupt) -> None:
-    """Make MuJoCo's `at_step`-th control step (0-based) end with `corrupt(batch)` applied."""
+def _corrupted(batch, at_step: int, corrupt, episode: int = 1) -> None:
+    """Make MuJoCo's `at_step`-th control step (0-based) end with `corrupt(arrays, row,
+    index)` applied to the episode's row of the batch's bound arrays."""
     step, calls = batch._batch.step, []
 
     def step_then_corrupt(**kwargs):
         step(**kwargs)
         calls.append(1)
         if len(calls) == at_step + 1:
-            corrupt(batch)
+            corrupt(batch.bound_arrays(), episode, batch.index)
 
     batch._batch.step = step_then_corrupt
 
 
-def _nan_velocity(batch) -> None:
-    batch._qvel[1, batch.index.root_qvel[0]] = np.nan
+def _corrupted_lanes(monkeypatch, corruptions: dict[int, tuple[int, object]]) -> None:
+    """Make every lane's physics end, at the control step corruptions[episode][0], with
+    corruptions[episode][1](arrays, row, index) applied to that episode's row of the lane."""
+    from museum_mj.sim.backends.mujoco_lanes import Lane
+
+    step = Lane.step_physics
+
+    def step_then_corrupt(lane: Lane) -> None:
+        step(lane)
+        for episode, (at_step, corrupt) in corruptions.items():
+            if lane.first <= episode < lane.first + lane.n and lane.step_count == at_step:
+                corrupt(lane.bound_arrays(), episode - lane.first, lane.sim.index)
+
+    monkeypatch.setattr(Lane, "step_physics", step_then_corrupt)
 
 
-def _inf_position(batch) -> None:
-    batch._qpos[1, batch.index.root_qpos[1] + 1] = np.inf
+def _nan_velocity(arrays, row, index) -> None:
+    arrays["qvel"][row, index.root_qvel[0]] = np.nan
 
 
-def _clock_reset(batch) -> None:
-    batch._time[1] = 0.0
+def _inf_position(arrays, row, index) -> None:
+    arrays["qpos"][row, index.root_qpos[1] + 1] = np.inf
 
 
-def _warning(batch) -> None:
-    batch._warnings[1, int(mujoco.mjtWarning.mjWARN_BADQACC), 0] += 1
+def _clock_reset(arrays, row, index) -> None:
+    arrays["time"][row] = 0.0
 
 
+def _warning(arrays, row, index) -> None:
+    arrays["warnings"][row, int(mujoco.mjtWarning.mjWARN_BADQACC)] += 1
+
+
+@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("corrupt", [_nan_velocity, _inf_position, _clock_reset, _warning])
-def test_the_compiled_engine_stops_a_failing_episode_as_the_host_checks_do(corrupt):
+def test_the_compiled_engine_stops_a_failing_episode_as_the_host_checks_do(
+    corrupt, threads, monkeypatch
+):
     """The compiled engine's observe kernel flags the episode (`engine.step.physics_flag`),
-    and the host's checks then name it: the reference engine's error, word for word."""
+    and the host's checks then name it: the reference engine's error, word for word, on
+    one MuJoCo thread and in lanes (2 threads: episode 1 in the second lane)."""
     from museum_mj.episode import run_episodes
 
     sc, seeds = Scenario.preset("1t2r"), [5, 6, 7]
-    messages = {}
-    for engine in ("reference", "compiled"):
-        batch = make_batch(sc, "mujoco", seeds)
+    batch = MujocoBackend(sc, seeds, 1)
+    _corrupted(batch, 3, corrupt)
+    with pytest.raises(SimulationDiverged) as info:
+        run_episodes(sc, "apf", batch, seeds, 10, engine="reference")
+    want = str(info.value)
+    assert "episode 1 (seed 6) at control step 3," in want
+    batch = MujocoBackend(sc, seeds, threads)
+    if threads == 1:
         _corrupted(batch, 3, corrupt)
-        with pytest.raises(SimulationDiverged) as info:
-            run_episodes(sc, "apf", batch, seeds, 10, engine=engine)
-        messages[engine] = str(info.value)
-    assert messages["compiled"] == messages["reference"]
-    assert "episode 1 (seed 6) at control step 3," in messages["compiled"]
+    else:
+        _corrupted_lanes(monkeypatch, {1: (3, corrupt)})
+    with pytest.raises(SimulationDiverged) as info:
+        run_episodes(sc, "apf", batch, seeds, 10, engine="compiled")
+    assert str(info.value) == want
+    assert batch.step_count == 3  # stopped at the failing step
 
 
-def test_the_compiled_engine_leaves_a_healthy_batch_to_its_kernel(monkeypatch):
-    """No host check runs while no episode is flagged: the kernel's pass is the check."""
+@pytest.mark.parametrize(("early", "late"), [(0, 2), (2, 0)])
+def test_lanes_failing_at_different_steps_raise_the_earliest_as_one_batch_would(
+    early, late, monkeypatch
+):
+    """Episodes in different lanes fail at steps 2 and 5: the lanes raise the step-2 one,
+    whichever lane it is in, as the single batch does."""
+    from museum_mj.episode import run_episodes
+
+    sc, seeds = Scenario.preset("1t2r"), [5, 6, 7, 8]
+    batch = MujocoBackend(sc, seeds, 1)
+    _corrupted(batch, 2, _nan_velocity, episode=early)
+    with pytest.raises(SimulationDiverged) as info:
+        run_episodes(sc, "apf", batch, seeds, 10, engine="compiled")
+    want = str(info.value)
+    assert f"episode {early} (seed {seeds[early]}) at control step 2," in want
+    batch = MujocoBackend(sc, seeds, 2)
+    _corrupted_lanes(monkeypatch, {early: (2, _nan_velocity), late: (5, _warning)})
+    with pytest.raises(SimulationDiverged) as info:
+        run_episodes(sc, "apf", batch, seeds, 10, engine="compiled")
+    assert str(info.value) == want
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_compiled_engine_leaves_a_healthy_batch_to_its_kernel(monkeypatch, threads):
+    """No host check runs while no episode is flagged: the kernel's pass is the check (on
+    one MuJoCo thread, and in lanes)."""
     from museum_mj.episode import run_episodes
 
     sc, seeds = Scenario.preset("3t3r", group="heterogeneous"), [1, 2]
-    batch = make_batch(sc, "mujoco", seeds)
+    batch = MujocoBackend(sc, seeds, threads)
     host = []
-    monkeypatch.setattr(batch, "_check_state", lambda: host.append("state"))
-    monkeypatch.setattr(batch, "_check_warnings", lambda: host.append("warnings"))
+    check = mujoco_backend.physics_failure
+
+    def spy(*args):
+        host.append("check")
+        return check(*args)
+
+    monkeypatch.setattr(mujoco_backend, "physics_failure", spy)
     run_episodes(sc, "learning", batch, seeds, 60, engine="compiled")
     assert host == []
     run_episodes(sc, "learning", batch, seeds, 2, engine="reference")
-    assert host == ["warnings", "state"] * 2  # the reference engine's path checks on the host
+    assert host == ["check"] * 2  # the reference engine's path checks on the host

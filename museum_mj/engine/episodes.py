@@ -45,6 +45,7 @@ from museum_mj.engine import state as st
 from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.lanes import run_lanes
 from museum_mj.engine.shares import Shares, kernel_threads
 from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.metric_table import check_compiled
@@ -253,7 +254,9 @@ def _run_stepwise(
     """One step at a time: the twin in the kernel (sim None) or the backend's physics on
     the host between act and observe, each kernel launched by `threads` threads on their
     shares of the episodes; the (steps, E, R) weight trace if asked for; stops early when
-    `until(t, views)` is True (`run_fixed_weights`)."""
+    `until(t, views)` is True (`run_fixed_weights`). MuJoCo on a pool of threads, with no
+    per-step hook, runs in lanes instead (`engine.lanes`: a lane per MuJoCo thread, each
+    one kernel thread)."""
     n = len(streams)
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
     # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
@@ -265,6 +268,9 @@ def _run_stepwise(
     keys = ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")
     views = {key: getattr(s, key).numpy() for key in keys}  # in place
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
+    if linked and on_step is None and until is None and min(sim.nthread, n) > 1:
+        run_lanes(sc, mode, steps, c, d, s, streams, learning, sim, trace)
+        return trace
     with Shares(n, threads) as shares:
         if sim is None:
             act = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])

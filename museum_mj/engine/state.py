@@ -123,6 +123,7 @@ class Link:
     warnings_seen: wp.array2d(dtype=wp.int64)  # (E, mjNWARNING) their values at reset
     clock_tolerance: F64  # s
     flags: wp.array(dtype=wp.int32)  # (E,) output: nonzero where a check may fail
+    first: wp.int32  # the engine's episode e is row e - first of these arrays (a lane's)
 
 
 _VIEWS = {"qpos": (2, F64), "ctrl": (2, F64), "mocap": (3, F64), "qvel": (2, F64),
@@ -131,8 +132,9 @@ _ADDRESSES = {"root_qpos": 1, "wheel_ctrl": 2, "target_mocap": 1}
 
 
 def link(bound: dict[str, np.ndarray] | None) -> Link:
-    """The `Link` of a backend's `bound_arrays()`, its arrays seen in place; with None an
-    empty one, which the kernels never touch."""
+    """The `Link` of a backend's `bound_arrays()` (or a lane's, whose "first" is its first
+    episode), its arrays seen in place; with None an empty one, which the kernels never
+    touch."""
     k = Link()
     for key, (dims, dtype) in _VIEWS.items():
         a = None if bound is None else bound[key]
@@ -144,6 +146,7 @@ def link(bound: dict[str, np.ndarray] | None) -> Link:
         setattr(k, key, _array(np.asarray(a, dtype=np.int32), wp.int32))
     k.clock_tolerance = 0.0 if bound is None else float(bound["clock_tolerance"])
     k.flags = _zeros((0 if bound is None else len(bound["qpos"]),), wp.int32)
+    k.first = 0 if bound is None else int(bound.get("first", 0))
     return k
 
 
@@ -187,14 +190,18 @@ def draws(sc: Scenario, n_episodes: int, learning: bool) -> Draws:
     return d
 
 
-def draw_into(d: Draws, sc: Scenario, streams: Sequence[EpisodeStreams], learning: bool) -> None:
-    """The next block of every episode's numbers, in the reference's order per stream."""
+def draw_into(
+    d: Draws, sc: Scenario, streams: Sequence[EpisodeStreams], learning: bool, first: int = 0
+) -> None:
+    """The next block of the numbers of episodes first .. first + len(streams) - 1 (their
+    streams), in the reference's order per stream."""
+    rows = slice(first, first + len(streams))
     draw_block([s.targets for s in streams], (sc.n_targets,), normal=True,
-               out=d.target_noise.numpy())  # fmt: skip
-    draw_block([s.wander for s in streams], (sc.n_robots, 2), out=d.wander_u.numpy())
+               out=d.target_noise.numpy()[rows])  # fmt: skip
+    draw_block([s.wander for s in streams], (sc.n_robots, 2), out=d.wander_u.numpy()[rows])
     if learning:
         draw_block([s.learner for s in streams], (sc.n_robots, len(sc.learning.actions)),
-                   out=d.learner_u.numpy())  # fmt: skip
+                   out=d.learner_u.numpy()[rows])  # fmt: skip
 
 
 def episodes(sc: Scenario, n_episodes: int, n_walls: int, steps: int, learning: bool) -> Episodes:

@@ -138,13 +138,14 @@ def act_kernel(
         start_episode(e, c, s)
     act_episode(e, mode, k, c, d, s)
     if linked:
+        i = e - link.first
         for r in range(s.wheels.shape[1]):
-            link.ctrl[e, link.wheel_ctrl[r, 0]] = s.wheels[e, r, 0]
-            link.ctrl[e, link.wheel_ctrl[r, 1]] = s.wheels[e, r, 1]
+            link.ctrl[i, link.wheel_ctrl[r, 0]] = s.wheels[e, r, 0]
+            link.ctrl[i, link.wheel_ctrl[r, 1]] = s.wheels[e, r, 1]
         for m in range(s.target_pos.shape[1]):
-            link.mocap[e, link.target_mocap[m], 0] = s.target_pos[e, m, 0]
-            link.mocap[e, link.target_mocap[m], 1] = s.target_pos[e, m, 1]
-            link.mocap[e, link.target_mocap[m], 2] = wp.float64(0.0)
+            link.mocap[i, link.target_mocap[m], 0] = s.target_pos[e, m, 0]
+            link.mocap[i, link.target_mocap[m], 1] = s.target_pos[e, m, 1]
+            link.mocap[i, link.target_mocap[m], 2] = wp.float64(0.0)
 
 
 @wp.func(inline=True)
@@ -152,21 +153,22 @@ def free_joint_pose(e: wp.int32, r: wp.int32, link: Link, poses: wp.array3d(dtyp
     """Robot r's planar pose from its free joint's qpos, as `sim.diffdrive.free_joint_to_pose`:
     x, y and the quaternion's yaw."""
     a = link.root_qpos[r]
-    w = link.qpos[e, a + 3]
-    qx = link.qpos[e, a + 4]
-    qy = link.qpos[e, a + 5]
-    qz = link.qpos[e, a + 6]
+    i = e - link.first
+    w = link.qpos[i, a + 3]
+    qx = link.qpos[i, a + 4]
+    qy = link.qpos[i, a + 5]
+    qz = link.qpos[i, a + 6]
     two = wp.float64(2.0)
-    poses[e, r, 0] = link.qpos[e, a]
-    poses[e, r, 1] = link.qpos[e, a + 1]
+    poses[e, r, 0] = link.qpos[i, a]
+    poses[e, r, 1] = link.qpos[i, a + 1]
     poses[e, r, 2] = wp.atan2(two * (w * qz + qx * qy), wp.float64(1.0) - two * (qy * qy + qz * qz))
 
 
 @wp.func
 def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
-    """1 where episode e may fail `MujocoBackend`'s checks after its step, else 0: a qpos or
-    qvel not finite, a time off `clock` s by more than the tolerance, a warning counter
-    above its value at reset (the host's checks then name it)."""
+    """1 where row e of the link (an episode) may fail `MujocoBackend`'s checks after its
+    step, else 0: a qpos or qvel not finite, a time off `clock` s by more than the tolerance,
+    a warning counter above its value at reset (the host's checks then name it)."""
     for i in range(link.qpos.shape[1]):
         if not wp.isfinite(link.qpos[e, i]):
             return 1
@@ -195,4 +197,4 @@ def observe_kernel(
             free_joint_pose(e, r, link, s.poses)
     observe_episode(e, c, s)
     if linked:
-        link.flags[e] = physics_flag(e, clock[0], link)
+        link.flags[e - link.first] = physics_flag(e - link.first, clock[0], link)

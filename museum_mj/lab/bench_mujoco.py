@@ -6,15 +6,20 @@ contacts than the robots' own motion, so its rate is no fair denominator. Here t
 pipeline runs once recording every step's wheel speeds and target positions (`on_step`);
 the replay then steps a fresh `MujocoBackend` of the same seeds (the same start state) with
 those commands and no controller: per control step `write_commands` and `step_physics`
-only. The replay ends on the pipeline's very poses (reported as "same_trajectory"), so
-pipeline / replay is what the controllers, checks and bookkeeping cost on top of MuJoCo, on
-the same batch size and threads. Thread scaling is the replay's, on 1 and 2 threads.
+only. It runs two ways: on one batch stepped by MuJoCo's own pool ("2_threads"), and in
+lanes ("2_lanes": each thread steps its own share of the episodes on a one-thread batch,
+`MujocoBackend.lanes`, with no barrier between them), the way the compiled pipeline runs.
+Both end on the pipeline's very poses (reported as "same_trajectory"), so pipeline / replay,
+against the faster of the two in each round, is what the controllers, checks and
+bookkeeping cost on top of MuJoCo, on the same batch size and threads. Thread scaling is
+the one-batch replay's, on 1 and 2 threads.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
@@ -59,6 +64,28 @@ def replay(sim: Any, rec: Recorder, steps: int) -> float:
     return time.perf_counter() - t0
 
 
+def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
+    """`replay` in lanes: wall time, s, of each of `sim.nthread` lanes stepping its episodes
+    under the recorded commands on a thread of its own, physics only."""
+    sim.reset()
+    with sim.lanes(sim.nthread, rec.wheels[-1], rec.targets[-1]) as lanes:
+
+        def loop(lane: Any) -> None:
+            rows = slice(lane.first, lane.first + lane.n)
+            for k in range(steps):
+                lane.write_commands(rec.wheels[k, rows], rec.targets[k, rows])
+                lane.step_physics()
+            lane.step_count += steps
+
+        with ThreadPoolExecutor(max(1, len(lanes) - 1)) as pool:
+            t0 = time.perf_counter()
+            others = [pool.submit(loop, lane) for lane in lanes[1:]]
+            loop(lanes[0])
+            for other in others:
+                other.result()
+            return time.perf_counter() - t0
+
+
 def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int) -> dict[str, Any]:
     """Both scenarios in learning mode on mujoco, each engine, and the 3t3r replay.
 
@@ -66,9 +93,11 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         engines: from `museum_mj.episode.ENGINES`; batch: episodes; steps: control steps per
             run (the 1-thread replay runs half); repeats: rounds, timed alternately.
     Returns: the "mujoco" section of the bench's JSON: rates in episode-steps/s of one
-        process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads,
-        "thread_scaling", "same_trajectory"} and "pipeline_to_replay_ratio" per engine (the
-        ratios are medians of each round's ratio, `paired_ratio`).
+        process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads of
+        one batch and on 2 lanes, "thread_scaling", "same_trajectory"},
+        "pipeline_to_replay_ratio" per engine against each round's faster replay, and
+        "pipeline_to_batch_replay_ratio" against the one-batch replay (the ratios are
+        medians of each round's ratio, `paired_ratio`).
     Raises:
         EngineMismatch: the engines' results differ on a scenario.
     """
@@ -91,21 +120,28 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             rated[name] = rates(alternate_times(runs, repeats), batch * steps)
             continue
         one, two = MujocoBackend(sc, seeds, 1), MujocoBackend(sc, seeds, THREADS)
-        replay(two, rec, steps)  # the warm-up, and the check that it retraces the pipeline
-        same = rec.poses is not None and np.array_equal(two.robot_poses(), rec.poses)
-        replays = {"2": partial(replay, two, rec, steps), "1": partial(replay, one, rec, half)}
+        same = rec.poses is not None
+        for timed in (replay, replay_lanes):  # the warm-ups, and the check that they retrace
+            timed(two, rec, steps)
+            same = same and np.array_equal(two.robot_poses(), rec.poses)
+        replays = {"2": partial(replay, two, rec, steps), "lanes": partial(replay_lanes, two, rec, steps),
+                   "1": partial(replay, one, rec, half)}  # fmt: skip
         times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
         for _ in range(repeats):  # rounds: the replays (timed by `replay`), then the pipelines
             for k, timed in replays.items():
                 times[k].append(timed())
             for k, t in alternate_times(runs, 1).items():
                 times[k] += t
-        replay_times, one_thread = times.pop("2"), times.pop("1")
+        batch_times, lane_times = times.pop("2"), times.pop("lanes")
+        one_thread = times.pop("1")
         raw = {"1_thread": batch * half / float(np.median(one_thread)),
-               "2_threads": batch * steps / float(np.median(replay_times))}  # fmt: skip
-        scaling = steps / half * paired_ratio(one_thread, replay_times)
+               "2_threads": batch * steps / float(np.median(batch_times)),
+               "2_lanes": batch * steps / float(np.median(lane_times))}  # fmt: skip
+        scaling = steps / half * paired_ratio(one_thread, batch_times)
         rated[name] = rates(times, batch * steps)
-        ratio = {e: paired_ratio(replay_times, times[e]) for e in engines}
+        fastest = np.minimum(batch_times, lane_times)  # each round's faster replay
+        ratio = {e: paired_ratio(fastest, times[e]) for e in engines}
+        batch_ratio = {e: paired_ratio(batch_times, times[e]) for e in engines}
     sc = Scenario.preset("3t3r")
     return {
         "mode": "learning",
@@ -123,6 +159,7 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             "same_trajectory": bool(same),
         },
         "pipeline_to_replay_ratio": ratio,
+        "pipeline_to_batch_replay_ratio": batch_ratio,
     }
 
 
@@ -137,11 +174,14 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
     lines += [f"  {name}  {_vs(r)}" for name, r in m["episode_steps_per_s"].items()]
     lines.append(
         f"  3t3r replay of the pipeline's own commands, physics only: "
-        f"{raw['2_threads']:.0f} control steps/s on 2 threads,"
+        f"{raw['2_threads']:.0f} control steps/s on one batch of 2 threads,"
     )
     lines.append(
-        f"    {raw['1_thread']:.0f} on 1 ({m['replay']['thread_scaling']:.2f}x); "
-        f"same trajectory as the pipeline: {same}"
+        f"    {raw['2_lanes']:.0f} in 2 lanes, {raw['1_thread']:.0f} on 1 thread "
+        f"({m['replay']['thread_scaling']:.2f}x); same trajectory as the pipeline: {same}"
     )
-    lines.append("  pipeline / replay: " + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items()))
+    lines.append("  pipeline / replay (the faster): "
+                 + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items()))
+    lines.append("  pipeline / one-batch replay: " + ", ".join(
+        f"{e} {r:.3f}" for e, r in m["pipeline_to_batch_replay_ratio"].items()))
     return lines  # fmt: skip

@@ -17,7 +17,9 @@ episode, its seed and the control step:
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import mujoco.batch
@@ -29,9 +31,48 @@ from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import compile_world
 
+if TYPE_CHECKING:
+    from museum_mj.sim.backends.mujoco_lanes import Lane
+
+
+# MjData fields of mjSTATE_INTEGRATION: the state rows of a mujoco.batch.Batch, everything a
+# non-persistent batch carries from one call to the next (`museum_mj.env_checks` copies them)
+STATE_FIELDS = (
+    "time", "qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "qfrc_applied",
+    "xfrc_applied", "eq_active", "mocap_pos", "mocap_quat", "userdata", "plugin_state", "plastic",
+)  # fmt: skip
+
 
 def default_threads(n_episodes: int) -> int:
     return max(1, min(n_episodes, os.cpu_count() or 1))
+
+
+def physics_failure(
+    bound: dict[str, Any], clock: float, where: Callable[[int], str]
+) -> tuple[int, int, str] | None:
+    """The first check of the module docstring that the episodes of `bound` (the arrays of
+    `MujocoBackend.bound_arrays`) fail after a step, at `clock` s, as (kind, episode, message):
+    kind 0 a warning counter rose, 1 a qpos or qvel is not finite, 2 the clock is off; the
+    episode is the lowest failing one of that kind, `where(episode)` names it in the message.
+    None when all pass."""
+    risen = bound["warnings"] > bound["warnings_seen"]
+    if risen.any():
+        episode, kind = map(int, np.argwhere(risen)[0])
+        return 0, episode, f"{mujoco.mjtWarning(kind).name} in {where(episode)}"
+    qpos, qvel = bound["qpos"], bound["qvel"]
+    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+    if not finite.all():
+        episode = int(np.argmin(finite))
+        return 1, episode, f"non-finite robot pose or velocity (qpos/qvel) in {where(episode)}"
+    time = bound["time"]
+    behind = np.abs(time - clock) > bound["clock_tolerance"]
+    if behind.any():
+        episode = int(np.argmax(behind))
+        return 2, episode, (
+            f"MuJoCo reset the simulation (time {time[episode]:.3f} s instead of "
+            f"{clock:.3f} s) in {where(episode)}"
+        )
+    return None
 
 
 class MujocoBackend(BatchBackend):
@@ -53,11 +94,37 @@ class MujocoBackend(BatchBackend):
         # (R, 7) qpos addresses of each robot's free joint: x y z qw qx qy qz
         self._free = self.index.root_qpos[:, None] + np.arange(7)
         self._warnings_seen = np.zeros(self._warnings.shape[:2], dtype=np.int64)
+        self._lanes: list[Lane] = []  # built by `lanes`, kept for the next run
         super().__init__(scenario, seeds)
 
     @property
     def nthread(self) -> int:
         return self._batch.nthread
+
+    @contextmanager
+    def lanes(
+        self, k: int, wheel_speeds: np.ndarray, target_positions: np.ndarray
+    ) -> Iterator[list[Lane]]:
+        """The batch as k lanes (`museum_mj.sim.backends.mujoco_lanes`), for a caller that
+        steps each lane on a thread of its own; on exit the lanes' state goes back into the
+        batch, and wheel_speeds (E, R, 2) rad/s and target_positions (E, M, 2) m (the caller's
+        arrays, read at exit: the last commands) become the batch's, its step count the
+        lanes' lowest (all equal after a run that did not fail)."""
+        from museum_mj.sim.backends.mujoco_lanes import Lane, lane_bounds
+
+        bounds = lane_bounds(self.n_episodes, k)
+        if [(lane.first, lane.n) for lane in self._lanes] != bounds:
+            self._lanes = [Lane(self, first, n) for first, n in bounds]
+        for lane in self._lanes:
+            lane.load()
+        try:
+            yield self._lanes
+        finally:
+            for lane in self._lanes:
+                lane.store()
+            self.wheel_speeds = wheel_speeds.copy()
+            self._target_positions = target_positions.copy()
+            self.step_count = min(lane.step_count for lane in self._lanes)
 
     def _place_robots(self, poses: np.ndarray) -> None:
         self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
@@ -95,8 +162,7 @@ class MujocoBackend(BatchBackend):
         except mujoco.batch.SimulationError as err:
             raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
         if flags is None or flags(self._clock()).any():
-            self._check_warnings()
-            self._check_state()
+            self._check()
 
     def bound_arrays(self) -> dict[str, np.ndarray]:
         """MuJoCo's arrays of this batch, in place (views, never copies): "qpos" (E, nq),
@@ -123,7 +189,7 @@ class MujocoBackend(BatchBackend):
         physics, the checks and the step count. wheel_speeds (E, R, 2) rad/s and target
         positions (E, M, 2) m are what it wrote, kept as the batch's state.
 
-        flags: None, the host checks every episode (`_check_warnings`, `_check_state`); else
+        flags: None, the host checks every episode (`physics_failure`); else
         the caller's own pass over the bound arrays after physics, given the clock every
         episode must show (s), returning (E,) flags, nonzero where an episode may fail a
         check (the compiled engine's observe kernel, `museum_mj.engine.step.physics_flag`).
@@ -143,38 +209,18 @@ class MujocoBackend(BatchBackend):
         sc = self.scenario
         return (self.step_count + 1) * sc.substeps * sc.physics_dt
 
-    def _where(self, episode: int) -> str:
-        """'episode e (seed s) at control step k, t = ... s' for the step just taken."""
-        t = (self.step_count + 1) * self.scenario.control_dt
-        return (
-            f"episode {episode} (seed {self.seeds[episode]}) at control step {self.step_count}, "
-            f"t = {t:.3f} s"
-        )
+    def _where(self, episode: int, step: int | None = None) -> str:
+        """'episode e (seed s) at control step k, t = ... s' for the step being taken (by
+        default the batch's own, `step_count`)."""
+        step = self.step_count if step is None else step
+        t = (step + 1) * self.scenario.control_dt
+        return f"episode {episode} (seed {self.seeds[episode]}) at control step {step}, t = {t:.3f} s"
 
-    def _check_warnings(self) -> None:
-        counts = self._warnings[..., 0]
-        risen = counts > self._warnings_seen
-        if risen.any():
-            episode, kind = map(int, np.argwhere(risen)[0])
-            name = mujoco.mjtWarning(kind).name
-            raise SimulationDiverged(f"{name} in {self._where(episode)}")
-
-    def _check_state(self) -> None:
-        """Finite poses and velocities, and a clock that was not reset (see the module doc)."""
-        finite = np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1)
-        if not finite.all():
-            episode = int(np.argmin(finite))
-            raise SimulationDiverged(
-                f"non-finite robot pose or velocity (qpos/qvel) in {self._where(episode)}"
-            )
-        expected = self._clock()
-        behind = np.abs(self._time - expected) > self._clock_tolerance
-        if behind.any():
-            episode = int(np.argmax(behind))
-            raise SimulationDiverged(
-                f"MuJoCo reset the simulation (time {self._time[episode]:.3f} s instead of "
-                f"{expected:.3f} s) in {self._where(episode)}"
-            )
+    def _check(self) -> None:
+        """Raise what `physics_failure` finds in the whole batch after its step."""
+        failure = physics_failure(self.bound_arrays(), self._clock(), self._where)
+        if failure is not None:
+            raise SimulationDiverged(failure[2])
 
     def robot_poses(self) -> np.ndarray:
         return free_joint_to_pose(self._qpos[:, self._free])

@@ -1,0 +1,101 @@
+"""MuJoCo in lanes: each host thread runs one lane's whole loop (`sim.backends.mujoco_lanes`).
+
+A lane is a contiguous share of the batch's episodes on a one-thread MuJoCo batch of its
+own. Its thread launches the act kernel on the lane's episodes, steps their physics, then
+launches the observe kernel, step after step, never waiting for the other lanes: while one
+lane's controllers run, the other lane's physics does, so no core idles between MuJoCo's
+calls (with one batch on a pool, the controllers run on one core while the pool's threads
+wait for the next call). Each lane draws its episodes' numbers into their rows of the one
+`Draws` at the start of every block, from their own streams, so an episode's numbers, and
+with them every result, are those of one batch.
+
+A lane whose episode fails MuJoCo's checks stops; the others run on to that step, no
+further, and the failure raised is the one a single batch would have raised
+(`mujoco_lanes.first_failure`).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from museum_mj.engine import state as st
+from museum_mj.engine import step as kernel
+from museum_mj.engine._warp import wp
+from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.world_arrays import BLOCK
+from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.backends.mujoco_lanes import Lane, LaneFailure, first_failure
+from museum_mj.sim.scenario import Scenario
+
+
+def run_lanes(
+    sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
+    streams: list, learning: bool, sim: MujocoBackend, trace: np.ndarray | None,
+) -> None:  # fmt: skip
+    """`steps` control steps of every episode on `sim.nthread` lanes of `sim`, one host
+    thread each; `trace` (steps, E, R), if given, gets the weights in force at every step.
+
+    Raises:
+        SimulationDiverged: an episode failed a check (`LaneFailure`, naming it as the
+            whole batch would).
+    """
+    weights = s.weights.numpy()
+    failures: list[LaneFailure] = []
+    limit = [steps]  # no lane steps past the earliest failure seen
+    lock = threading.Lock()
+
+    def recorded(lane: Lane) -> Callable[[], None]:
+        """The loop of one lane, its launches recorded here, on the calling thread (Warp
+        loads a module on its first launch, which two threads must not do at once)."""
+        link = st.link(lane.bound_arrays())
+        tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the block
+        clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after it
+        ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()
+        act = wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                        inputs=[mode, tick, lane.first, True, c, d, s, link])  # fmt: skip
+        observe = wp.launch(kernel.observe_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                            inputs=[True, clock, lane.first, c, s, link])  # fmt: skip
+        rows = slice(lane.first, lane.first + lane.n)
+
+        def observe_flags(now: float) -> np.ndarray:
+            clocks[0] = now
+            observe.launch()
+            return flags
+
+        return partial(run, lane, rows, ticks, act, observe_flags)
+
+    def run(lane: Lane, rows: slice, ticks: np.ndarray, act: Any,
+            observe_flags: Callable[[float], np.ndarray]) -> None:  # fmt: skip
+        for t in range(steps):
+            if t > limit[0]:
+                return
+            if t % BLOCK == 0:
+                st.draw_into(d, sc, streams[rows], learning, lane.first)
+            ticks[:] = t, t % BLOCK
+            act.launch()
+            if trace is not None:
+                trace[t, rows] = weights[rows]
+            try:
+                lane.step_written(observe_flags)
+            except LaneFailure as failure:
+                with lock:
+                    failures.append(failure)
+                    limit[0] = min(limit[0], failure.step)
+                return
+
+    wheels, targets = s.wheels.numpy(), s.target_pos.numpy()
+    with sim.lanes(sim.nthread, wheels, targets) as lanes:
+        loops = [recorded(lane) for lane in lanes]
+        with ThreadPoolExecutor(max(1, len(lanes) - 1)) as pool:
+            others = [pool.submit(loop) for loop in loops[1:]]
+            loops[0]()
+            for other in others:
+                other.result()
+    if failures:
+        raise first_failure(failures)

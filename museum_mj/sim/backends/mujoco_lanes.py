@@ -1,0 +1,122 @@
+"""A MuJoCo batch split into lanes: contiguous shares of its episodes, each on a one-thread
+`mujoco.batch.Batch` of its own, so that each host thread runs its lane's whole loop
+(controllers, physics, checks) with no barrier between the lanes.
+
+`MujocoBackend.lanes(k)` copies the batch's state rows into the lanes on entry and back on
+exit, so the backend holds each episode's state after the run as if it had stepped it itself:
+a non-persistent batch carries nothing else from one call to the next (`STATE_FIELDS`), so a
+lane steps each episode exactly as the whole batch would, bit for bit.
+
+Why: MuJoCo's own pool splits every call over its threads and waits for the slowest, and the
+host's work between calls (the compiled controllers) runs on one core while the others wait.
+With a lane per thread, one lane's controllers run while the other lane's physics does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from museum_mj.sim.errors import SimulationDiverged
+
+if TYPE_CHECKING:
+    from museum_mj.sim.backends.mujoco import MujocoBackend
+
+
+class Lane:
+    """Episodes first .. first + n - 1 of a `MujocoBackend` on a one-thread batch."""
+
+    def __init__(self, sim: MujocoBackend, first: int, n: int):
+        self.sim, self.first, self.n = sim, first, n
+        self.batch = mujoco.batch.Batch(sim.model, n, 1)
+        self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
+        self.step_count = 0
+
+    def load(self) -> None:
+        """The backend's state rows of this lane's episodes into the lane."""
+        from museum_mj.sim.backends.mujoco import STATE_FIELDS
+
+        rows = slice(self.first, self.first + self.n)
+        for name in STATE_FIELDS:
+            self.batch.bind(name)[:] = self.sim._batch.bind(name)[rows]
+        self._warnings_seen[:] = self.batch.warning[..., 0]
+        self.step_count = self.sim.step_count
+
+    def store(self) -> None:
+        """The lane's state rows back into the backend."""
+        from museum_mj.sim.backends.mujoco import STATE_FIELDS
+
+        rows = slice(self.first, self.first + self.n)
+        for name in STATE_FIELDS:
+            self.sim._batch.bind(name)[rows] = self.batch.bind(name)
+
+    def bound_arrays(self) -> dict[str, Any]:
+        """`MujocoBackend.bound_arrays` of the lane (row i is the backend's episode first + i),
+        and "first": the lane's first episode."""
+        ix, b = self.sim.index, self.batch
+        return {"qpos": b.bind("qpos"), "ctrl": b.bind("ctrl"), "mocap": b.bind("mocap_pos"),
+                "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
+                "target_mocap": ix.target_mocap, "qvel": b.bind("qvel"), "time": b.bind("time"),
+                "warnings": b.warning[..., 0], "warnings_seen": self._warnings_seen,
+                "clock_tolerance": self.sim._clock_tolerance, "first": self.first}  # fmt: skip
+
+    def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
+        """`MujocoBackend.write_commands` for the lane's episodes: (n, R, 2) rad/s, (n, M, 2) m."""
+        ix = self.sim.index
+        self.batch.bind("ctrl")[:, ix.wheel_ctrl] = wheel_speeds
+        mocap = self.batch.bind("mocap_pos")
+        mocap[:, ix.target_mocap, :2] = target_positions
+        mocap[:, ix.target_mocap, 2] = 0.0
+
+    def step_physics(self) -> None:
+        """`scenario.substeps` physics steps of the lane's episodes, nothing else."""
+        self.batch.step(nstep=self.sim.scenario.substeps)
+
+    def step_written(self, flags: Callable[[float], np.ndarray] | None = None) -> None:
+        """`MujocoBackend.step_written` for the lane: physics on the commands already written
+        into its arrays, the checks (the flagged ones only, as there) and the lane's step
+        count. Raises `LaneFailure`, which names the backend's episode."""
+        sim, step = self.sim, self.step_count
+        try:
+            self.step_physics()
+        except mujoco.batch.SimulationError as err:
+            ids = np.asarray(err.ids) + self.first  # as the whole batch names them
+            whole = mujoco.batch.SimulationError(ids, self.batch.error(int(err.ids[0])),
+                                                 sim.n_episodes)  # fmt: skip
+            raise LaneFailure(step, -1, int(ids[0]), f"MuJoCo error at step {step}: {whole}") from err
+        clock = (step + 1) * sim.scenario.substeps * sim.scenario.physics_dt
+        if flags is None or flags(clock).any():
+            from museum_mj.sim.backends.mujoco import physics_failure
+
+            found = physics_failure(self.bound_arrays(), clock,
+                                    lambda e: sim._where(self.first + e, step))  # fmt: skip
+            if found is not None:
+                raise LaneFailure(step, found[0], self.first + found[1], found[2])
+        self.step_count += 1
+
+
+class LaneFailure(SimulationDiverged):
+    """A lane's episode failed a check: at control step `step`, of check `kind` (-1 MuJoCo's
+    own error, else `physics_failure`'s), for the backend's episode `episode`. The lanes'
+    failures order as one batch's checks would have found them first (`first_failure`)."""
+
+    def __init__(self, step: int, kind: int, episode: int, message: str):
+        super().__init__(message)
+        self.step, self.kind, self.episode = step, kind, episode
+
+
+def first_failure(failures: list[LaneFailure]) -> LaneFailure:
+    """The failure one batch would have raised: the earliest step, then the check one batch
+    makes first, then the lowest episode."""
+    return min(failures, key=lambda f: (f.step, f.kind, f.episode))
+
+
+def lane_bounds(n_episodes: int, k: int) -> list[tuple[int, int]]:
+    """(first, n) of k contiguous lanes over n_episodes, sizes differing by at most one."""
+    k = max(1, min(k, n_episodes))
+    edges = np.linspace(0, n_episodes, k + 1).round().astype(int)
+    return [(int(a), int(b - a)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
