@@ -22,9 +22,8 @@ from museum_mj.sim.scenario import ConfigError, Scenario
 
 DEFAULT_MAX_CYCLES = 20000  # control steps: the paper's 640 s
 # what MujocoBackend.__init__ builds from the scenario and binds to its batch
-REBUILT = frozenset(
-    {"model", "index", "_batch", "_qpos", "_qvel", "_ctrl", "_mocap", "_time", "_warnings", "_lanes"}
-)
+REBUILT = frozenset({"model", "index", "_batch", "_qpos", "_qvel", "_ctrl", "_mocap", "_time",
+                     "_warnings", "_lanes"})  # fmt: skip
 
 
 def episode_limit(max_steps: int | None, max_cycles: int | None) -> int:

@@ -124,7 +124,8 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         for timed in (replay, replay_lanes):  # the warm-ups, and the check that they retrace
             timed(two, rec, steps)
             same = same and np.array_equal(two.robot_poses(), rec.poses)
-        replays = {"2": partial(replay, two, rec, steps), "lanes": partial(replay_lanes, two, rec, steps),
+        replays = {"2": partial(replay, two, rec, steps),
+                   "lanes": partial(replay_lanes, two, rec, steps),
                    "1": partial(replay, one, rec, half)}  # fmt: skip
         times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
         for _ in range(repeats):  # rounds: the replays (timed by `replay`), then the pipelines
@@ -180,8 +181,11 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
         f"    {raw['2_lanes']:.0f} in 2 lanes, {raw['1_thread']:.0f} on 1 thread "
         f"({m['replay']['thread_scaling']:.2f}x); same trajectory as the pipeline: {same}"
     )
-    lines.append("  pipeline / replay (the faster): "
-                 + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items()))
-    lines.append("  pipeline / one-batch replay: " + ", ".join(
-        f"{e} {r:.3f}" for e, r in m["pipeline_to_batch_replay_ratio"].items()))
+    lines.append(
+        "  pipeline / replay (the faster): " + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items())
+    )
+    lines.append(
+        "  pipeline / one-batch replay: "
+        + ", ".join(f"{e} {r:.3f}" for e, r in m["pipeline_to_batch_replay_ratio"].items())
+    )
     return lines  # fmt: skip

@@ -68,10 +68,9 @@ def physics_failure(
     behind = np.abs(time - clock) > bound["clock_tolerance"]
     if behind.any():
         episode = int(np.argmax(behind))
-        return 2, episode, (
-            f"MuJoCo reset the simulation (time {time[episode]:.3f} s instead of "
-            f"{clock:.3f} s) in {where(episode)}"
-        )
+        message = (f"MuJoCo reset the simulation (time {time[episode]:.3f} s instead of "
+                   f"{clock:.3f} s) in {where(episode)}")  # fmt: skip
+        return 2, episode, message
     return None
 
 
@@ -214,7 +213,8 @@ class MujocoBackend(BatchBackend):
         default the batch's own, `step_count`)."""
         step = self.step_count if step is None else step
         t = (step + 1) * self.scenario.control_dt
-        return f"episode {episode} (seed {self.seeds[episode]}) at control step {step}, t = {t:.3f} s"
+        seed = self.seeds[episode]
+        return f"episode {episode} (seed {seed}) at control step {step}, t = {t:.3f} s"
 
     def _check(self) -> None:
         """Raise what `physics_failure` finds in the whole batch after its step."""

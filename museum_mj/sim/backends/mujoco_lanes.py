@@ -87,7 +87,8 @@ class Lane:
             ids = np.asarray(err.ids) + self.first  # as the whole batch names them
             whole = mujoco.batch.SimulationError(ids, self.batch.error(int(err.ids[0])),
                                                  sim.n_episodes)  # fmt: skip
-            raise LaneFailure(step, -1, int(ids[0]), f"MuJoCo error at step {step}: {whole}") from err
+            message = f"MuJoCo error at step {step}: {whole}"
+            raise LaneFailure(step, -1, int(ids[0]), message) from err
         clock = (step + 1) * sim.scenario.substeps * sim.scenario.physics_dt
         if flags is None or flags(clock).any():
             from museum_mj.sim.backends.mujoco import physics_failure
