@@ -1,24 +1,27 @@
 """Where a control step of the compiled MuJoCo pipeline goes (issue 14, target 0.97).
 
-Runs the 3t3r learning pipeline on one `MujocoBackend` (batch of 100 on 2 threads) on the
-compiled engine with 1 and 2 kernel threads, alternately, timing every call to MuJoCo's
-physics and every kernel launch of the run (wall clock, `time.perf_counter`): per control
-step, physics, the act and observe kernels (with their hand-off to the second thread), and
-the rest (the host's loop, draws, copies, the run's set-up and results, spread over its
-steps). Then the kernels alone, hot (launched again at once, nothing between) and after a
-physics step (MuJoCo's data through the caches first): what the cache costs them.
+Runs the 3t3r learning pipeline on one `MujocoBackend` of 100 episodes on 2 threads, which
+the compiled engine runs in 2 lanes of 50 (`museum_mj.engine.lanes`: each thread its lane's
+act kernel, physics and observe kernel, with no barrier between the lanes), timing every
+call to a lane's physics and every kernel launch, on the thread that makes it (wall clock,
+`time.perf_counter`). Per control step of one lane: its physics, its two launches, and the
+rest (the host's loop, the draws, the run's set-up and results, spread over its steps).
+Then one lane's kernels alone, hot (launched again at once, nothing between) and right
+after a physics step of that lane (MuJoCo's data through the caches first).
 
     python experiments/mujoco_step_budget.py [--steps N] [--repeats K]
 
 Writes experiments/results/mujoco_step_budget.json (medians over the rounds, microseconds
-per control step of the 100 episodes).
+per control step of one lane of 50 episodes).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import threading
 import time
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -28,42 +31,49 @@ from museum_mj.engine._warp import wp
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
 from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.backends.mujoco_lanes import Lane
 from museum_mj.sim.scenario import Scenario
 
 OUT = Path(__file__).parent / "results" / "mujoco_step_budget.json"
-EPISODES = 100
+EPISODES, THREADS = 100, 2
 
 
 class Clock:
-    """Wall time spent in MuJoCo's step and in Warp's recorded launches, and the last launch
-    of each kernel (to replay it alone)."""
+    """Wall time in the lanes' physics and in Warp's recorded launches, per thread, and the
+    last launch of each kernel of the main thread's lane (to replay it alone)."""
 
-    def __init__(self, sim: MujocoBackend):
-        self.physics = self.kernels = 0.0
+    def __init__(self) -> None:
+        self.physics: dict[int, float] = defaultdict(float)
+        self.kernels: dict[int, float] = defaultdict(float)
         self.last: dict[str, object] = {}
-        step, launch = sim.step_physics, wp.Launch.launch
+        self.step, self.launch = Lane.step_physics, wp.Launch.launch
+        main = threading.get_ident()
 
-        def timed_step() -> None:
+        def timed_step(lane: Lane) -> None:
             t = time.perf_counter()
-            step()
-            self.physics += time.perf_counter() - t
+            self.step(lane)
+            self.physics[threading.get_ident()] += time.perf_counter() - t
 
         def timed_launch(cmd: object) -> None:
             t = time.perf_counter()
-            launch(cmd)
-            self.kernels += time.perf_counter() - t
-            self.last[cmd.kernel.key] = cmd  # type: ignore[attr-defined]
+            self.launch(cmd)
+            self.kernels[threading.get_ident()] += time.perf_counter() - t
+            if threading.get_ident() == main:
+                self.last[cmd.kernel.key] = cmd  # type: ignore[attr-defined]
 
-        sim.step_physics = timed_step  # type: ignore[method-assign]
+        Lane.step_physics = timed_step  # type: ignore[method-assign]
         wp.Launch.launch = timed_launch  # type: ignore[method-assign]
-        self.launch = launch
 
     def reset(self) -> None:
-        self.physics = self.kernels = 0.0
+        self.physics.clear()
+        self.kernels.clear()
+
+    def per_lane(self, seconds: dict[int, float]) -> float:
+        return sum(seconds.values()) / THREADS
 
 
-def kernels_alone(clock: Clock, sim: MujocoBackend, rounds: int = 200) -> dict[str, float]:
-    """us of the act and observe launches of one thread's run, hot and after physics."""
+def kernels_alone(clock: Clock, lane: Lane, rounds: int = 200) -> dict[str, float]:
+    """us of one lane's act and observe launches, hot and after that lane's physics."""
     act, observe = clock.last["act_kernel"], clock.last["observe_kernel"]
     hot = after = 0.0
     for _ in range(rounds):
@@ -71,7 +81,7 @@ def kernels_alone(clock: Clock, sim: MujocoBackend, rounds: int = 200) -> dict[s
         clock.launch(act)
         clock.launch(observe)
         hot += time.perf_counter() - t
-        sim.step_physics()
+        clock.step(lane)
         t = time.perf_counter()
         clock.launch(act)
         clock.launch(observe)
@@ -85,31 +95,29 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed rounds")
     args = parser.parse_args()
     sc, seeds = Scenario.preset("3t3r"), list(range(EPISODES))
-    sim = MujocoBackend(sc, seeds, 2)
-    clock = Clock(sim)
+    sim = MujocoBackend(sc, seeds, THREADS)
+    clock = Clock()
     run_episodes(sc, "learning", sim, seeds, 20, engine="compiled")  # compiled or loaded
-    parts: dict[str, dict[str, list[float]]] = {}
+    parts: dict[str, list[float]] = {}
     for _ in range(args.repeats):
-        for threads in (1, 2):
-            clock.reset()
-            t = time.perf_counter()
-            run_episodes(sc, "learning", sim, seeds, args.steps, engine="compiled",
-                         threads=threads)  # fmt: skip
-            total = time.perf_counter() - t
-            p = parts.setdefault(f"{threads}_kernel_threads", {})
-            us = 1e6 / args.steps
-            for key, value in (("step_us", total), ("physics_us", clock.physics),
-                               ("kernels_us", clock.kernels),
-                               ("rest_us", total - clock.physics - clock.kernels)):  # fmt: skip
-                p.setdefault(key, []).append(value * us)
-    run_episodes(sc, "learning", sim, seeds, 2, engine="compiled", threads=1)  # one share
-    median = {k: {key: float(np.median(v)) for key, v in p.items()} for k, p in parts.items()}
-    for p in median.values():
-        p["physics_share"] = p["physics_us"] / p["step_us"]
+        clock.reset()
+        t = time.perf_counter()
+        run_episodes(sc, "learning", sim, seeds, args.steps, engine="compiled")
+        total = time.perf_counter() - t
+        physics, kernels = clock.per_lane(clock.physics), clock.per_lane(clock.kernels)
+        us = 1e6 / args.steps
+        for key, value in (("step_us", total), ("physics_us", physics),
+                           ("kernels_us", kernels),
+                           ("rest_us", total - physics - kernels)):  # fmt: skip
+            parts.setdefault(key, []).append(value * us)
+    median = {key: float(np.median(v)) for key, v in parts.items()}
+    median["physics_share"] = median["physics_us"] / median["step_us"]
+    with sim.lanes(THREADS, sim.wheel_speeds, sim._target_positions) as lanes:
+        alone = kernels_alone(clock, lanes[0])
     out = {
-        "scenario": "3t3r", "mode": "learning", "episodes": EPISODES, "physics_threads": 2,
-        "steps": args.steps, "repeats": args.repeats, "machine": machine(),
-        "per_control_step": median, "kernels_alone": kernels_alone(clock, sim),
+        "scenario": "3t3r", "mode": "learning", "episodes": EPISODES, "lanes": THREADS,
+        "episodes_per_lane": EPISODES // THREADS, "steps": args.steps, "repeats": args.repeats,
+        "machine": machine(), "per_control_step_of_a_lane": median, "kernels_alone": alone,
     }  # fmt: skip
     write_atomic(OUT, json.dumps(out, indent=1) + "\n")
     print(json.dumps({k: v for k, v in out.items() if k != "machine"}, indent=1))

@@ -16,11 +16,10 @@ further, and the failure raised is the one a single batch would have raised
 
 from __future__ import annotations
 
+import heapq
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from functools import partial
-from typing import Any
 
 import numpy as np
 
@@ -33,13 +32,17 @@ from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.backends.mujoco_lanes import Lane, LaneFailure, first_failure
 from museum_mj.sim.scenario import Scenario
 
+LANES_PER_THREAD = 2  # lanes per host thread: a thread slowed by another job takes fewer steps
+
 
 def run_lanes(
     sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
     streams: list, learning: bool, sim: MujocoBackend, trace: np.ndarray | None,
 ) -> None:  # fmt: skip
-    """`steps` control steps of every episode on `sim.nthread` lanes of `sim`, one host
-    thread each; `trace` (steps, E, R), if given, gets the weights in force at every step.
+    """`steps` control steps of every episode on `LANES_PER_THREAD` lanes per thread of
+    `sim`'s pool (`sim.nthread` threads): each thread takes the lane furthest behind that no
+    other thread holds and runs its next step; `trace` (steps, E, R), if given, gets the
+    weights in force at every step.
 
     Raises:
         SimulationDiverged: an episode failed a check (`LaneFailure`, naming it as the
@@ -50,8 +53,8 @@ def run_lanes(
     limit = [steps]  # no lane steps past the earliest failure seen
     lock = threading.Lock()
 
-    def recorded(lane: Lane) -> Callable[[], None]:
-        """The loop of one lane, its launches recorded here, on the calling thread (Warp
+    def recorded(lane: Lane) -> Callable[[int], None]:
+        """Step t of one lane, its launches recorded here, on the calling thread (Warp
         loads a module on its first launch, which two threads must not do at once)."""
         link = st.link(lane.bound_arrays())
         tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the block
@@ -68,33 +71,43 @@ def run_lanes(
             observe.launch()
             return flags
 
-        return partial(run, lane, rows, ticks, act, observe_flags)
-
-    def run(lane: Lane, rows: slice, ticks: np.ndarray, act: Any,
-            observe_flags: Callable[[float], np.ndarray]) -> None:  # fmt: skip
-        for t in range(steps):
-            if t > limit[0]:
-                return
+        def step(t: int) -> None:
             if t % BLOCK == 0:
                 st.draw_into(d, sc, streams[rows], learning, lane.first)
             ticks[:] = t, t % BLOCK
             act.launch()
             if trace is not None:
                 trace[t, rows] = weights[rows]
+            lane.step_written(observe_flags)
+
+        return step
+
+    def work(ready: list[tuple[int, int]], stepped: list[Callable[[int], None]]) -> None:
+        """Take the ready lane furthest behind, run its step, put it back; until none is."""
+        while True:
+            with lock:
+                if not ready:
+                    return
+                t, i = heapq.heappop(ready)
             try:
-                lane.step_written(observe_flags)
+                stepped[i](t)
             except LaneFailure as failure:
                 with lock:
                     failures.append(failure)
                     limit[0] = min(limit[0], failure.step)
-                return
+                continue
+            with lock:
+                if t + 1 < steps and t + 1 <= limit[0]:
+                    heapq.heappush(ready, (t + 1, i))
 
     wheels, targets = s.wheels.numpy(), s.target_pos.numpy()
-    with sim.lanes(sim.nthread, wheels, targets) as lanes:
-        loops = [recorded(lane) for lane in lanes]
-        with ThreadPoolExecutor(max(1, len(lanes) - 1)) as pool:
-            others = [pool.submit(loop) for loop in loops[1:]]
-            loops[0]()
+    threads = sim.nthread
+    with sim.lanes(threads * LANES_PER_THREAD, wheels, targets) as lanes:
+        stepped = [recorded(lane) for lane in lanes]
+        ready = [(0, i) for i in range(len(lanes))]  # (next step, lane): a heap
+        with ThreadPoolExecutor(max(1, threads - 1)) as pool:
+            others = [pool.submit(work, ready, stepped) for _ in range(threads - 1)]
+            work(ready, stepped)
             for other in others:
                 other.result()
     if failures:
