@@ -168,19 +168,23 @@ def free_joint_pose(e: wp.int32, r: wp.int32, link: Link, poses: wp.array3d(dtyp
 def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
     """1 where row e of the link (an episode) may fail `MujocoBackend`'s checks after its
     step, else 0: a qpos or qvel not finite, a time off `clock` s by more than the tolerance,
-    a warning counter above its value at reset (the host's checks then name it)."""
+    a warning counter above its value at reset (the host's checks then name it).
+
+    Branch-free over the state: v * 0 is 0 for a finite v and NaN for a NaN or an infinity,
+    so the sum of every v * 0 is 0 exactly when every value is finite."""
+    zero = wp.float64(0.0)
+    probe = zero
     for i in range(link.qpos.shape[1]):
-        if not wp.isfinite(link.qpos[e, i]):
-            return 1
+        probe = probe + link.qpos[e, i] * zero
     for i in range(link.qvel.shape[1]):
-        if not wp.isfinite(link.qvel[e, i]):
-            return 1
-    if wp.abs(link.time[e] - clock) > link.clock_tolerance:
-        return 1
+        probe = probe + link.qvel[e, i] * zero
+    flag = wp.int32(0)
+    if not (probe == zero) or wp.abs(link.time[e] - clock) > link.clock_tolerance:
+        flag = 1
     for k in range(link.warnings.shape[1]):
         if wp.int64(link.warnings[e, k]) > link.warnings_seen[e, k]:
-            return 1
-    return 0
+            flag = 1
+    return flag
 
 
 @wp.kernel
