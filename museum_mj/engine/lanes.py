@@ -16,10 +16,7 @@ further, and the failure raised is the one a single batch would have raised
 
 from __future__ import annotations
 
-import heapq
-import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -28,30 +25,25 @@ from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
 from museum_mj.engine.world_arrays import BLOCK
+from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.backends.mujoco import MujocoBackend
-from museum_mj.sim.backends.mujoco_lanes import Lane, LaneFailure, first_failure
+from museum_mj.sim.backends.mujoco_lanes import Lane
 from museum_mj.sim.scenario import Scenario
-
-LANES_PER_THREAD = 2  # lanes per host thread: a thread slowed by another job takes fewer steps
 
 
 def run_lanes(
     sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
     streams: list, learning: bool, sim: MujocoBackend, trace: np.ndarray | None,
 ) -> None:  # fmt: skip
-    """`steps` control steps of every episode on `LANES_PER_THREAD` lanes per thread of
-    `sim`'s pool (`sim.nthread` threads): each thread takes the lane furthest behind that no
-    other thread holds and runs its next step; `trace` (steps, E, R), if given, gets the
-    weights in force at every step.
+    """`steps` control steps of every episode on `mujoco_lanes.LANES_PER_THREAD` lanes per thread of
+    `sim`'s pool (`sim.nthread` threads), scheduled by `mujoco_lanes.step_lanes`; `trace`
+    (steps, E, R), if given, gets the weights in force at every step.
 
     Raises:
         SimulationDiverged: an episode failed a check (`LaneFailure`, naming it as the
             whole batch would).
     """
     weights = s.weights.numpy()
-    failures: list[LaneFailure] = []
-    limit = [steps]  # no lane steps past the earliest failure seen
-    lock = threading.Lock()
 
     def recorded(lane: Lane) -> Callable[[int], None]:
         """Step t of one lane, its launches recorded here, on the calling thread (Warp
@@ -82,33 +74,7 @@ def run_lanes(
 
         return step
 
-    def work(ready: list[tuple[int, int]], stepped: list[Callable[[int], None]]) -> None:
-        """Take the ready lane furthest behind, run its step, put it back; until none is."""
-        while True:
-            with lock:
-                if not ready:
-                    return
-                t, i = heapq.heappop(ready)
-            try:
-                stepped[i](t)
-            except LaneFailure as failure:
-                with lock:
-                    failures.append(failure)
-                    limit[0] = min(limit[0], failure.step)
-                continue
-            with lock:
-                if t + 1 < steps and t + 1 <= limit[0]:
-                    heapq.heappush(ready, (t + 1, i))
-
     wheels, targets = s.wheels.numpy(), s.target_pos.numpy()
-    threads = sim.nthread
-    with sim.lanes(threads * LANES_PER_THREAD, wheels, targets) as lanes:
+    with sim.lanes(sim.nthread * mujoco_lanes.LANES_PER_THREAD, wheels, targets) as lanes:
         stepped = [recorded(lane) for lane in lanes]
-        ready = [(0, i) for i in range(len(lanes))]  # (next step, lane): a heap
-        with ThreadPoolExecutor(max(1, threads - 1)) as pool:
-            others = [pool.submit(work, ready, stepped) for _ in range(threads - 1)]
-            work(ready, stepped)
-            for other in others:
-                other.result()
-    if failures:
-        raise first_failure(failures)
+        mujoco_lanes.step_lanes(lanes, sim.nthread, steps, lambda i, t: stepped[i](t))

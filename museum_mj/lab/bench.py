@@ -130,9 +130,11 @@ class Sizes:
 
 WORKERS = min(2, os.cpu_count() or 1)  # the kinematic sweep runs a process per core
 TEAMS = tuple(2**k for k in range(1, MAX_ROBOTS.bit_length()))  # 2, 4, ... 32 robots
-# mujoco runs of 3 draw blocks: a run's fixed costs (streams, start, the learner's report) are
-# ~10 % of a 500-step run's time, ~3 % of these, ~0.3 % of a sweep's 20000-step episodes
-FULL = Sizes(PAPER_EPISODES, 3, 200_000, 1536, TEAMS, 100_000, 300, WORKERS)
+# mujoco runs of 8 draw blocks: a run's fixed costs (streams, start, the learner's report,
+# ~50 ms for 100 episodes) are ~10 % of a 500-step run's time, ~1 % of these, ~0.2 % of a
+# sweep's 20000-step episodes (at 1536 steps they were 1.5-2 %, a third of what the compiled
+# pipeline costs on top of MuJoCo)
+FULL = Sizes(PAPER_EPISODES, 3, 200_000, 4096, TEAMS, 100_000, 300, WORKERS)
 QUICK = Sizes(PAPER_EPISODES, 1, 2_000, 20, TEAMS, 2_000, 30, WORKERS)  # runs, not speed
 
 

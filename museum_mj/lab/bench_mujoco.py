@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
@@ -34,6 +33,7 @@ from museum_mj.lab.bench_twin import (
     paired_ratio,
     rates,
 )
+from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.scenario import Scenario
 
 THREADS = 2  # the pipeline's and the replay's; the replay also runs on 1 for the scaling
@@ -65,25 +65,24 @@ def replay(sim: Any, rec: Recorder, steps: int) -> float:
 
 
 def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
-    """`replay` in lanes: wall time, s, of each of `sim.nthread` lanes stepping its episodes
-    under the recorded commands on a thread of its own, physics only."""
+    """`replay` in lanes, as the compiled pipeline runs: wall time, s, of `LANES_PER_THREAD`
+    lanes per thread of `sim` (`sim.nthread` threads) stepping their episodes under the
+    recorded commands (`mujoco_lanes.step_lanes`), physics only."""
     sim.reset()
-    with sim.lanes(sim.nthread, rec.wheels[-1], rec.targets[-1]) as lanes:
+    k = sim.nthread * mujoco_lanes.LANES_PER_THREAD
+    with sim.lanes(k, rec.wheels[-1], rec.targets[-1]) as lanes:
+        rows = [slice(lane.first, lane.first + lane.n) for lane in lanes]
 
-        def loop(lane: Any) -> None:
-            rows = slice(lane.first, lane.first + lane.n)
-            for k in range(steps):
-                lane.write_commands(rec.wheels[k, rows], rec.targets[k, rows])
-                lane.step_physics()
+        def step(i: int, t: int) -> None:
+            lanes[i].write_commands(rec.wheels[t, rows[i]], rec.targets[t, rows[i]])
+            lanes[i].step_physics()
+
+        t0 = time.perf_counter()
+        mujoco_lanes.step_lanes(lanes, sim.nthread, steps, step)
+        seconds = time.perf_counter() - t0
+        for lane in lanes:
             lane.step_count += steps
-
-        with ThreadPoolExecutor(max(1, len(lanes) - 1)) as pool:
-            t0 = time.perf_counter()
-            others = [pool.submit(loop, lane) for lane in lanes[1:]]
-            loop(lanes[0])
-            for other in others:
-                other.result()
-            return time.perf_counter() - t0
+        return seconds
 
 
 def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int) -> dict[str, Any]:

@@ -14,7 +14,10 @@ With a lane per thread, one lane's controllers run while the other lane's physic
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import heapq
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -114,6 +117,52 @@ def first_failure(failures: list[LaneFailure]) -> LaneFailure:
     """The failure one batch would have raised: the earliest step, then the check one batch
     makes first, then the lowest episode."""
     return min(failures, key=lambda f: (f.step, f.kind, f.episode))
+
+
+LANES_PER_THREAD = 2  # lanes per thread: a thread slowed by another job takes fewer steps
+
+
+def step_lanes(
+    lanes: Sequence[Lane], threads: int, steps: int, step: Callable[[int, int], None]
+) -> None:
+    """Steps 0 .. steps - 1 of every lane, `step(i, t)` running step t of lane i, on
+    `threads` threads (this one and a pool): each thread takes the lane furthest behind that
+    is ready (not held by another thread) and runs its next step, so the lanes advance
+    together and a thread slowed by another job takes fewer steps; no barrier but the end.
+
+    A step that raises `LaneFailure` stops its lane; the others run on to that step, no
+    further; then the failure one batch would have raised is raised (`first_failure`).
+    """
+    failures: list[LaneFailure] = []
+    limit = steps  # no lane steps past the earliest failure seen
+    ready = [(0, i) for i in range(len(lanes))]  # (next step, lane): a heap
+    lock = threading.Lock()
+
+    def work() -> None:
+        nonlocal limit
+        while True:
+            with lock:
+                if not ready:
+                    return
+                t, i = heapq.heappop(ready)
+            try:
+                step(i, t)
+            except LaneFailure as failure:
+                with lock:
+                    failures.append(failure)
+                    limit = min(limit, failure.step)
+                continue
+            with lock:
+                if t + 1 < steps and t + 1 <= limit:
+                    heapq.heappush(ready, (t + 1, i))
+
+    with ThreadPoolExecutor(max(1, threads - 1)) as pool:
+        others = [pool.submit(work) for _ in range(threads - 1)]
+        work()
+        for other in others:
+            other.result()
+    if failures:
+        raise first_failure(failures)
 
 
 def lane_bounds(n_episodes: int, k: int) -> list[tuple[int, int]]:
