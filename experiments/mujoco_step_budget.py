@@ -1,18 +1,21 @@
 """Where a control step of the compiled MuJoCo pipeline goes (issue 14, target 0.97).
 
 Runs the 3t3r learning pipeline on one `MujocoBackend` of 100 episodes on 2 threads, which
-the compiled engine runs in 2 lanes of 50 (`museum_mj.engine.lanes`: each thread its lane's
-act kernel, physics and observe kernel, with no barrier between the lanes), timing every
+the compiled engine runs in lanes, two per thread (`museum_mj.engine.lanes`: each thread
+steps the lane furthest behind, its physics then one launch, with no barrier between the
+lanes), timing every
 call to a lane's physics and every kernel launch, on the thread that makes it (wall clock,
-`time.perf_counter`). Per control step of one lane: its physics, its two launches, and the
+`time.perf_counter`). Per control step of one thread: its physics, its launches, and the
 rest (the host's loop, the draws, the run's set-up and results, spread over its steps).
-Then one lane's kernels alone, hot (launched again at once, nothing between) and right
-after a physics step of that lane (MuJoCo's data through the caches first).
+Then one lane's launch between two physics steps alone (`observe_act_kernel`: step t's
+readings, then step t + 1's act) against the two launches it replaced (`observe_kernel`,
+`act_kernel`), hot (launched again at once) and right after a physics step of that lane
+(MuJoCo's data through the caches first).
 
     python experiments/mujoco_step_budget.py [--steps N] [--repeats K]
 
 Writes experiments/results/mujoco_step_budget.json (medians over the rounds, microseconds
-per control step of one lane of 50 episodes).
+per control step of one thread's 50 episodes, in two lanes of 25).
 """
 
 from __future__ import annotations
@@ -27,9 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from museum_mj.atomic import write_atomic
+from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
+from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.episodes import MODES
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
+from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.backends.mujoco_lanes import Lane
 from museum_mj.sim.scenario import Scenario
@@ -72,21 +79,34 @@ class Clock:
         return sum(seconds.values()) / THREADS
 
 
-def kernels_alone(clock: Clock, lane: Lane, rounds: int = 200) -> dict[str, float]:
-    """us of one lane's act and observe launches, hot and after that lane's physics."""
-    act, observe = clock.last["act_kernel"], clock.last["observe_kernel"]
-    hot = after = 0.0
+def kernels_alone(clock: Clock, lane: Lane, rounds: int = 300) -> dict[str, float]:
+    """us of one lane's launch between two physics steps (`observe_act_kernel`) against the
+    separate observe and act launches it replaced, each hot and right after that lane's
+    physics, alternating round by round (medians)."""
+    fused = clock.last["observe_act_kernel"]
+    _, clock_array, tick, e0, c, d, s, link = fused.fwd_args  # type: ignore[attr-defined]
+    tick.numpy()[:] = 1, 1, 1  # step 1 next, and run it: the run's last step acted no more
+    act = wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                    inputs=[MODES["learning"], tick, e0, True, c, d, s, link])  # fmt: skip
+    observe = wp.launch(kernel.observe_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                        inputs=[True, clock_array, e0, c, s, link])  # fmt: skip
+    times: dict[str, list[float]] = defaultdict(list)
+    clocks, now = clock_array.numpy(), lane.batch.bind("time")  # the checks' clock: kept true
     for _ in range(rounds):
-        t = time.perf_counter()
-        clock.launch(act)
-        clock.launch(observe)
-        hot += time.perf_counter() - t
-        clock.step(lane)
-        t = time.perf_counter()
-        clock.launch(act)
-        clock.launch(observe)
-        after += time.perf_counter() - t
-    return {"hot_us": 1e6 * hot / rounds, "after_physics_us": 1e6 * after / rounds}
+        for name, launches in (("fused", [fused]), ("separate", [observe, act])):
+            clocks[0] = now[0]
+            t = time.perf_counter()
+            for launch in launches:
+                clock.launch(launch)
+            times[f"{name}_hot_us"].append(time.perf_counter() - t)
+            clock.step(lane)
+            clocks[0] = now[0]
+            t = time.perf_counter()
+            for launch in launches:
+                clock.launch(launch)
+            times[f"{name}_after_physics_us"].append(time.perf_counter() - t)
+    assert not link.flags.numpy().any(), "a flagged episode skips its act: not a fair timing"
+    return {key: 1e6 * float(np.median(v)) for key, v in times.items()}
 
 
 def main() -> None:
@@ -112,12 +132,15 @@ def main() -> None:
             parts.setdefault(key, []).append(value * us)
     median = {key: float(np.median(v)) for key, v in parts.items()}
     median["physics_share"] = median["physics_us"] / median["step_us"]
-    with sim.lanes(THREADS, sim.wheel_speeds, sim._target_positions) as lanes:
-        alone = kernels_alone(clock, lanes[0])
+    k = THREADS * mujoco_lanes.LANES_PER_THREAD  # the run's lanes, kept by the backend
+    with sim.lanes(k, sim.wheel_speeds, sim._target_positions) as lanes:
+        e0 = clock.last["observe_act_kernel"].fwd_args[3]  # type: ignore[attr-defined]
+        alone = kernels_alone(clock, next(lane for lane in lanes if lane.first == e0))
     out = {
-        "scenario": "3t3r", "mode": "learning", "episodes": EPISODES, "lanes": THREADS,
-        "episodes_per_lane": EPISODES // THREADS, "steps": args.steps, "repeats": args.repeats,
-        "machine": machine(), "per_control_step_of_a_lane": median, "kernels_alone": alone,
+        "scenario": "3t3r", "mode": "learning", "episodes": EPISODES, "threads": THREADS,
+        "lanes": THREADS * mujoco_lanes.LANES_PER_THREAD, "steps": args.steps,
+        "repeats": args.repeats, "machine": machine(),
+        "per_control_step_of_a_thread": median, "kernels_alone": alone,
     }  # fmt: skip
     write_atomic(OUT, json.dumps(out, indent=1) + "\n")
     print(json.dumps({k: v for k, v in out.items() if k != "machine"}, indent=1))

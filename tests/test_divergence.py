@@ -189,7 +189,7 @@ def test_the_compiled_engine_stops_a_failing_episode_as_the_host_checks_do(
 ):
     """The compiled engine's observe kernel flags the episode (`engine.step.physics_flag`),
     and the host's checks then name it: the reference engine's error, word for word, on
-    one MuJoCo thread and in lanes (2 threads: episode 1 in the second lane)."""
+    one MuJoCo thread (one lane) and on 2 (four lanes of one episode but the last)."""
     from museum_mj.episode import run_episodes
 
     sc, seeds = Scenario.preset("1t2r"), [5, 6, 7]
@@ -200,10 +200,7 @@ def test_the_compiled_engine_stops_a_failing_episode_as_the_host_checks_do(
     want = str(info.value)
     assert "episode 1 (seed 6) at control step 3," in want
     batch = MujocoBackend(sc, seeds, threads)
-    if threads == 1:
-        _corrupted(batch, 3, corrupt)
-    else:
-        _corrupted_lanes(monkeypatch, {1: (3, corrupt)})
+    _corrupted_lanes(monkeypatch, {1: (3, corrupt)})  # the compiled engine steps in lanes
     with pytest.raises(SimulationDiverged) as info:
         run_episodes(sc, "apf", batch, seeds, 10, engine="compiled")
     assert str(info.value) == want
@@ -215,14 +212,14 @@ def test_lanes_failing_at_different_steps_raise_the_earliest_as_one_batch_would(
     early, late, monkeypatch
 ):
     """Episodes in different lanes fail at steps 2 and 5: the lanes raise the step-2 one,
-    whichever lane it is in, as the single batch does."""
+    whichever lane it is in, as the single batch (on the reference engine) does."""
     from museum_mj.episode import run_episodes
 
     sc, seeds = Scenario.preset("1t2r"), [5, 6, 7, 8]
     batch = MujocoBackend(sc, seeds, 1)
     _corrupted(batch, 2, _nan_velocity, episode=early)
     with pytest.raises(SimulationDiverged) as info:
-        run_episodes(sc, "apf", batch, seeds, 10, engine="compiled")
+        run_episodes(sc, "apf", batch, seeds, 10, engine="reference")
     want = str(info.value)
     assert f"episode {early} (seed {seeds[early]}) at control step 2," in want
     batch = MujocoBackend(sc, seeds, 2)
@@ -252,3 +249,23 @@ def test_the_compiled_engine_leaves_a_healthy_batch_to_its_kernel(monkeypatch, t
     assert host == []
     run_episodes(sc, "learning", batch, seeds, 2, engine="reference")
     assert host == ["check"] * 2  # the reference engine's path checks on the host
+
+
+def test_an_error_in_one_lane_stops_every_lane_and_is_raised(monkeypatch):
+    """Not a divergence (a bug, an interrupt): raised as it is, after every lane stops."""
+    from museum_mj.episode import run_episodes
+    from museum_mj.sim.backends.mujoco_lanes import Lane
+
+    sc, seeds = Scenario.preset("1t2r"), [5, 6, 7, 8, 9]
+    batch = MujocoBackend(sc, seeds, 2)
+    step = Lane.step_physics
+
+    def broken(lane: Lane) -> None:
+        if lane.first == 0 and lane.step_count == 4:
+            raise KeyError("a bug")
+        step(lane)
+
+    monkeypatch.setattr(Lane, "step_physics", broken)
+    with pytest.raises(KeyError, match="a bug"):
+        run_episodes(sc, "apf", batch, seeds, 500, engine="compiled")
+    assert batch.step_count == 4  # the lanes stopped with it, not at step 500

@@ -254,9 +254,9 @@ def _run_stepwise(
     """One step at a time: the twin in the kernel (sim None) or the backend's physics on
     the host between act and observe, each kernel launched by `threads` threads on their
     shares of the episodes; the (steps, E, R) weight trace if asked for; stops early when
-    `until(t, views)` is True (`run_fixed_weights`). MuJoCo on a pool of threads, with no
-    per-step hook, runs in lanes instead (`engine.lanes`: a lane per MuJoCo thread, each
-    one kernel thread)."""
+    `until(t, views)` is True (`run_fixed_weights`). MuJoCo without a per-step hook runs in
+    lanes instead (`engine.lanes`: one launch between two physics steps, lanes on the
+    threads of MuJoCo's pool; `threads` does not apply)."""
     n = len(streams)
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
     # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
@@ -268,7 +268,7 @@ def _run_stepwise(
     keys = ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")
     views = {key: getattr(s, key).numpy() for key in keys}  # in place
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
-    if linked and on_step is None and until is None and min(sim.nthread, n) > 1:
+    if linked and on_step is None and until is None:
         run_lanes(sc, mode, steps, c, d, s, streams, learning, sim, trace)
         return trace
     with Shares(n, threads) as shares:

@@ -1,4 +1,4 @@
-"""MuJoCo in lanes: each host thread runs one lane's whole loop (`sim.backends.mujoco_lanes`).
+"""MuJoCo in lanes: host threads step lanes of the batch (`sim.backends.mujoco_lanes`).
 
 A lane is a contiguous share of the batch's episodes on a one-thread MuJoCo batch of its
 own. Its thread launches the act kernel on the lane's episodes, steps their physics, then
@@ -35,9 +35,14 @@ def run_lanes(
     sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
     streams: list, learning: bool, sim: MujocoBackend, trace: np.ndarray | None,
 ) -> None:  # fmt: skip
-    """`steps` control steps of every episode on `mujoco_lanes.LANES_PER_THREAD` lanes per thread of
-    `sim`'s pool (`sim.nthread` threads), scheduled by `mujoco_lanes.step_lanes`; `trace`
-    (steps, E, R), if given, gets the weights in force at every step.
+    """`steps` control steps of every episode in lanes of `sim`: one lane on one MuJoCo
+    thread, else `mujoco_lanes.LANES_PER_THREAD` per thread of its pool (`sim.nthread`),
+    scheduled by `mujoco_lanes.step_lanes`; `trace` (steps, E, R), if given, gets the
+    weights in force at every step.
+
+    A lane's step t: its physics, then one launch of `observe_act_kernel` (step t's
+    readings, metric sums and check flags, then step t + 1's act and commands), then the
+    host's checks if an episode is flagged; step 0's act runs first, alone.
 
     Raises:
         SimulationDiverged: an episode failed a check (`LaneFailure`, naming it as the
@@ -49,32 +54,42 @@ def run_lanes(
         """Step t of one lane, its launches recorded here, on the calling thread (Warp
         loads a module on its first launch, which two threads must not do at once)."""
         link = st.link(lane.bound_arrays())
-        tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the block
+        # the next step t + 1, its index in the draw block, whether it is run (0 or 1)
+        tick = wp.zeros(3, dtype=wp.int32, device=DEVICE)
         clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after it
         ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()
-        act = wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
-                        inputs=[mode, tick, lane.first, True, c, d, s, link])  # fmt: skip
-        observe = wp.launch(kernel.observe_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
-                            inputs=[True, clock, lane.first, c, s, link])  # fmt: skip
+        first = wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                          inputs=[mode, tick, lane.first, True, c, d, s, link])  # fmt: skip
+        between = wp.launch(kernel.observe_act_kernel, dim=lane.n, device=DEVICE,
+                            record_cmd=True,
+                            inputs=[mode, clock, tick, lane.first, c, d, s, link])  # fmt: skip
         rows = slice(lane.first, lane.first + lane.n)
 
         def observe_flags(now: float) -> np.ndarray:
             clocks[0] = now
-            observe.launch()
+            between.launch()
             return flags
 
         def step(t: int) -> None:
-            if t % BLOCK == 0:
+            if t == 0:
                 st.draw_into(d, sc, streams[rows], learning, lane.first)
-            ticks[:] = t, t % BLOCK
-            act.launch()
-            if trace is not None:
-                trace[t, rows] = weights[rows]
+                ticks[:] = 0, 0, 1
+                first.launch()
+                if trace is not None:
+                    trace[0, rows] = weights[rows]
+            after = t + 1
+            if after < steps and after % BLOCK == 0:  # step t has used its block
+                st.draw_into(d, sc, streams[rows], learning, lane.first)
+            ticks[:] = after, after % BLOCK, after < steps
             lane.step_written(observe_flags)
+            if trace is not None and after < steps:
+                trace[after, rows] = weights[rows]
 
         return step
 
     wheels, targets = s.wheels.numpy(), s.target_pos.numpy()
-    with sim.lanes(sim.nthread * mujoco_lanes.LANES_PER_THREAD, wheels, targets) as lanes:
+    threads = sim.nthread
+    k = 1 if threads == 1 else threads * mujoco_lanes.LANES_PER_THREAD
+    with sim.lanes(k, wheels, targets) as lanes:
         stepped = [recorded(lane) for lane in lanes]
-        mujoco_lanes.step_lanes(lanes, sim.nthread, steps, lambda i, t: stepped[i](t))
+        mujoco_lanes.step_lanes(lanes, threads, steps, lambda i, t: stepped[i](t))

@@ -123,6 +123,19 @@ def step_kernel(
         observe_episode(e, c, s)
 
 
+@wp.func(inline=True)
+def write_commands(e: wp.int32, s: Episodes, link: Link):
+    """Episode e's saturated wheels and its targets into MuJoCo's ctrl and mocap."""
+    i = e - link.first
+    for r in range(s.wheels.shape[1]):
+        link.ctrl[i, link.wheel_ctrl[r, 0]] = s.wheels[e, r, 0]
+        link.ctrl[i, link.wheel_ctrl[r, 1]] = s.wheels[e, r, 1]
+    for m in range(s.target_pos.shape[1]):
+        link.mocap[i, link.target_mocap[m], 0] = s.target_pos[e, m, 0]
+        link.mocap[i, link.target_mocap[m], 1] = s.target_pos[e, m, 1]
+        link.mocap[i, link.target_mocap[m], 2] = wp.float64(0.0)
+
+
 @wp.kernel
 def act_kernel(
     mode: wp.int32, tick: wp.array(dtype=wp.int32), e0: wp.int32, linked: wp.bool,
@@ -138,14 +151,7 @@ def act_kernel(
         start_episode(e, c, s)
     act_episode(e, mode, k, c, d, s)
     if linked:
-        i = e - link.first
-        for r in range(s.wheels.shape[1]):
-            link.ctrl[i, link.wheel_ctrl[r, 0]] = s.wheels[e, r, 0]
-            link.ctrl[i, link.wheel_ctrl[r, 1]] = s.wheels[e, r, 1]
-        for m in range(s.target_pos.shape[1]):
-            link.mocap[i, link.target_mocap[m], 0] = s.target_pos[e, m, 0]
-            link.mocap[i, link.target_mocap[m], 1] = s.target_pos[e, m, 1]
-            link.mocap[i, link.target_mocap[m], 2] = wp.float64(0.0)
+        write_commands(e, s, link)
 
 
 @wp.func(inline=True)
@@ -187,6 +193,19 @@ def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
     return flag
 
 
+@wp.func(inline=True)
+def observe_linked(e: wp.int32, clock: wp.float64, c: Constants, s: Episodes,
+                   link: Link) -> wp.int32:  # fmt: skip
+    """Episode e's poses from MuJoCo's qpos, its readings and metric sums, and the flag of
+    MuJoCo's checks at time clock s (`physics_flag`), written and returned."""
+    for r in range(s.poses.shape[1]):
+        free_joint_pose(e, r, link, s.poses)
+    observe_episode(e, c, s)
+    flag = physics_flag(e - link.first, clock, link)
+    link.flags[e - link.first] = flag
+    return flag
+
+
 @wp.kernel
 def observe_kernel(
     linked: wp.bool, clock: wp.array(dtype=wp.float64), e0: wp.int32, c: Constants,
@@ -197,8 +216,22 @@ def observe_kernel(
     flags of MuJoCo's checks at time clock[0] s (`physics_flag`)."""
     e = e0 + wp.tid()
     if linked:
-        for r in range(s.poses.shape[1]):
-            free_joint_pose(e, r, link, s.poses)
-    observe_episode(e, c, s)
-    if linked:
-        link.flags[e - link.first] = physics_flag(e - link.first, clock[0], link)
+        observe_linked(e, clock[0], c, s, link)
+    else:
+        observe_episode(e, c, s)
+
+
+@wp.kernel
+def observe_act_kernel(
+    mode: wp.int32, clock: wp.array(dtype=wp.float64), tick: wp.array(dtype=wp.int32),
+    e0: wp.int32, c: Constants, d: Draws, s: Episodes, link: Link,
+):  # fmt: skip
+    """`observe_kernel` (linked) after step t's physics, then, if tick[2] is 1, step
+    t + 1 = tick[0]'s act with the numbers at index tick[1] and its commands into MuJoCo,
+    for episode e = e0 + tid: one launch between two physics steps, the episode's state
+    through the caches once. A flagged episode does not act: its step fails on the host."""
+    e = e0 + wp.tid()
+    flag = observe_linked(e, clock[0], c, s, link)
+    if tick[2] == 1 and flag == 0:
+        act_episode(e, mode, tick[1], c, d, s)
+        write_commands(e, s, link)

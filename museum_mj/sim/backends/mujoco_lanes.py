@@ -131,30 +131,45 @@ def step_lanes(
     together and a thread slowed by another job takes fewer steps; no barrier but the end.
 
     A step that raises `LaneFailure` stops its lane; the others run on to that step, no
-    further; then the failure one batch would have raised is raised (`first_failure`).
+    further; then the failure one batch would have raised is raised (`first_failure`). Any
+    other exception stops every lane after its current step and is raised.
     """
     failures: list[LaneFailure] = []
     limit = steps  # no lane steps past the earliest failure seen
     ready = [(0, i) for i in range(len(lanes))]  # (next step, lane): a heap
-    lock = threading.Lock()
+    held = 0  # lanes a thread is stepping
+    turn = threading.Condition()
 
     def work() -> None:
-        nonlocal limit
+        nonlocal limit, held
         while True:
-            with lock:
+            with turn:
+                while not ready and held:  # every lane held: one comes back
+                    turn.wait()
                 if not ready:
                     return
                 t, i = heapq.heappop(ready)
+                held += 1
+            failed = None
             try:
                 step(i, t)
             except LaneFailure as failure:
-                with lock:
-                    failures.append(failure)
-                    limit = min(limit, failure.step)
-                continue
-            with lock:
-                if t + 1 < steps and t + 1 <= limit:
+                failed = failure
+            except BaseException:  # anything else stops every lane, then is raised
+                with turn:
+                    held -= 1
+                    limit = -1
+                    ready.clear()
+                    turn.notify_all()
+                raise
+            with turn:
+                held -= 1
+                if failed is not None:
+                    failures.append(failed)
+                    limit = min(limit, failed.step)
+                elif t + 1 < steps and t + 1 <= limit:
                     heapq.heappush(ready, (t + 1, i))
+                turn.notify_all()
 
     with ThreadPoolExecutor(max(1, threads - 1)) as pool:
         others = [pool.submit(work) for _ in range(threads - 1)]
