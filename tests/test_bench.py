@@ -75,6 +75,7 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     assert positive(raw["1_thread"]) and positive(raw["2_threads"]) and positive(raw["2_lanes"])
     assert replay["thread_scaling"] == pytest.approx(raw["2_threads"] / raw["1_thread"])
     fastest = max(raw["2_threads"], raw["2_lanes"])  # one round: its faster replay
+    assert positive(mj["pipeline_thread_scaling"])
     for e, ratio in mj["pipeline_to_replay_ratio"].items():
         assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / fastest)
         assert mj["pipeline_to_batch_replay_ratio"][e] == pytest.approx(
@@ -101,7 +102,7 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     text = bench.format_report(report)
     for line in ("results equal on every configuration timed", "3t3r  batch     3",
                  "same trajectory as the pipeline: yes", "pipeline / replay (the faster): compiled",
-                 "kinematic (2 sweep workers, batch of 3)", "R  3:",
+                 "kinematic (2 sweep workers, batch of 3)", "R  3:", "pipeline on 2 threads over 1",
                  "up to the bound of 32"):  # fmt: skip
         assert line in text, line
 
@@ -112,6 +113,7 @@ def test_one_engine_alone_has_no_ratios(tiny, capsys):
     for r in report["twin"]["episode_steps_per_s"]["3t3r"].values():
         check_rates(r, ["reference"])
     assert report["mujoco"]["pipeline_to_replay_ratio"].keys() == {"reference"}
+    assert report["mujoco"]["pipeline_thread_scaling"] is None  # a compiled figure
     assert report["team_scaling"] is None  # the team-size section measures the compiled engine
     assert "team size" not in bench.format_report(report)
 

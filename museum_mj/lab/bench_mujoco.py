@@ -12,7 +12,7 @@ lanes ("2_lanes": each thread steps its own share of the episodes on a one-threa
 Both end on the pipeline's very poses (reported as "same_trajectory"), so pipeline / replay,
 against the faster of the two in each round, is what the controllers, checks and
 bookkeeping cost on top of MuJoCo, on the same batch size and threads. Thread scaling is
-the one-batch replay's, on 1 and 2 threads.
+the one-batch replay's, on 1 and 2 threads, and the compiled pipeline's own.
 """
 
 from __future__ import annotations
@@ -64,6 +64,13 @@ def replay(sim: Any, rec: Recorder, steps: int) -> float:
     return time.perf_counter() - t0
 
 
+def _timed(run: Any) -> float:
+    """Wall time, s, of run()."""
+    t0 = time.perf_counter()
+    run()
+    return time.perf_counter() - t0
+
+
 def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
     """`replay` in lanes, as the compiled pipeline runs: wall time, s, of `LANES_PER_THREAD`
     lanes per thread of `sim` (`sim.nthread` threads) stepping their episodes under the
@@ -95,8 +102,10 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads of
         one batch and on 2 lanes, "thread_scaling", "same_trajectory"},
         "pipeline_to_replay_ratio" per engine against each round's faster replay, and
-        "pipeline_to_batch_replay_ratio" against the one-batch replay (the ratios are
-        medians of each round's ratio, `paired_ratio`).
+        "pipeline_to_batch_replay_ratio" against the one-batch replay, and
+        "pipeline_thread_scaling": the compiled 3t3r pipeline on 2 MuJoCo threads over 1
+        (None without the compiled engine); the ratios are medians of each round's ratio,
+        `paired_ratio`.
     Raises:
         EngineMismatch: the engines' results differ on a scenario.
     """
@@ -126,6 +135,9 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         replays = {"2": partial(replay, two, rec, steps),
                    "lanes": partial(replay_lanes, two, rec, steps),
                    "1": partial(replay, one, rec, half)}  # fmt: skip
+        if "compiled" in engines:  # the compiled pipeline on one MuJoCo thread: its scaling
+            replays["pipeline_1"] = partial(_timed, partial(
+                run_episodes, sc, "learning", one, seeds, half, engine="compiled"))  # fmt: skip
         times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
         for _ in range(repeats):  # rounds: the replays (timed by `replay`), then the pipelines
             for k, timed in replays.items():
@@ -133,7 +145,9 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             for k, t in alternate_times(runs, 1).items():
                 times[k] += t
         batch_times, lane_times = times.pop("2"), times.pop("lanes")
-        one_thread = times.pop("1")
+        one_thread, pipeline_1 = times.pop("1"), times.pop("pipeline_1", None)
+        pipeline_scaling = None if pipeline_1 is None else (
+            steps / half * paired_ratio(pipeline_1, times["compiled"]))  # fmt: skip
         raw = {"1_thread": batch * half / float(np.median(one_thread)),
                "2_threads": batch * steps / float(np.median(batch_times)),
                "2_lanes": batch * steps / float(np.median(lane_times))}  # fmt: skip
@@ -158,6 +172,7 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             "thread_scaling": scaling,
             "same_trajectory": bool(same),
         },
+        "pipeline_thread_scaling": pipeline_scaling,
         "pipeline_to_replay_ratio": ratio,
         "pipeline_to_batch_replay_ratio": batch_ratio,
     }
@@ -177,7 +192,7 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
         f"{raw['2_threads']:.0f} control steps/s on one batch of 2 threads,"
     )
     lines.append(
-        f"    {raw['2_lanes']:.0f} in 2 lanes, {raw['1_thread']:.0f} on 1 thread "
+        f"    {raw['2_lanes']:.0f} in lanes on 2 threads, {raw['1_thread']:.0f} on 1 thread "
         f"({m['replay']['thread_scaling']:.2f}x); same trajectory as the pipeline: {same}"
     )
     lines.append(
@@ -187,4 +202,8 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
         "  pipeline / one-batch replay: "
         + ", ".join(f"{e} {r:.3f}" for e, r in m["pipeline_to_batch_replay_ratio"].items())
     )
+    if m["pipeline_thread_scaling"] is not None:
+        lines.append(
+            f"  the compiled pipeline on 2 threads over 1: {m['pipeline_thread_scaling']:.2f}x"
+        )
     return lines  # fmt: skip
