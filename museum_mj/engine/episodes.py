@@ -11,18 +11,22 @@ Two ways to run (`museum_mj.engine.step`):
 - the kinematic twin by name, without per-step hooks: per block of steps one `step_kernel`
   launch per share (`PIECES_PER_THREAD` shares per thread), while a pool thread draws the
   next block into a second `Draws`;
-- any backend (MuJoCo, or a batch passed in), or the twin with `record_trace` or `on_step`:
-  per step `act_kernel`, then the backend's physics with those wheels and targets, then
-  `observe_kernel` on its poses. On MuJoCo the kernels write the commands into MuJoCo's
-  ctrl and mocap, read the poses from its qpos and flag what its checks would refuse, in
-  place (`engine.state.Link`, `MujocoBackend.step_written`); other backends go through
+- MuJoCo without a per-step hook: in lanes (`engine.lanes`), contiguous shares of the batch
+  each on a one-thread MuJoCo batch of its own, stepped by the threads of MuJoCo's pool with
+  no barrier between them; between two physics steps of a lane one `observe_act_kernel`;
+- any other backend (a batch passed in), MuJoCo with `on_step` or `until`, or the twin with
+  `record_trace` or `on_step`: per step `act_kernel`, then the backend's physics with those
+  wheels and targets, then `observe_kernel` on its poses.
+  On MuJoCo the kernels write the commands into MuJoCo's ctrl and mocap, read the poses from
+  its qpos and flag what its checks would refuse, in place (`engine.state.Link`,
+  `MujocoBackend.step_written`, `mujoco_lanes.Lane.step_written`); other backends go through
   `BatchBackend.step_with` and `robot_poses`. Launches are recorded once and replayed; the
   step's number and MuJoCo's clock reach them through arrays the host writes in place, and
   on Warp's CPU device the host reads and writes the engine's state in place.
 
-Every launch is split into contiguous shares of the episodes, one per host thread
-(`engine.shares`, `kernel_threads`: by default one per core for the twin's blocks, one for
-launches made every step); the results do not depend on it.
+Outside lanes every launch is split into contiguous shares of the episodes, one per host
+thread (`engine.shares`, `kernel_threads`: by default one per core for the twin's blocks,
+one for launches made every step); the results depend neither on it nor on the lanes.
 
 The results are the reference's `EpisodeResult`s, built by the same code from the metric
 sums and, for the learner, its values, visits and (1, 1) trace.

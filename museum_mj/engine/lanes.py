@@ -1,13 +1,16 @@
 """MuJoCo in lanes: host threads step lanes of the batch (`sim.backends.mujoco_lanes`).
 
 A lane is a contiguous share of the batch's episodes on a one-thread MuJoCo batch of its
-own. Its thread launches the act kernel on the lane's episodes, steps their physics, then
-launches the observe kernel, step after step, never waiting for the other lanes: while one
-lane's controllers run, the other lane's physics does, so no core idles between MuJoCo's
+own. A lane's step is its physics, then one launch of `observe_act_kernel` on its episodes
+(the readings, metric sums and check flags of the step, then the next step's act and its
+commands into MuJoCo's ctrl and mocap), so each episode's state goes through the caches
+once per step; step 0's act runs alone first. The threads of MuJoCo's pool each take the
+lane furthest behind and run its next step, never waiting for the other lanes: while one
+lane's controllers run, another lane's physics does, so no core idles between MuJoCo's
 calls (with one batch on a pool, the controllers run on one core while the pool's threads
 wait for the next call). Each lane draws its episodes' numbers into their rows of the one
-`Draws` at the start of every block, from their own streams, so an episode's numbers, and
-with them every result, are those of one batch.
+`Draws` before the step that starts a block, from their own streams, so an episode's
+numbers, and with them every result, are those of one batch.
 
 A lane whose episode fails MuJoCo's checks stops; the others run on to that step, no
 further, and the failure raised is the one a single batch would have raised

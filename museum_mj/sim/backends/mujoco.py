@@ -12,6 +12,10 @@ episode, its seed and the control step:
 - the simulation time must be the control steps taken times `control_dt`: MuJoCo answers a
   bad position, velocity or acceleration by silently resetting that simulation (time, state
   and warning counters back to zero, then stepping on), which only the clock betrays.
+
+The compiled engine steps the batch in lanes instead (`lanes`, `mujoco_lanes`): shares of
+its episodes on one-thread batches of their own, their state copied in and back, with the
+same checks (`physics_failure`) and the same messages.
 """
 
 from __future__ import annotations

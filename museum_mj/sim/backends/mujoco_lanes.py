@@ -1,6 +1,8 @@
 """A MuJoCo batch split into lanes: contiguous shares of its episodes, each on a one-thread
-`mujoco.batch.Batch` of its own, so that each host thread runs its lane's whole loop
-(controllers, physics, checks) with no barrier between the lanes.
+`mujoco.batch.Batch` of its own, and the scheduler that steps them (`step_lanes`): each of
+the pool's threads takes the lane furthest behind that no other thread holds and runs its
+next step (physics, and for the compiled engine its controllers and checks), with no
+barrier between the lanes.
 
 `MujocoBackend.lanes(k)` copies the batch's state rows into the lanes on entry and back on
 exit, so the backend holds each episode's state after the run as if it had stepped it itself:
@@ -9,7 +11,9 @@ lane steps each episode exactly as the whole batch would, bit for bit.
 
 Why: MuJoCo's own pool splits every call over its threads and waits for the slowest, and the
 host's work between calls (the compiled controllers) runs on one core while the others wait.
-With a lane per thread, one lane's controllers run while the other lane's physics does.
+In lanes, one lane's controllers run while another lane's physics does, and with two lanes
+per thread (`LANES_PER_THREAD`) a thread that another job slows takes fewer steps instead of
+holding the others back.
 """
 
 from __future__ import annotations
