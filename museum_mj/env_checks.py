@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.sim.backends import BatchBackend, make_batch
-from museum_mj.sim.backends.mujoco import STATE_FIELDS
+from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 DEFAULT_MAX_CYCLES = 20000  # control steps: the paper's 640 s

@@ -238,13 +238,15 @@ def test_the_compiled_engine_leaves_a_healthy_batch_to_its_kernel(monkeypatch, t
     sc, seeds = Scenario.preset("3t3r", group="heterogeneous"), [1, 2]
     batch = MujocoBackend(sc, seeds, threads)
     host = []
-    check = mujoco_backend.physics_failure
+    from museum_mj.sim.backends import mujoco_checks
+
+    check = mujoco_checks.physics_failure
 
     def spy(*args):
         host.append("check")
         return check(*args)
 
-    monkeypatch.setattr(mujoco_backend, "physics_failure", spy)
+    monkeypatch.setattr(mujoco_checks, "physics_failure", spy)
     run_episodes(sc, "learning", batch, seeds, 60, engine="compiled")
     assert host == []
     run_episodes(sc, "learning", batch, seeds, 2, engine="reference")

@@ -154,7 +154,8 @@ def test_mujoco_in_lanes_equals_one_batch_and_leaves_it_in_the_same_state(mode: 
     """MuJoCo on 2 and 3 threads runs in lanes, each its own one-thread batch and loop
     (`engine.lanes`): every result and weight trace, and MuJoCo's whole state, step count and
     last commands afterwards, as on one thread; the batch then steps on alike."""
-    from museum_mj.sim.backends.mujoco import STATE_FIELDS, MujocoBackend
+    from museum_mj.sim.backends.mujoco import MujocoBackend
+    from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
 
     sc = Scenario.preset("3t3r", "heterogeneous")
     seeds, steps = [4, 1, 8, 2, 6, 9, 3], BLOCK + 30  # past a block of draws

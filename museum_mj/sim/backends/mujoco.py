@@ -15,7 +15,7 @@ episode, its seed and the control step:
 
 The compiled engine steps the batch in lanes instead (`lanes`, `mujoco_lanes`): shares of
 its episodes on one-thread batches of their own, their state copied in and back, with the
-same checks (`physics_failure`) and the same messages.
+same checks (`mujoco_checks.physics_failure`) and the same messages.
 """
 
 from __future__ import annotations
@@ -23,59 +23,22 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any
 
 import mujoco
 import mujoco.batch
 import numpy as np
 
 from museum_mj.sim.backend_table import Capabilities
+from museum_mj.sim.backends import mujoco_checks
 from museum_mj.sim.backends.base import BatchBackend, SimulationDiverged
+from museum_mj.sim.backends.mujoco_lanes import Lane, lane_bounds
 from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to_free_joint
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import compile_world
 
-if TYPE_CHECKING:
-    from museum_mj.sim.backends.mujoco_lanes import Lane
-
-
-# MjData fields of mjSTATE_INTEGRATION: the state rows of a mujoco.batch.Batch, everything a
-# non-persistent batch carries from one call to the next (`museum_mj.env_checks` copies them)
-STATE_FIELDS = (
-    "time", "qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "qfrc_applied",
-    "xfrc_applied", "eq_active", "mocap_pos", "mocap_quat", "userdata", "plugin_state", "plastic",
-)  # fmt: skip
-
 
 def default_threads(n_episodes: int) -> int:
     return max(1, min(n_episodes, os.cpu_count() or 1))
-
-
-def physics_failure(
-    bound: dict[str, Any], clock: float, where: Callable[[int], str]
-) -> tuple[int, int, str] | None:
-    """The first check of the module docstring that the episodes of `bound` (the arrays of
-    `MujocoBackend.bound_arrays`) fail after a step, at `clock` s, as (kind, episode, message):
-    kind 0 a warning counter rose, 1 a qpos or qvel is not finite, 2 the clock is off; the
-    episode is the lowest failing one of that kind, `where(episode)` names it in the message.
-    None when all pass."""
-    risen = bound["warnings"] > bound["warnings_seen"]
-    if risen.any():
-        episode, kind = map(int, np.argwhere(risen)[0])
-        return 0, episode, f"{mujoco.mjtWarning(kind).name} in {where(episode)}"
-    qpos, qvel = bound["qpos"], bound["qvel"]
-    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-    if not finite.all():
-        episode = int(np.argmin(finite))
-        return 1, episode, f"non-finite robot pose or velocity (qpos/qvel) in {where(episode)}"
-    time = bound["time"]
-    behind = np.abs(time - clock) > bound["clock_tolerance"]
-    if behind.any():
-        episode = int(np.argmax(behind))
-        message = (f"MuJoCo reset the simulation (time {time[episode]:.3f} s instead of "
-                   f"{clock:.3f} s) in {where(episode)}")  # fmt: skip
-        return 2, episode, message
-    return None
 
 
 class MujocoBackend(BatchBackend):
@@ -113,8 +76,6 @@ class MujocoBackend(BatchBackend):
         batch, and wheel_speeds (E, R, 2) rad/s and target_positions (E, M, 2) m (the caller's
         arrays, read at exit: the last commands) become the batch's, its step count the
         lanes' lowest (all equal after a run that did not fail)."""
-        from museum_mj.sim.backends.mujoco_lanes import Lane, lane_bounds
-
         bounds = lane_bounds(self.n_episodes, k)
         if [(lane.first, lane.n) for lane in self._lanes] != bounds:
             self._lanes = [Lane(self, first, n) for first, n in bounds]
@@ -192,7 +153,7 @@ class MujocoBackend(BatchBackend):
         physics, the checks and the step count. wheel_speeds (E, R, 2) rad/s and target
         positions (E, M, 2) m are what it wrote, kept as the batch's state.
 
-        flags: None, the host checks every episode (`physics_failure`); else
+        flags: None, the host checks every episode (`mujoco_checks.physics_failure`); else
         the caller's own pass over the bound arrays after physics, given the clock every
         episode must show (s), returning (E,) flags, nonzero where an episode may fail a
         check (the compiled engine's observe kernel, `museum_mj.engine.step.physics_flag`).
@@ -221,8 +182,8 @@ class MujocoBackend(BatchBackend):
         return f"episode {episode} (seed {seed}) at control step {step}, t = {t:.3f} s"
 
     def _check(self) -> None:
-        """Raise what `physics_failure` finds in the whole batch after its step."""
-        failure = physics_failure(self.bound_arrays(), self._clock(), self._where)
+        """Raise what `mujoco_checks.physics_failure` finds in the whole batch after its step."""
+        failure = mujoco_checks.physics_failure(self.bound_arrays(), self._clock(), self._where)
         if failure is not None:
             raise SimulationDiverged(failure[2])
 

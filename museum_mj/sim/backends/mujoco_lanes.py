@@ -22,22 +22,38 @@ import heapq
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import mujoco
 import mujoco.batch
 import numpy as np
 
+from museum_mj.sim.backends import mujoco_checks
+from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
 from museum_mj.sim.errors import SimulationDiverged
+from museum_mj.sim.scenario import Scenario
+from museum_mj.sim.world import WorldIndex
 
-if TYPE_CHECKING:
-    from museum_mj.sim.backends.mujoco import MujocoBackend
+
+class LanedBackend(Protocol):
+    """What a lane reads of the backend it splits (`mujoco.MujocoBackend`)."""
+
+    model: mujoco.MjModel
+    index: WorldIndex  # the robots' and targets' addresses in MuJoCo's arrays
+    scenario: Scenario
+    seeds: list[int]
+    n_episodes: int
+    step_count: int
+    _batch: mujoco.batch.Batch
+    _clock_tolerance: float
+
+    def _where(self, episode: int, step: int | None = None) -> str: ...
 
 
 class Lane:
     """Episodes first .. first + n - 1 of a `MujocoBackend` on a one-thread batch."""
 
-    def __init__(self, sim: MujocoBackend, first: int, n: int):
+    def __init__(self, sim: LanedBackend, first: int, n: int):
         self.sim, self.first, self.n = sim, first, n
         self.batch = mujoco.batch.Batch(sim.model, n, 1)
         self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
@@ -45,8 +61,6 @@ class Lane:
 
     def load(self) -> None:
         """The backend's state rows of this lane's episodes into the lane."""
-        from museum_mj.sim.backends.mujoco import STATE_FIELDS
-
         rows = slice(self.first, self.first + self.n)
         for name in STATE_FIELDS:
             self.batch.bind(name)[:] = self.sim._batch.bind(name)[rows]
@@ -55,8 +69,6 @@ class Lane:
 
     def store(self) -> None:
         """The lane's state rows back into the backend."""
-        from museum_mj.sim.backends.mujoco import STATE_FIELDS
-
         rows = slice(self.first, self.first + self.n)
         for name in STATE_FIELDS:
             self.sim._batch.bind(name)[rows] = self.batch.bind(name)
@@ -98,9 +110,7 @@ class Lane:
             raise LaneFailure(step, -1, int(ids[0]), message) from err
         clock = (step + 1) * sim.scenario.substeps * sim.scenario.physics_dt
         if flags is None or flags(clock).any():
-            from museum_mj.sim.backends.mujoco import physics_failure
-
-            found = physics_failure(self.bound_arrays(), clock,
+            found = mujoco_checks.physics_failure(self.bound_arrays(), clock,
                                     lambda e: sim._where(self.first + e, step))  # fmt: skip
             if found is not None:
                 raise LaneFailure(step, found[0], self.first + found[1], found[2])

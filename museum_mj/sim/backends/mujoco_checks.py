@@ -1,0 +1,54 @@
+"""MuJoCo's state and its checks, shared by a whole batch (`mujoco.MujocoBackend`) and its
+lanes (`mujoco_lanes.Lane`).
+
+After each control step an episode fails when, in this order:
+
+- one of MuJoCo's warning counters rose above its value at reset;
+- a qpos or qvel (the robots' free joints and wheels) is not finite: a NaN or an infinity in
+  the state is never a result;
+- the simulation time is not the control steps taken times `control_dt`: MuJoCo answers a
+  bad position, velocity or acceleration by silently resetting that simulation (time, state
+  and warning counters back to zero, then stepping on), which only the clock betrays.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+# MjData fields of mjSTATE_INTEGRATION: the state rows of a mujoco.batch.Batch, everything a
+# non-persistent batch carries from one call to the next (`museum_mj.env_checks` copies them)
+STATE_FIELDS = (
+    "time", "qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "qfrc_applied",
+    "xfrc_applied", "eq_active", "mocap_pos", "mocap_quat", "userdata", "plugin_state", "plastic",
+)  # fmt: skip
+
+
+def physics_failure(
+    bound: dict[str, Any], clock: float, where: Callable[[int], str]
+) -> tuple[int, int, str] | None:
+    """The first check of the module docstring that the episodes of `bound` (the arrays of
+    `MujocoBackend.bound_arrays`) fail after a step, at `clock` s, as (kind, episode, message):
+    kind 0 a warning counter rose, 1 a qpos or qvel is not finite, 2 the clock is off; the
+    episode is the lowest failing one of that kind, `where(episode)` names it in the message.
+    None when all pass."""
+    risen = bound["warnings"] > bound["warnings_seen"]
+    if risen.any():
+        episode, kind = map(int, np.argwhere(risen)[0])
+        return 0, episode, f"{mujoco.mjtWarning(kind).name} in {where(episode)}"
+    qpos, qvel = bound["qpos"], bound["qvel"]
+    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+    if not finite.all():
+        episode = int(np.argmin(finite))
+        return 1, episode, f"non-finite robot pose or velocity (qpos/qvel) in {where(episode)}"
+    time = bound["time"]
+    behind = np.abs(time - clock) > bound["clock_tolerance"]
+    if behind.any():
+        episode = int(np.argmax(behind))
+        message = (f"MuJoCo reset the simulation (time {time[episode]:.3f} s instead of "
+                   f"{clock:.3f} s) in {where(episode)}")  # fmt: skip
+        return 2, episode, message
+    return None
