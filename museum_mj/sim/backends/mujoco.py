@@ -94,22 +94,17 @@ class MujocoBackend(BatchBackend):
         self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[:, self._free] = pose_to_free_joint(poses)
         self._ctrl[:] = 0.0
-        self._write_targets(self._target_positions)
+        mujoco_checks.write_targets(self._mocap, self.index, self._target_positions)
         self._batch.forward()
         self._warnings_seen[:] = self._warnings[..., 0]
-
-    def _write_targets(self, target_positions: np.ndarray) -> None:
-        """(E, M, 2) target positions, m, into their mocap bodies, on the floor."""
-        self._mocap[:, self.index.target_mocap, :2] = target_positions
-        self._mocap[:, self.index.target_mocap, 2] = 0.0
 
     def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
         """Write one control step's commands into MuJoCo, as every step does before its
         physics: wheel speeds (E, R, 2) rad/s, already saturated, into the motors' ctrl and
         target positions (E, M, 2) m into their mocap bodies. Changes nothing else (the bench
         replays a pipeline's recorded commands with it and `step_physics`)."""
-        self._ctrl[:, self.index.wheel_ctrl] = wheel_speeds
-        self._write_targets(target_positions)
+        mujoco_checks.write_commands(self._ctrl, self._mocap, self.index, wheel_speeds,
+                                     target_positions)  # fmt: skip
 
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of every episode and nothing else: no checks, no

@@ -1,5 +1,5 @@
-"""MuJoCo's state and its checks, shared by a whole batch (`mujoco.MujocoBackend`) and its
-lanes (`mujoco_lanes.Lane`).
+"""MuJoCo's state rows, how a step's commands go into them, and the checks, shared by a whole
+batch (`mujoco.MujocoBackend`) and its lanes (`mujoco_lanes.Lane`).
 
 After each control step an episode fails when, in this order:
 
@@ -52,3 +52,19 @@ def physics_failure(
                    f"{clock:.3f} s) in {where(episode)}")  # fmt: skip
         return 2, episode, message
     return None
+
+
+def write_targets(mocap: np.ndarray, index: Any, target_positions: np.ndarray) -> None:
+    """(E, M, 2) target positions, m, into their mocap bodies of mocap (E, nmocap, 3), on the
+    floor; index: the `sim.world.WorldIndex` of the model."""
+    mocap[:, index.target_mocap, :2] = target_positions
+    mocap[:, index.target_mocap, 2] = 0.0
+
+
+def write_commands(ctrl: np.ndarray, mocap: np.ndarray, index: Any, wheel_speeds: np.ndarray,
+                   target_positions: np.ndarray) -> None:  # fmt: skip
+    """One control step's commands into MuJoCo's arrays: wheel speeds (E, R, 2) rad/s,
+    already saturated, into the motors' ctrl (E, nu), target positions (E, M, 2) m into
+    their mocap bodies (`write_targets`)."""
+    ctrl[:, index.wheel_ctrl] = wheel_speeds
+    write_targets(mocap, index, target_positions)

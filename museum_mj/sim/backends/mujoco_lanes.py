@@ -85,11 +85,8 @@ class Lane:
 
     def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
         """`MujocoBackend.write_commands` for the lane's episodes: (n, R, 2) rad/s, (n, M, 2) m."""
-        ix = self.sim.index
-        self.batch.bind("ctrl")[:, ix.wheel_ctrl] = wheel_speeds
-        mocap = self.batch.bind("mocap_pos")
-        mocap[:, ix.target_mocap, :2] = target_positions
-        mocap[:, ix.target_mocap, 2] = 0.0
+        mujoco_checks.write_commands(self.batch.bind("ctrl"), self.batch.bind("mocap_pos"),
+                                     self.sim.index, wheel_speeds, target_positions)  # fmt: skip
 
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of the lane's episodes, nothing else."""
