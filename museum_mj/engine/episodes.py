@@ -265,16 +265,16 @@ def _run_stepwise(
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
     # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
     on_arrays = sim is not None and hasattr(sim, "step_arrays")
+    trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
+    if linked and on_step is None and until is None:
+        run_lanes(sc, mode, steps, c, d, s, streams, learning, sim, trace)
+        return trace
     link = st.link(sim.bound_arrays() if linked else None)
     tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the draw block
     clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after the step
     ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()  # views, in place
     keys = ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")
     views = {key: getattr(s, key).numpy() for key in keys}  # in place
-    trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
-    if linked and on_step is None and until is None:
-        run_lanes(sc, mode, steps, c, d, s, streams, learning, sim, trace)
-        return trace
     with Shares(n, threads) as shares:
         if sim is None:
             act = shares.record(kernel.step_kernel, lambda e0: [mode, 0, 0, 1, e0, c, d, s])

@@ -12,8 +12,8 @@ wait for the next call). Each lane draws its episodes' numbers into their rows o
 `Draws` before the step that starts a block, from their own streams, so an episode's
 numbers, and with them every result, are those of one batch.
 
-A lane whose episode fails MuJoCo's checks stops; the others run on to that step, no
-further, and the failure raised is the one a single batch would have raised
+A lane whose episode fails MuJoCo's checks stops; the lanes behind it run on to that step
+and none past it, and the failure raised is the one a single batch would have raised
 (`mujoco_lanes.first_failure`).
 """
 

@@ -111,6 +111,11 @@ class Lane:
                                     lambda e: sim._where(self.first + e, step))  # fmt: skip
             if found is not None:
                 raise LaneFailure(step, found[0], self.first + found[1], found[2])
+            if flags is not None:  # the kernel's flags and the checks test the same things
+                raise RuntimeError(
+                    f"an episode was flagged at control step {step} but passes "
+                    "every check: the kernel's checks and the host's disagree"
+                )
         self.step_count += 1
 
 
@@ -141,9 +146,10 @@ def step_lanes(
     is ready (not held by another thread) and runs its next step, so the lanes advance
     together and a thread slowed by another job takes fewer steps; no barrier but the end.
 
-    A step that raises `LaneFailure` stops its lane; the others run on to that step, no
-    further; then the failure one batch would have raised is raised (`first_failure`). Any
-    other exception stops every lane after its current step and is raised.
+    A step that raises `LaneFailure` stops its lane; the lanes behind it run on to that step,
+    none takes a step past it (a lane that ran ahead while the failing one was held stays
+    where it is); then the failure one batch would have raised is raised (`first_failure`).
+    Any other exception stops every lane after its current step and is raised.
     """
     failures: list[LaneFailure] = []
     limit = steps  # no lane steps past the earliest failure seen
