@@ -163,10 +163,12 @@ class MujocoBackend(BatchBackend):
     def _clock_tolerance(self) -> float:
         return 0.5 * self.scenario.physics_dt
 
-    def _clock(self) -> float:
-        """Every episode's simulation time after the step being taken, s."""
+    def _clock(self, step: int | None = None) -> float:
+        """Every episode's simulation time after the step being taken (by default the
+        batch's own, `step_count`), s."""
         sc = self.scenario
-        return (self.step_count + 1) * sc.substeps * sc.physics_dt
+        step = self.step_count if step is None else step
+        return (step + 1) * sc.substeps * sc.physics_dt
 
     def _where(self, episode: int, step: int | None = None) -> str:
         """'episode e (seed s) at control step k, t = ... s' for the step being taken (by

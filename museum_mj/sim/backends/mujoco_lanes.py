@@ -49,6 +49,8 @@ class LanedBackend(Protocol):
 
     def _where(self, episode: int, step: int | None = None) -> str: ...
 
+    def _clock(self, step: int | None = None) -> float: ...
+
 
 class Lane:
     """Episodes first .. first + n - 1 of a `MujocoBackend` on a one-thread batch."""
@@ -105,7 +107,7 @@ class Lane:
                                                  sim.n_episodes)  # fmt: skip
             message = f"MuJoCo error at step {step}: {whole}"
             raise LaneFailure(step, -1, int(ids[0]), message) from err
-        clock = (step + 1) * sim.scenario.substeps * sim.scenario.physics_dt
+        clock = sim._clock(step)
         if flags is None or flags(clock).any():
             found = mujoco_checks.physics_failure(self.bound_arrays(), clock,
                                     lambda e: sim._where(self.first + e, step))  # fmt: skip
