@@ -110,9 +110,10 @@ def test_a_batch_equals_its_episodes_alone() -> None:
 
 
 def test_the_twins_episodes_are_the_same_on_any_number_of_host_threads() -> None:
-    """The threads take the batch's contiguous shares as they come, while a pool thread
-    draws the next block into the other of two buffers (three blocks: both buffers, then
-    the first again): every result and the whole final state equal the one-thread run's."""
+    """The twin runs in lanes, a lane's step its next block of draws and one launch
+    (`engine.episodes._run_blocks`): four lanes taken in turn by one thread, or seven (one
+    per episode) by 2, 3 or 16 threads as they come, over three blocks; every result and
+    the whole final state are the same."""
     sc = Scenario.preset("3t3r", "heterogeneous")
     seeds = [7, 3, 11, 0, 5, 2, 9]
     steps = 2 * BLOCK + 20
@@ -182,11 +183,11 @@ def test_mujoco_in_lanes_equals_one_batch_and_leaves_it_in_the_same_state(mode: 
 def test_the_shares_cover_the_batch_once_in_order_and_every_launch_runs() -> None:
     from museum_mj.engine.shares import Shares
 
-    for n, threads, per_thread in ((7, 2, 4), (100, 2, 4), (3, 2, 4), (10, 1, 1), (5, 3, 1)):
-        with Shares(n, threads, per_thread) as shares:
+    for n, threads in ((7, 2), (100, 2), (3, 4), (10, 1), (5, 3), (2, 8)):
+        with Shares(n, threads) as shares:
             starts = [a for a, _ in shares.bounds]
             assert [b for _, b in shares.bounds] == [*starts[1:], n] and starts[0] == 0
-            assert len(shares.bounds) == min(n, threads * per_thread)
+            assert len(shares.bounds) == min(n, threads)
             assert all(b > a for a, b in shares.bounds)
             ran: list[int] = []
             shares.launch([Recorded(i, ran) for i in range(len(shares.bounds))])

@@ -8,9 +8,9 @@ gives the same result alone or in any batch, and the same as the reference engin
 
 Two ways to run (`museum_mj.engine.step`):
 
-- the kinematic twin by name, without per-step hooks: per block of steps one `step_kernel`
-  launch per share (`PIECES_PER_THREAD` shares per thread), while a pool thread draws the
-  next block into a second `Draws`;
+- the kinematic twin by name, without per-step hooks: in lanes (`LANES_PER_THREAD` shares
+  of the episodes per thread, `museum_mj.sim.lanes`), a lane's step being its next block of
+  draws and one `step_kernel` launch for that block, with no barrier between the lanes;
 - MuJoCo without a per-step hook: in lanes (`engine.lanes`), contiguous shares of the batch
   each on a one-thread MuJoCo batch of its own, stepped by the threads of MuJoCo's pool with
   no barrier between them; between two physics steps of a lane one `observe_act_kernel`;
@@ -24,9 +24,10 @@ Two ways to run (`museum_mj.engine.step`):
   step's number and MuJoCo's clock reach them through arrays the host writes in place, and
   on Warp's CPU device the host reads and writes the engine's state in place.
 
-Outside lanes every launch is split into contiguous shares of the episodes, one per host
-thread (`engine.shares`, `kernel_threads`: by default one per core for the twin's blocks,
-one for launches made every step); the results depend neither on it nor on the lanes.
+Host threads (`engine.shares.kernel_threads`: by default one per core for the twin's
+blocks, one for launches made every step) take the twin's lanes; outside lanes every launch
+is split into contiguous shares of the episodes, one per thread (`engine.shares`). The
+results depend neither on the threads nor on the lanes.
 
 The results are the reference's `EpisodeResult`s, built by the same code from the metric
 sums and, for the learner, its values, visits and (1, 1) trace.
@@ -59,6 +60,7 @@ from museum_mj.sim import backend_table
 from museum_mj.sim.arena import wall_segments
 from museum_mj.sim.backends import BatchBackend, make_batch
 from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.lanes import lane_bounds, step_lanes
 from museum_mj.sim.limits import check_memory, check_steps
 from museum_mj.sim.scenario import ConfigError, Scenario
 from museum_mj.sim.seeding import episode_streams
@@ -220,33 +222,31 @@ def _checked(sc: Scenario, mode: str, seeds: Sequence[int],
     return seeds, steps
 
 
-PIECES_PER_THREAD = 4  # the twin's shares per thread: blocks are long, a launch is cheap
+LANES_PER_THREAD = 4  # the twin's lanes per thread: a lane's step (one block) is long
 
 
 def _run_blocks(sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws,
                 s: st.Episodes, streams: list, learning: bool, threads: int) -> None:  # fmt: skip
-    """The twin alone: per block of steps, the threads launch `step_kernel` on the shares of
-    the episodes (`engine.shares`) while a pool thread draws every episode's numbers for the
-    next block into the other of two `Draws` (then takes shares too)."""
+    """The twin alone, in lanes (`museum_mj.sim.lanes`): `LANES_PER_THREAD` contiguous
+    shares of the episodes per thread, a lane's step being its next block of steps: its
+    episodes' draws for the block into their rows of `d`, then one launch of `step_kernel`
+    on them. Each thread takes the lane furthest behind, so no thread waits for another at
+    the end of a block, and the draws run on every thread beside the other lanes' kernels."""
     blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
-    buffers = [d, st.draws(sc, len(streams), learning)] if len(blocks) > 1 else [d]
-    with Shares(len(streams), threads, PIECES_PER_THREAD) as shares:
-        launches = [shares.record(kernel.step_kernel,
-                                  lambda e0, b=b: [mode, 0, 0, 1, e0, c, b, s])
-                    for b in buffers]  # fmt: skip
-        st.draw_into(buffers[0], sc, streams, learning)
-        for i, (t0, n_steps) in enumerate(blocks):
-            now = launches[i % len(buffers)]
-            for launch in now:
-                launch.set_param_at_index(1, t0)
-                launch.set_param_at_index(3, n_steps)
-            ahead = None
-            if i + 1 < len(blocks):
-                after = buffers[(i + 1) % len(buffers)]
-                ahead = shares.submit(lambda b=after: st.draw_into(b, sc, streams, learning))
-            shares.launch(now)
-            if ahead is not None:
-                ahead.result()
+    bounds = lane_bounds(len(streams), threads * LANES_PER_THREAD)
+    launches = [wp.launch(kernel.step_kernel, dim=n, device=DEVICE, record_cmd=True,
+                          inputs=[mode, 0, 0, 1, first, c, d, s])
+                for first, n in bounds]  # fmt: skip
+
+    def step(i: int, b: int) -> None:
+        first, n = bounds[i]
+        st.draw_into(d, sc, streams[first : first + n], learning, first)
+        t0, n_steps = blocks[b]
+        launches[i].set_param_at_index(1, t0)
+        launches[i].set_param_at_index(3, n_steps)
+        launches[i].launch()
+
+    step_lanes(len(bounds), threads, len(blocks), step)
 
 
 def _run_stepwise(

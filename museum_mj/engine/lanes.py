@@ -1,4 +1,5 @@
-"""MuJoCo in lanes: host threads step lanes of the batch (`sim.backends.mujoco_lanes`).
+"""MuJoCo in lanes: host threads step lanes of the batch (`sim.backends.mujoco_lanes`,
+`museum_mj.sim.lanes`).
 
 A lane is a contiguous share of the batch's episodes on a one-thread MuJoCo batch of its
 own. A lane's step is its physics, then one launch of `observe_act_kernel` on its episodes
@@ -14,7 +15,7 @@ numbers, and with them every result, are those of one batch.
 
 A lane whose episode fails MuJoCo's checks stops; the lanes behind it run on to that step
 and none past it, and the failure raised is the one a single batch would have raised
-(`mujoco_lanes.first_failure`).
+(`museum_mj.sim.lanes.first_failure`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.backends.mujoco_lanes import Lane
+from museum_mj.sim.lanes import step_lanes
 from museum_mj.sim.scenario import Scenario
 
 
@@ -40,7 +42,7 @@ def run_lanes(
 ) -> None:  # fmt: skip
     """`steps` control steps of every episode in lanes of `sim`: one lane on one MuJoCo
     thread, else `mujoco_lanes.LANES_PER_THREAD` per thread of its pool (`sim.nthread`),
-    scheduled by `mujoco_lanes.step_lanes`; `trace` (steps, E, R), if given, gets the
+    scheduled by `museum_mj.sim.lanes.step_lanes`; `trace` (steps, E, R), if given, gets the
     weights in force at every step.
 
     A lane's step t: its physics, then one launch of `observe_act_kernel` (step t's
@@ -95,4 +97,4 @@ def run_lanes(
     k = 1 if threads == 1 else threads * mujoco_lanes.LANES_PER_THREAD
     with sim.lanes(k, wheels, targets) as lanes:
         stepped = [recorded(lane) for lane in lanes]
-        mujoco_lanes.step_lanes(lanes, threads, steps, lambda i, t: stepped[i](t))
+        step_lanes(len(lanes), threads, steps, lambda i, t: stepped[i](t))

@@ -4,11 +4,10 @@ kernel on its own share.
 Warp's CPU kernels run on the thread that launches them, one episode after another, and the
 native call releases the GIL: T threads each launching a kernel over 1/T of the episodes run
 it up to T times as fast, on T cores. Every engine kernel takes the first episode of its
-launch (`e0`), so share i is a launch of dim `stop - start` from `start`. With several
-shares per thread each thread takes the next share left, so a core that another job slows
-takes fewer; the pool also runs other work beside the launches (`submit`: the twin's next
-block of draws). The episodes are independent, so the results do not depend on the number
-of shares or threads.
+launch (`e0`), so share i is a launch of dim `stop - start` from `start`. The episodes are
+independent, so the results do not depend on the number of shares or threads. (The twin's
+blocks run in lanes instead, `museum_mj.sim.lanes`; these shares serve the launches made
+every step, and `kernel_threads` chooses the threads of both.)
 """
 
 from __future__ import annotations
@@ -22,6 +21,7 @@ from typing import Any
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
 from museum_mj.sim.errors import ConfigError
+from museum_mj.sim.lanes import lane_bounds
 
 THREADS_VARIABLE = "MUSEUM_MJ_KERNEL_THREADS"  # the default of `kernel_threads`, if set
 # episodes per share, at least, when the threads are not asked for: handing a launch to
@@ -56,14 +56,12 @@ def kernel_threads(n_episodes: int, threads: int | None = None, per_step: bool =
 
 
 class Shares:
-    """Contiguous shares of `n_episodes`, `per_thread` for each of `threads` threads, and
-    the threads that launch on them: this one and a pool of threads - 1, each taking the
-    next share not yet taken until none is left (so that a core slowed by another job takes
-    fewer). Use as a context."""
+    """Contiguous shares of `n_episodes`, one per thread (`museum_mj.sim.lanes.lane_bounds`),
+    and the threads that launch on them: this one and a pool of threads - 1, each taking the
+    next share not yet taken until none is left. Use as a context."""
 
-    def __init__(self, n_episodes: int, threads: int, per_thread: int = 1):
-        n = max(1, min(n_episodes, threads * per_thread))
-        self.bounds = [(n_episodes * i // n, n_episodes * (i + 1) // n) for i in range(n)]
+    def __init__(self, n_episodes: int, threads: int):
+        self.bounds = [(first, first + n) for first, n in lane_bounds(n_episodes, threads)]
         self.threads = threads
         self._pool = ThreadPoolExecutor(max(1, threads - 1))  # no thread starts before a submit
 
@@ -83,10 +81,6 @@ class Shares:
         _drain(queue)
         for other in others:
             other.result()
-
-    def submit(self, work: Callable[[], Any]) -> Any:
-        """`work` on one of the pool's threads (a Future), beside the launches."""
-        return self._pool.submit(work)
 
     def __enter__(self) -> Shares:
         return self

@@ -34,6 +34,7 @@ from museum_mj.lab.bench_twin import (
     rates,
 )
 from museum_mj.sim.backends import mujoco_lanes
+from museum_mj.sim.lanes import step_lanes
 from museum_mj.sim.scenario import Scenario
 
 THREADS = 2  # the pipeline's and the replay's; the replay also runs on 1 for the scaling
@@ -74,7 +75,7 @@ def _timed(run: Any) -> float:
 def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
     """`replay` in lanes, as the compiled pipeline runs: wall time, s, of `LANES_PER_THREAD`
     lanes per thread of `sim` (`sim.nthread` threads) stepping their episodes under the
-    recorded commands (`mujoco_lanes.step_lanes`), physics only."""
+    recorded commands (`museum_mj.sim.lanes.step_lanes`), physics only."""
     sim.reset()
     k = sim.nthread * mujoco_lanes.LANES_PER_THREAD
     with sim.lanes(k, rec.wheels[-1], rec.targets[-1]) as lanes:
@@ -85,7 +86,7 @@ def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
             lanes[i].step_physics()
 
         t0 = time.perf_counter()
-        mujoco_lanes.step_lanes(lanes, sim.nthread, steps, step)
+        step_lanes(len(lanes), sim.nthread, steps, step)
         seconds = time.perf_counter() - t0
         for lane in lanes:
             lane.step_count += steps

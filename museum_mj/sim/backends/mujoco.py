@@ -31,8 +31,9 @@ import numpy as np
 from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.backends import mujoco_checks
 from museum_mj.sim.backends.base import BatchBackend, SimulationDiverged
-from museum_mj.sim.backends.mujoco_lanes import Lane, lane_bounds
+from museum_mj.sim.backends.mujoco_lanes import Lane
 from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to_free_joint
+from museum_mj.sim.lanes import lane_bounds
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import compile_world
 

@@ -1,8 +1,7 @@
 """A MuJoCo batch split into lanes: contiguous shares of its episodes, each on a one-thread
-`mujoco.batch.Batch` of its own, and the scheduler that steps them (`step_lanes`): each of
-the pool's threads takes the lane furthest behind that no other thread holds and runs its
-next step (physics, and for the compiled engine its controllers and checks), with no
-barrier between the lanes.
+`mujoco.batch.Batch` of its own, which the threads of MuJoCo's pool step with no barrier
+between them (`museum_mj.sim.lanes.step_lanes`: each takes the lane furthest behind and runs
+its next step, physics and for the compiled engine its controllers and checks).
 
 `MujocoBackend.lanes(k)` copies the batch's state rows into the lanes on entry and back on
 exit, so the backend holds each episode's state after the run as if it had stepped it itself:
@@ -18,10 +17,7 @@ holding the others back.
 
 from __future__ import annotations
 
-import heapq
-import threading
-from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import mujoco
@@ -30,7 +26,7 @@ import numpy as np
 
 from museum_mj.sim.backends import mujoco_checks
 from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
-from museum_mj.sim.errors import SimulationDiverged
+from museum_mj.sim.lanes import LaneFailure
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import WorldIndex
 
@@ -121,86 +117,4 @@ class Lane:
         self.step_count += 1
 
 
-class LaneFailure(SimulationDiverged):
-    """A lane's episode failed a check: at control step `step`, of check `kind` (-1 MuJoCo's
-    own error, else `physics_failure`'s), for the backend's episode `episode`. The lanes'
-    failures order as one batch's checks would have found them first (`first_failure`)."""
-
-    def __init__(self, step: int, kind: int, episode: int, message: str):
-        super().__init__(message)
-        self.step, self.kind, self.episode = step, kind, episode
-
-
-def first_failure(failures: list[LaneFailure]) -> LaneFailure:
-    """The failure one batch would have raised: the earliest step, then the check one batch
-    makes first, then the lowest episode."""
-    return min(failures, key=lambda f: (f.step, f.kind, f.episode))
-
-
 LANES_PER_THREAD = 2  # lanes per thread: a thread slowed by another job takes fewer steps
-
-
-def step_lanes(
-    lanes: Sequence[Lane], threads: int, steps: int, step: Callable[[int, int], None]
-) -> None:
-    """Steps 0 .. steps - 1 of every lane, `step(i, t)` running step t of lane i, on
-    `threads` threads (this one and a pool): each thread takes the lane furthest behind that
-    is ready (not held by another thread) and runs its next step, so the lanes advance
-    together and a thread slowed by another job takes fewer steps; no barrier but the end.
-
-    A step that raises `LaneFailure` stops its lane; the lanes behind it run on to that step,
-    none takes a step past it (a lane that ran ahead while the failing one was held stays
-    where it is); then the failure one batch would have raised is raised (`first_failure`).
-    Any other exception stops every lane after its current step and is raised.
-    """
-    failures: list[LaneFailure] = []
-    limit = steps  # no lane steps past the earliest failure seen
-    ready = [(0, i) for i in range(len(lanes))]  # (next step, lane): a heap
-    held = 0  # lanes a thread is stepping
-    turn = threading.Condition()
-
-    def work() -> None:
-        nonlocal limit, held
-        while True:
-            with turn:
-                while not ready and held:  # every lane held: one comes back
-                    turn.wait()
-                if not ready:
-                    return
-                t, i = heapq.heappop(ready)
-                held += 1
-            failed = None
-            try:
-                step(i, t)
-            except LaneFailure as failure:
-                failed = failure
-            except BaseException:  # anything else stops every lane, then is raised
-                with turn:
-                    held -= 1
-                    limit = -1
-                    ready.clear()
-                    turn.notify_all()
-                raise
-            with turn:
-                held -= 1
-                if failed is not None:
-                    failures.append(failed)
-                    limit = min(limit, failed.step)
-                elif t + 1 < steps and t + 1 <= limit:
-                    heapq.heappush(ready, (t + 1, i))
-                turn.notify_all()
-
-    with ThreadPoolExecutor(max(1, threads - 1)) as pool:
-        others = [pool.submit(work) for _ in range(threads - 1)]
-        work()
-        for other in others:
-            other.result()
-    if failures:
-        raise first_failure(failures)
-
-
-def lane_bounds(n_episodes: int, k: int) -> list[tuple[int, int]]:
-    """(first, n) of k contiguous lanes over n_episodes, sizes differing by at most one."""
-    k = max(1, min(k, n_episodes))
-    edges = np.linspace(0, n_episodes, k + 1).round().astype(int)
-    return [(int(a), int(b - a)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
