@@ -62,14 +62,21 @@ def child(workload: str, seconds: float) -> None:
     from museum_mj.sim.scenario import Scenario
 
     sc, seeds = Scenario.preset("3t3r"), list(range(EPISODES))
-    launches: dict[str, object] = {}
-    original = warp.Launch.launch
+    from museum_mj.engine import lanes as engine_lanes
 
-    def spy(self: object) -> None:  # keeps one launch of each kernel, to read its address
+    launches: dict[str, object] = {}  # one launch of each kernel, to read its address
+    original, pack = warp.Launch.launch, engine_lanes.packed
+
+    def spy(self: object) -> None:  # the twin's block launches
         launches.setdefault(self.kernel.key, self)  # type: ignore[attr-defined]
         original(self)
 
+    def spy_packed(launch: object) -> object:  # the MuJoCo lanes' packed launches
+        launches.setdefault(launch.kernel.key, launch)  # type: ignore[attr-defined]
+        return pack(launch)
+
     warp.Launch.launch = spy  # type: ignore[method-assign]
+    engine_lanes.packed = spy_packed
     if workload == "twin":
         backend: object = "kinematic"
         steps, threads = 4096, 2

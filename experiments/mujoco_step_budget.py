@@ -25,15 +25,18 @@ import json
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from museum_mj.atomic import write_atomic
+from museum_mj.engine import lanes as engine_lanes
 from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
 from museum_mj.engine.episodes import MODES
+from museum_mj.engine.shares import packed
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
 from museum_mj.sim.backends import mujoco_lanes
@@ -46,14 +49,15 @@ EPISODES, THREADS = 100, 2
 
 
 class Clock:
-    """Wall time in the lanes' physics and in Warp's recorded launches, per thread, and the
-    last launch of each kernel of the main thread's lane (to replay it alone)."""
+    """Wall time in the lanes' physics and in their launches (packed, `engine.shares.packed`),
+    per thread, and the recorded launch of each kernel of the main thread's lane (to replay
+    it alone)."""
 
     def __init__(self) -> None:
         self.physics: dict[int, float] = defaultdict(float)
         self.kernels: dict[int, float] = defaultdict(float)
         self.last: dict[str, object] = {}
-        self.step, self.launch = Lane.step_physics, wp.Launch.launch
+        self.step = Lane.step_physics
         main = threading.get_ident()
 
         def timed_step(lane: Lane) -> None:
@@ -61,15 +65,20 @@ class Clock:
             self.step(lane)
             self.physics[threading.get_ident()] += time.perf_counter() - t
 
-        def timed_launch(cmd: object) -> None:
-            t = time.perf_counter()
-            self.launch(cmd)
-            self.kernels[threading.get_ident()] += time.perf_counter() - t
-            if threading.get_ident() == main:
-                self.last[cmd.kernel.key] = cmd  # type: ignore[attr-defined]
+        def timed_packed(launch: object) -> Callable[[], None]:
+            run = packed(launch)
+
+            def timed() -> None:
+                t = time.perf_counter()
+                run()
+                self.kernels[threading.get_ident()] += time.perf_counter() - t
+                if threading.get_ident() == main:
+                    self.last[launch.kernel.key] = launch  # type: ignore[attr-defined]
+
+            return timed
 
         Lane.step_physics = timed_step  # type: ignore[method-assign]
-        wp.Launch.launch = timed_launch  # type: ignore[method-assign]
+        engine_lanes.packed = timed_packed  # the lanes' launches, as `run_lanes` packs them
 
     def reset(self) -> None:
         self.physics.clear()
@@ -83,13 +92,15 @@ def kernels_alone(clock: Clock, lane: Lane, rounds: int = 300) -> dict[str, floa
     """us of one lane's launch between two physics steps (`observe_act_kernel`) against the
     separate observe and act launches it replaced, each hot and right after that lane's
     physics, alternating round by round (medians)."""
-    fused = clock.last["observe_act_kernel"]
-    _, clock_array, tick, e0, c, d, s, link = fused.fwd_args  # type: ignore[attr-defined]
+    recorded = clock.last["observe_act_kernel"]
+    _, clock_array, tick, e0, c, d, s, link = recorded.fwd_args  # type: ignore[attr-defined]
+    fused = packed(recorded)
     tick.numpy()[:] = 1, 1, 1  # step 1 next, and run it: the run's last step acted no more
-    act = wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
-                    inputs=[MODES["learning"], tick, e0, True, c, d, s, link])  # fmt: skip
-    observe = wp.launch(kernel.observe_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
-                        inputs=[True, clock_array, e0, c, s, link])  # fmt: skip
+    act = packed(wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                           inputs=[MODES["learning"], tick, e0, True, c, d, s, link]))  # fmt: skip
+    inputs = [True, clock_array, e0, c, s, link]
+    observe = packed(wp.launch(kernel.observe_kernel, dim=lane.n, device=DEVICE,
+                               record_cmd=True, inputs=inputs))  # fmt: skip
     times: dict[str, list[float]] = defaultdict(list)
     clocks, now = clock_array.numpy(), lane.batch.bind("time")  # the checks' clock: kept true
     for _ in range(rounds):
@@ -97,15 +108,15 @@ def kernels_alone(clock: Clock, lane: Lane, rounds: int = 300) -> dict[str, floa
             clocks[0] = now[0]
             t = time.perf_counter()
             for launch in launches:
-                clock.launch(launch)
+                launch()
             times[f"{name}_hot_us"].append(time.perf_counter() - t)
             clock.step(lane)
             clocks[0] = now[0]
             t = time.perf_counter()
             for launch in launches:
-                clock.launch(launch)
+                launch()
             times[f"{name}_after_physics_us"].append(time.perf_counter() - t)
-    assert not link.flags.numpy().any(), "a flagged episode skips its act: not a fair timing"
+    assert not link.flagged.numpy()[0], "a flagged episode skips its act: not a fair timing"
     return {key: 1e6 * float(np.median(v)) for key, v in times.items()}
 
 

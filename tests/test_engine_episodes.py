@@ -331,3 +331,29 @@ def test_the_default_engine_is_compiled_for_the_paper_modes_only() -> None:
 def test_refuses_what_it_does_not_run(mode: str, backend: str, steps: int, what: str) -> None:
     with pytest.raises(ConfigError, match=f"^{what}: "):
         run_compiled_episodes(Scenario.preset("1t2r"), mode, backend, [0], steps)
+
+
+def test_a_packed_launch_computes_what_the_launch_does_and_keeps_its_arrays_alive() -> None:
+    """`engine.shares.packed`: one native call with the arguments packed once, on arrays
+    the caller no longer holds (the struct holds only their addresses)."""
+    import gc
+    import weakref
+
+    from museum_mj.engine import kernels
+    from museum_mj.engine._warp import wp
+    from museum_mj.engine.shares import packed
+
+    xy = np.random.default_rng(3).normal(size=(50, 2))
+
+    def recorded() -> tuple:
+        a = wp.array(xy, dtype=wp.float64, device="cpu")
+        out = wp.zeros(50, dtype=wp.float64, device="cpu")
+        launch = wp.launch(kernels.hypot_kernel, dim=50, inputs=[a, out], device="cpu",
+                           record_cmd=True)  # fmt: skip
+        return packed(launch), weakref.ref(a), weakref.ref(out)
+
+    run, a, out = recorded()
+    gc.collect()
+    assert a() is not None and out() is not None
+    run()
+    np.testing.assert_array_equal(out().numpy(), np.hypot(xy[:, 0], xy[:, 1]))

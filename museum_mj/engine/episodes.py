@@ -131,7 +131,7 @@ def _run(
     threads = kernel_threads(len(seeds), threads, per_step=not blocks)
     learning = mode == "learning"
     poses = sim.robot_poses() if sim else None
-    c, d, s, streams = _prepare(sc, seeds, steps, learning, poses)
+    c, d, s, streams = _prepare(sc, seeds, steps, learning, poses, step_major=not blocks)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
     if blocks:
         _run_blocks(*args, threads)
@@ -186,23 +186,24 @@ def run_fixed_weights(
     if backend != backend_table.twin():
         sim = make_batch(sc, backend, seeds)
         sim.reset(seeds, robot_poses=poses)
-    c, d, s, streams = _prepare(sc, seeds, steps, False, poses)
+    c, d, s, streams = _prepare(sc, seeds, steps, False, poses, step_major=True)
     s.weights.numpy()[:] = w
     _run_stepwise(sc, kernel.MODE_FIXED, steps, c, d, s, streams, False, sim, False, None, until,
                   kernel_threads(len(seeds), per_step=True))  # fmt: skip
 
 
 def _prepare(sc: Scenario, seeds: list[int], steps: int, learning: bool,
-             poses: np.ndarray | None) -> tuple:  # fmt: skip
-    """The engine's `Constants`, `Draws` and `Episodes` at the start, and each episode's
-    streams; poses (E, R, 3) None: drawn from the streams (`sim.world.start_poses`)."""
+             poses: np.ndarray | None, step_major: bool) -> tuple:  # fmt: skip
+    """The engine's `Constants`, `Draws` (`step_major` for launches of one step, see
+    `engine.state.draws`) and `Episodes` at the start, and each episode's streams; poses
+    (E, R, 3) None: drawn from the streams (`sim.world.start_poses`)."""
     streams = [episode_streams(s) for s in seeds]
     if poses is None:
         poses = np.stack([start_poses(sc, x.start) for x in streams])
     walls = wall_segments(sc.museum)
     start = np.stack([start_uniforms(sc, x.targets) for x in streams])
     c = st.constants(sc, walls, start)
-    d = st.draws(sc, len(seeds), learning)
+    d = st.draws(sc, len(seeds), learning, step_major)
     s = st.episodes(sc, len(seeds), len(walls), steps, learning)
     s.poses.numpy()[:] = poses
     return c, d, s, streams
@@ -272,7 +273,7 @@ def _run_stepwise(
     link = st.link(sim.bound_arrays() if linked else None)
     tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the draw block
     clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after the step
-    ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()  # views, in place
+    ticks, clocks, flagged = tick.numpy(), clock.numpy(), link.flagged.numpy()  # in place
     keys = ("poses", "target_pos", "weights", "target_seen", "robot_seen", "wheels")
     views = {key: getattr(s, key).numpy() for key in keys}  # in place
     with Shares(n, threads) as shares:
@@ -284,11 +285,11 @@ def _run_stepwise(
             observe = shares.record(kernel.observe_kernel,
                                     lambda e0: [linked, clock, e0, c, s, link])  # fmt: skip
 
-        def observe_flags(now: float) -> np.ndarray:
-            """The observe kernel after MuJoCo's step, and its flags for the checks at `now` s."""
+        def observe_flagged(now: float) -> bool:
+            """The observe kernel after MuJoCo's step: is an episode flagged at `now` s?"""
             clocks[0] = now
             shares.launch(observe)
-            return flags
+            return bool(flagged[0])
 
         for t in range(steps):
             if t % BLOCK == 0:
@@ -302,7 +303,8 @@ def _run_stepwise(
             if trace is not None:
                 trace[t] = views["weights"]
             if linked:
-                sim.step_written(views["wheels"].copy(), views["target_pos"].copy(), observe_flags)
+                sim.step_written(views["wheels"].copy(), views["target_pos"].copy(),
+                                 observe_flagged)  # fmt: skip
             elif on_arrays:
                 sim.step_arrays(s.wheels, s.target_pos, s.poses)
                 shares.launch(observe)

@@ -28,6 +28,7 @@ from museum_mj.engine import state as st
 from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
+from museum_mj.engine.shares import packed
 from museum_mj.engine.world_arrays import BLOCK
 from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.backends.mujoco import MujocoBackend
@@ -62,31 +63,31 @@ def run_lanes(
         # the next step t + 1, its index in the draw block, whether it is run (0 or 1)
         tick = wp.zeros(3, dtype=wp.int32, device=DEVICE)
         clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after it
-        ticks, clocks, flags = tick.numpy(), clock.numpy(), link.flags.numpy()
-        first = wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
-                          inputs=[mode, tick, lane.first, True, c, d, s, link])  # fmt: skip
-        between = wp.launch(kernel.observe_act_kernel, dim=lane.n, device=DEVICE,
-                            record_cmd=True,
-                            inputs=[mode, clock, tick, lane.first, c, d, s, link])  # fmt: skip
+        ticks, clocks, flagged = tick.numpy(), clock.numpy(), link.flagged.numpy()
+        first = packed(wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
+                                 inputs=[mode, tick, lane.first, True, c, d, s, link]))  # fmt: skip
+        inputs = [mode, clock, tick, lane.first, c, d, s, link]
+        between = packed(wp.launch(kernel.observe_act_kernel, dim=lane.n, device=DEVICE,
+                                   record_cmd=True, inputs=inputs))  # fmt: skip
         rows = slice(lane.first, lane.first + lane.n)
 
-        def observe_flags(now: float) -> np.ndarray:
+        def observe_flagged(now: float) -> bool:
             clocks[0] = now
-            between.launch()
-            return flags
+            between()
+            return bool(flagged[0])
 
         def step(t: int) -> None:
             if t == 0:
                 st.draw_into(d, sc, streams[rows], learning, lane.first)
-                ticks[:] = 0, 0, 1
-                first.launch()
+                ticks[0], ticks[1], ticks[2] = 0, 0, 1
+                first()
                 if trace is not None:
                     trace[0, rows] = weights[rows]
             after = t + 1
             if after < steps and after % BLOCK == 0:  # step t has used its block
                 st.draw_into(d, sc, streams[rows], learning, lane.first)
-            ticks[:] = after, after % BLOCK, after < steps
-            lane.step_written(observe_flags)
+            ticks[0], ticks[1], ticks[2] = after, after % BLOCK, after < steps
+            lane.step_written(observe_flagged)
             if trace is not None and after < steps:
                 trace[after, rows] = weights[rows]
 

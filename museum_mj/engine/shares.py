@@ -12,6 +12,7 @@ every step, and `kernel_threads` chooses the threads of both.)
 
 from __future__ import annotations
 
+import ctypes
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -94,3 +95,29 @@ class Shares:
 def _drain(queue: Any) -> None:
     for launch in queue:
         launch.launch()
+
+
+def packed(launch: Any) -> Callable[[], None]:
+    """A recorded CPU launch whose parameters never change again, as a call with its
+    arguments packed once: `wp.Launch.launch` packs every argument (the engine's structs
+    among them) into a new ctypes struct at each call, which was the largest share of a
+    MuJoCo lane-step's Python (`experiments/kernel_profile.py`, py-spy). Here each call is
+    the kernel's one native call. Falls back to `launch.launch` where Warp's launch does not
+    carry what this needs (another device, an adjoint, CPU blocks, a Warp whose `Launch`
+    is laid out otherwise)."""
+    params = getattr(launch, "params", None)
+    forward = getattr(getattr(launch, "hooks", None), "forward", None)
+    device = getattr(launch, "device", None)
+    plain = getattr(launch, "adjoint", True) is False and getattr(launch, "block_dim", 2) <= 1
+    if not params or forward is None or device is None or not device.is_cpu or not plain:
+        return launch.launch
+    fields = [(f"p{i}", type(p)) for i, p in enumerate(params[1:])]
+    args = type("PackedArgs", (ctypes.Structure,), {"_fields_": fields})(*params[1:])
+    bounds, packed_args = ctypes.byref(params[0]), ctypes.byref(args)
+
+    def run() -> None:
+        forward(bounds, packed_args)
+
+    # the launch holds its arrays (the struct only their addresses): both live as long as run
+    run.keep = (launch, args)  # type: ignore[attr-defined]
+    return run

@@ -109,7 +109,7 @@ class Episodes:
 class Link:
     """MuJoCo's bound arrays of a batch (strided views of its data, never copied), the
     addresses of each robot's and target's entries in them, what the backend's checks read
-    (`MujocoBackend.bound_arrays`) and the flags the observe kernel writes for them."""
+    (`MujocoBackend.bound_arrays`) and the flag the observe kernel raises for them."""
 
     qpos: wp.array2d(dtype=F64)  # (E, nq)
     ctrl: wp.array2d(dtype=F64)  # (E, nu)
@@ -122,7 +122,7 @@ class Link:
     warnings: wp.array2d(dtype=wp.int32)  # (E, mjNWARNING) MuJoCo's warning counters
     warnings_seen: wp.array2d(dtype=wp.int64)  # (E, mjNWARNING) their values at reset
     clock_tolerance: F64  # s
-    flags: wp.array(dtype=wp.int32)  # (E,) output: nonzero where a check may fail
+    flagged: wp.array(dtype=wp.int32)  # (1,) output: 1 once an episode may fail a check
     first: wp.int32  # the engine's episode e is row e - first of these arrays (a lane's)
 
 
@@ -145,7 +145,7 @@ def link(bound: dict[str, np.ndarray] | None) -> Link:
         a = np.zeros((0,) * dims) if bound is None else bound[key]
         setattr(k, key, _array(np.asarray(a, dtype=np.int32), wp.int32))
     k.clock_tolerance = 0.0 if bound is None else float(bound["clock_tolerance"])
-    k.flags = _zeros((0 if bound is None else len(bound["qpos"]),), wp.int32)
+    k.flagged = _zeros((1,), wp.int32)
     k.first = 0 if bound is None else int(bound.get("first", 0))
     return k
 
@@ -178,16 +178,31 @@ def constants(sc: Scenario, walls: np.ndarray, target_start: np.ndarray) -> Cons
     return c
 
 
-def draws(sc: Scenario, n_episodes: int, learning: bool) -> Draws:
-    """Room for one block of draws of n_episodes episodes."""
+def draws(sc: Scenario, n_episodes: int, learning: bool, step_major: bool = False) -> Draws:
+    """Room for one block of draws of n_episodes episodes. The kernels index every array
+    [e, k, ...] either way; in memory, each episode's block lies together (for the twin's
+    block kernel, which walks one episode's steps k in turn), or with `step_major` each
+    step's numbers of every episode (for launches of one step over all episodes, MuJoCo's
+    lanes above all: a lane's step then reads its episodes' numbers from a few adjacent
+    cache lines, not one line and one page per episode; measured on 100 3t3r episodes in
+    lanes, the MuJoCo pipeline 3-6 % faster)."""
     d = Draws()
     n_actions = len(sc.learning.actions)
-    d.target_noise = _zeros((n_episodes, BLOCK, sc.n_targets))
-    d.wander_u = _zeros((n_episodes, BLOCK, sc.n_robots, 2))
-    d.learner_u = _zeros(
+    room = _step_major if step_major else _zeros
+    d.target_noise = room((n_episodes, BLOCK, sc.n_targets))
+    d.wander_u = room((n_episodes, BLOCK, sc.n_robots, 2))
+    d.learner_u = room(
         (n_episodes, BLOCK, sc.n_robots, n_actions) if learning else (n_episodes, 1, 1, 1)
     )
     return d
+
+
+def _step_major(shape: tuple[int, ...]) -> wp.array:
+    """Zeros of shape (E, K, ...) laid out as (K, E, ...): a view Warp indexes by its strides
+    (and keeps the memory alive)."""
+    e, k, *rest = shape
+    memory = np.zeros((k, e, *rest))
+    return wp.array(np.swapaxes(memory, 0, 1), dtype=F64, device=DEVICE, copy=False)
 
 
 def draw_into(

@@ -197,12 +197,14 @@ def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
 def observe_linked(e: wp.int32, clock: wp.float64, c: Constants, s: Episodes,
                    link: Link) -> wp.int32:  # fmt: skip
     """Episode e's poses from MuJoCo's qpos, its readings and metric sums, and the flag of
-    MuJoCo's checks at time clock s (`physics_flag`), written and returned."""
+    MuJoCo's checks at time clock s (`physics_flag`), returned, and raised in the link's
+    `flagged` (every flagged episode writes the same 1, so threads writing at once agree)."""
     for r in range(s.poses.shape[1]):
         free_joint_pose(e, r, link, s.poses)
     observe_episode(e, c, s)
     flag = physics_flag(e - link.first, clock, link)
-    link.flags[e - link.first] = flag
+    if flag != 0:
+        link.flagged[0] = 1
     return flag
 
 
@@ -213,7 +215,7 @@ def observe_kernel(
 ):  # fmt: skip
     """The readings and metric sums of episode e = e0 + tid after physics on the host;
     `linked`: first the poses from MuJoCo's qpos (else the host wrote them), and last the
-    flags of MuJoCo's checks at time clock[0] s (`physics_flag`)."""
+    flag of MuJoCo's checks at time clock[0] s (`physics_flag`)."""
     e = e0 + wp.tid()
     if linked:
         observe_linked(e, clock[0], c, s, link)

@@ -37,21 +37,27 @@ def draw_block(
     """(E, block, *shape) the next block of each episode's numbers, uniform in [0, 1) or
     standard normal, exactly as one refill of `BlockNoise(generators, shape, block)`.
 
-    Each episode's numbers are drawn straight into its row (a generator fills `out=` in the
-    order it would fill a new array), into `out` if given: a C-contiguous float64 array of
-    that shape, such as the `numpy()` view of a Warp array on the CPU, which is returned.
+    Each episode's numbers are drawn into its row in the order a generator fills a new
+    array, into `out` if given: a writable float64 array of that shape, such as the
+    `numpy()` view of a Warp array on the CPU, which is returned. A contiguous row is filled
+    in place (`out=`); a strided one, as in a step-major `engine.state.draws`, from a
+    scratch row.
     """
     size = (len(generators), block, *shape)
     if out is None:
         out = np.empty(size)
-    elif out.shape != size or out.dtype != np.float64 or not out.flags.c_contiguous:
-        raise ValueError(f"out: need a C-contiguous float64 array of shape {size}, got "
+    elif out.shape != size or out.dtype != np.float64 or not out.flags.writeable:
+        raise ValueError(f"out: need a writable float64 array of shape {size}, got "
                          f"{out.dtype} {out.shape}")  # fmt: skip
+    scratch = None if out.flags.c_contiguous else np.empty(size[1:])
     for g, row in zip(generators, out, strict=True):
+        into = row if scratch is None else scratch
         if normal:
-            g.standard_normal(out=row)
+            g.standard_normal(out=into)
         else:
-            g.random(out=row)
+            g.random(out=into)
+        if scratch is not None:
+            row[...] = scratch
     return out
 
 

@@ -62,6 +62,8 @@ class MujocoBackend(BatchBackend):
         self._free = self.index.root_qpos[:, None] + np.arange(7)
         self._warnings_seen = np.zeros(self._warnings.shape[:2], dtype=np.int64)
         self._lanes: list[Lane] = []  # built by `lanes`, kept for the next run
+        # the clock's terms, read every step (`_clock`): physics steps per control step, s
+        self._substeps, self._physics_dt = scenario.substeps, scenario.physics_dt
         super().__init__(scenario, seeds)
 
     @property
@@ -110,18 +112,18 @@ class MujocoBackend(BatchBackend):
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of every episode and nothing else: no checks, no
         step count (raises `mujoco.batch.SimulationError`)."""
-        self._batch.step(nstep=self.scenario.substeps)
+        self._batch.step(nstep=self._substeps)
 
     def _advance(self) -> None:
         self.write_commands(self.wheel_speeds, self._target_positions)
         self._checked_physics()
 
-    def _checked_physics(self, flags: Callable[[float], np.ndarray] | None = None) -> None:
+    def _checked_physics(self, flagged: Callable[[float], bool] | None = None) -> None:
         try:
             self.step_physics()
         except mujoco.batch.SimulationError as err:
             raise SimulationDiverged(f"MuJoCo error at step {self.step_count}: {err}") from err
-        if flags is None or flags(self._clock()).any():
+        if flagged is None or flagged(self._clock()):
             self._check()
 
     def bound_arrays(self) -> dict[str, np.ndarray]:
@@ -143,21 +145,21 @@ class MujocoBackend(BatchBackend):
         self,
         wheel_speeds: np.ndarray,
         target_positions: np.ndarray,
-        flags: Callable[[float], np.ndarray] | None = None,
+        flagged: Callable[[float], bool] | None = None,
     ) -> None:
         """`step_with` for commands the caller has already written into `bound_arrays()`:
         physics, the checks and the step count. wheel_speeds (E, R, 2) rad/s and target
         positions (E, M, 2) m are what it wrote, kept as the batch's state.
 
-        flags: None, the host checks every episode (`mujoco_checks.physics_failure`); else
-        the caller's own pass over the bound arrays after physics, given the clock every
-        episode must show (s), returning (E,) flags, nonzero where an episode may fail a
-        check (the compiled engine's observe kernel, `museum_mj.engine.step.physics_flag`).
-        The host's checks then run only when one is flagged, to name it and raise.
+        flagged: None, the host checks every episode (`mujoco_checks.physics_failure`);
+        else the caller's own pass over the bound arrays after physics, given the clock every
+        episode must show (s), returning whether an episode may fail a check (the compiled
+        engine's observe kernel, `museum_mj.engine.step.physics_flag`). The host's checks
+        then run only when one is flagged, to name it and raise.
         """
         self.wheel_speeds = wheel_speeds
         self._target_positions = target_positions
-        self._checked_physics(flags)
+        self._checked_physics(flagged)
         self.step_count += 1
 
     @property
@@ -167,9 +169,8 @@ class MujocoBackend(BatchBackend):
     def _clock(self, step: int | None = None) -> float:
         """Every episode's simulation time after the step being taken (by default the
         batch's own, `step_count`), s."""
-        sc = self.scenario
         step = self.step_count if step is None else step
-        return (step + 1) * sc.substeps * sc.physics_dt
+        return (step + 1) * self._substeps * self._physics_dt
 
     def _where(self, episode: int, step: int | None = None) -> str:
         """'episode e (seed s) at control step k, t = ... s' for the step being taken (by

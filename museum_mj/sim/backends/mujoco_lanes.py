@@ -54,6 +54,7 @@ class Lane:
     def __init__(self, sim: LanedBackend, first: int, n: int):
         self.sim, self.first, self.n = sim, first, n
         self.batch = mujoco.batch.Batch(sim.model, n, 1)
+        self._substeps = sim.scenario.substeps  # physics steps per control step
         self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
         self.step_count = 0
 
@@ -88,11 +89,11 @@ class Lane:
 
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of the lane's episodes, nothing else."""
-        self.batch.step(nstep=self.sim.scenario.substeps)
+        self.batch.step(nstep=self._substeps)
 
-    def step_written(self, flags: Callable[[float], np.ndarray] | None = None) -> None:
+    def step_written(self, flagged: Callable[[float], bool] | None = None) -> None:
         """`MujocoBackend.step_written` for the lane: physics on the commands already written
-        into its arrays, the checks (the flagged ones only, as there) and the lane's step
+        into its arrays, the checks (only when an episode is flagged, as there) and the lane's step
         count. Raises `LaneFailure`, which names the backend's episode."""
         sim, step = self.sim, self.step_count
         try:
@@ -104,12 +105,12 @@ class Lane:
             message = f"MuJoCo error at step {step}: {whole}"
             raise LaneFailure(step, -1, int(ids[0]), message) from err
         clock = sim._clock(step)
-        if flags is None or flags(clock).any():
+        if flagged is None or flagged(clock):
             found = mujoco_checks.physics_failure(self.bound_arrays(), clock,
                                     lambda e: sim._where(self.first + e, step))  # fmt: skip
             if found is not None:
                 raise LaneFailure(step, found[0], self.first + found[1], found[2])
-            if flags is not None:  # the kernel's flags and the checks test the same things
+            if flagged is not None:  # the kernel's flag and the checks test the same things
                 raise RuntimeError(
                     f"an episode was flagged at control step {step} but passes "
                     "every check: the kernel's checks and the host's disagree"
