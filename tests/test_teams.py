@@ -143,8 +143,8 @@ def test_memory_is_estimated_before_anything_is_built():
 
     learner = ConcurrentLearner.memory_bytes(sc, 100)
     total = sum(batch_bytes(sc, 100).values()) + sum(learner.values())
-    # 100 episodes of 32 + 32 with the learner: under 256 MiB, two blocks of pre-drawn
-    # numbers included (the compiled twin draws the next while it uses one)
+    # 100 episodes of 32 + 32 with the learner: under 256 MiB, a block of pre-drawn numbers
+    # included (each lane draws its episodes' next block in place)
     drawn = DRAWN_BYTES * 100 * (sc.n_targets + 2 * sc.n_robots + 3 * sc.n_robots)
     assert drawn < total < 256 * 2**20
     check_memory(sc, 100, learner)

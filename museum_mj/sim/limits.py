@@ -74,7 +74,7 @@ PHYSICAL_RANGES: dict[str, Range] = {
 MAX_SUBSTEPS = 1000  # physics steps per control step; the default is 2
 MAX_STEPS = 10_000_000  # control steps per episode (89 h of museum time); memory does not grow
 MAX_BATCH_BYTES = 2 * 1024**3  # bytes of arrays for one batch of episodes stepped together
-DRAWN_BYTES = 2 * 8 * DRAW_BLOCK  # per episode and number drawn per step: two float64 blocks
+DRAWN_BYTES = 8 * DRAW_BLOCK  # per episode and number drawn per step: one float64 block
 
 
 def check_steps(value: object, where: str = "steps") -> int:
@@ -128,10 +128,10 @@ def batch_bytes(sc: Museum, n_episodes: int) -> dict[str, int]:
     coverage and (E, R) bitmasks, nothing that grows with 2^R. At the bound
     (`museum_mj.sim.scenario.MAX_ROBOTS` = `MAX_TARGETS` = 32) a batch of 100 episodes is
     about 44 MB of these. Then each episode's numbers pre-drawn for `DRAW_BLOCK` steps
-    (`DRAWN_BYTES` per number drawn per step: the compiled twin holds two blocks, one drawn
-    while the other is used): the targets' heading steps and wander's uniforms, 78 MB at the
-    bound, and the learner's uniforms with its tables (`ConcurrentLearner.memory_bytes`: 93
-    MB); 216 MB in all, far below MAX_BATCH_BYTES. Not counted: MuJoCo's own buffers, which
+    (`DRAWN_BYTES` per number drawn per step: both engines hold one block, each episode's
+    next drawn in place): the targets' heading steps and wander's uniforms, 39 MB at the
+    bound, and the learner's uniforms with its tables (`ConcurrentLearner.memory_bytes`: 54
+    MB); 138 MB in all, far below MAX_BATCH_BYTES. Not counted: MuJoCo's own buffers, which
     its backend allocates per episode; for 32 robots and 32 targets (measured, MuJoCo 3) the
     model is 0.6 MB, each MjData 1 MB when made and about 6 MB resident once robots touch,
     within a 29 MB reserve for contacts.
