@@ -353,6 +353,7 @@ def test_a_packed_launch_computes_what_the_launch_does_and_keeps_its_arrays_aliv
         return packed(launch), weakref.ref(a), weakref.ref(out)
 
     run, a, out = recorded()
+    assert hasattr(run, "keep")  # packed: this Warp's launch is laid out as `packed` reads it
     gc.collect()
     assert a() is not None and out() is not None
     run()

@@ -109,7 +109,11 @@ def packed(launch: Any) -> Callable[[], None]:
     forward = getattr(getattr(launch, "hooks", None), "forward", None)
     device = getattr(launch, "device", None)
     plain = getattr(launch, "adjoint", True) is False and getattr(launch, "block_dim", 2) <= 1
-    if not params or forward is None or device is None or not device.is_cpu or not plain:
+    kernel_args = getattr(getattr(getattr(launch, "kernel", None), "adj", None), "args", None)
+    laid_out = (
+        params is not None and kernel_args is not None and (len(params) == len(kernel_args) + 1)
+    )  # the launch bounds, then one per argument
+    if not laid_out or forward is None or device is None or not device.is_cpu or not plain:
         return launch.launch
     fields = [(f"p{i}", type(p)) for i, p in enumerate(params[1:])]
     args = type("PackedArgs", (ctypes.Structure,), {"_fields_": fields})(*params[1:])
