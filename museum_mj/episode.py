@@ -52,10 +52,12 @@ def run_episodes(
         engine: what runs the controllers (`resolve_engine`): "compiled" (`museum_mj.engine`,
             the default for the paper's modes) or "reference" (the NumPy controllers, the
             only engine of plug-in policies). Both give the same numbers for the same seeds.
-        threads: host threads the compiled engine runs its kernels on, each on a contiguous
-            share of the episodes (default `museum_mj.engine.shares.kernel_threads`: one per
-            core this process may use). The results do not depend on it; the reference
-            engine ignores it, and a backend's physics keeps its own threads.
+        threads: host threads the compiled engine runs its kernels on: the twin's lanes
+            (`museum_mj.sim.lanes`, contiguous shares of the episodes taken as they fall
+            behind), or one share each for launches made every step (default
+            `museum_mj.engine.shares.kernel_threads`: one per core this process may use).
+            The results do not depend on it; the reference engine ignores it, and a
+            backend's physics keeps its own threads (MuJoCo's lanes run on those).
     """
     steps = check_steps(scenario.steps if steps is None else steps)
     if resolve_engine(mode, engine) == "compiled":

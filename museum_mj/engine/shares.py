@@ -101,10 +101,10 @@ def packed(launch: Any) -> Callable[[], None]:
     """A recorded CPU launch whose parameters never change again, as a call with its
     arguments packed once: `wp.Launch.launch` packs every argument (the engine's structs
     among them) into a new ctypes struct at each call, which was the largest share of a
-    MuJoCo lane-step's Python (`experiments/kernel_profile.py`, py-spy). Here each call is
-    the kernel's one native call. Falls back to `launch.launch` where Warp's launch does not
-    carry what this needs (another device, an adjoint, CPU blocks, a Warp whose `Launch`
-    is laid out otherwise)."""
+    MuJoCo lane-step's Python (py-spy on the GIL's holders: a sixth of its samples). Here
+    each call is the kernel's one native call. Falls back to `launch.launch` where Warp's
+    launch does not carry what this needs (another device, an adjoint, CPU blocks, a Warp
+    whose `Launch` is laid out otherwise)."""
     params = getattr(launch, "params", None)
     forward = getattr(getattr(launch, "hooks", None), "forward", None)
     device = getattr(launch, "device", None)
