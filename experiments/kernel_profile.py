@@ -112,6 +112,9 @@ def record(workload: str, seconds: float, data: str) -> dict:
     for line in proc.stdout:
         if line.startswith("READY"):
             break
+    else:  # the workload ended before it was ready
+        proc.wait()
+        raise SystemExit(f"kernel_profile: the {workload} workload failed to start")
     perf = subprocess.Popen(["perf", "record", "-F", str(FREQUENCY), "-p", str(proc.pid), "-o",
                              data],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
