@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
-from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -28,19 +26,12 @@ import numpy as np
 from museum_mj.atomic import write_atomic
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
-from museum_mj.lab.bench_mujoco import Recorder, replay, replay_lanes
+from museum_mj.lab.bench_mujoco import Recorder, replay, replay_lanes, wall_time
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.scenario import Scenario
 
 OUT = Path(__file__).parent / "results" / "mujoco_ratio.json"
 EPISODES = 100
-
-
-def timed(run: Callable[[], object]) -> float:
-    """Wall time, s, of run()."""
-    t0 = time.perf_counter()
-    run()
-    return time.perf_counter() - t0
 
 
 def spread(ratios: np.ndarray) -> dict[str, float]:
@@ -61,10 +52,10 @@ def main() -> None:
     runs = {
         "replay_one_batch": partial(replay, two, rec, steps),
         "replay_lanes": partial(replay_lanes, two, rec, steps),
-        "pipeline": partial(timed, partial(run_episodes, sc, "learning", two, seeds, steps,
+        "pipeline": partial(wall_time, partial(run_episodes, sc, "learning", two, seeds, steps,
                                             engine="compiled")),
         "replay_1_thread": partial(replay, one, rec, steps),
-        "pipeline_1_thread": partial(timed, partial(run_episodes, sc, "learning", one, seeds,
+        "pipeline_1_thread": partial(wall_time, partial(run_episodes, sc, "learning", one, seeds,
                                                      steps, engine="compiled")),
     }  # fmt: skip
     for run in runs.values():  # warm-up: compiled kernels, MuJoCo's buffers

@@ -65,7 +65,7 @@ def replay(sim: Any, rec: Recorder, steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def _timed(run: Any) -> float:
+def wall_time(run: Any) -> float:
     """Wall time, s, of run()."""
     t0 = time.perf_counter()
     run()
@@ -137,7 +137,7 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
                    "lanes": partial(replay_lanes, two, rec, steps),
                    "1": partial(replay, one, rec, half)}  # fmt: skip
         if "compiled" in engines:  # the compiled pipeline on one MuJoCo thread: its scaling
-            replays["pipeline_1"] = partial(_timed, partial(
+            replays["pipeline_1"] = partial(wall_time, partial(
                 run_episodes, sc, "learning", one, seeds, half, engine="compiled"))  # fmt: skip
         times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
         for _ in range(repeats):  # rounds: the replays (timed by `replay`), then the pipelines
