@@ -65,7 +65,7 @@ def step_lanes(n_lanes: int, threads: int, steps: int, step: Callable[[int, int]
                 if not ready:
                     return
                 t, i = heapq.heappop(ready)
-                if t > limit:  # queued before a failure at an earlier step: stays there
+                if t > limit:  # past the earliest failure (queued before it, or after)
                     continue
                 held += 1
             failed = None
@@ -85,7 +85,7 @@ def step_lanes(n_lanes: int, threads: int, steps: int, step: Callable[[int, int]
                 if failed is not None:
                     failures.append(failed)
                     limit = min(limit, failed.step)
-                elif t + 1 < steps and t + 1 <= limit:
+                elif t + 1 < steps:
                     heapq.heappush(ready, (t + 1, i))
                 turn.notify_all()
 

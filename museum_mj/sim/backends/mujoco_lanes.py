@@ -42,6 +42,7 @@ class LanedBackend(Protocol):
     step_count: int
     _batch: mujoco.batch.Batch
     _clock_tolerance: float
+    _substeps: int  # physics steps per control step
 
     def _where(self, episode: int, step: int | None = None) -> str: ...
 
@@ -54,7 +55,6 @@ class Lane:
     def __init__(self, sim: LanedBackend, first: int, n: int):
         self.sim, self.first, self.n = sim, first, n
         self.batch = mujoco.batch.Batch(sim.model, n, 1)
-        self._substeps = sim.scenario.substeps  # physics steps per control step
         self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
         self.step_count = 0
 
@@ -89,7 +89,7 @@ class Lane:
 
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of the lane's episodes, nothing else."""
-        self.batch.step(nstep=self._substeps)
+        self.batch.step(nstep=self.sim._substeps)
 
     def step_written(self, flagged: Callable[[float], bool] | None = None) -> None:
         """`MujocoBackend.step_written` for the lane: physics on the commands already written
