@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from museum_mj.sim.backends import BatchBackend, make_batch
-from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
+from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS, warning_counts
 from museum_mj.sim.scenario import ConfigError, Scenario
 
 DEFAULT_MAX_CYCLES = 20000  # control steps: the paper's 640 s
@@ -122,5 +122,5 @@ def restore_backend(scenario: Scenario, backend: str, snapshot: dict[str, Any]) 
         for name, values in snapshot["rows"].items():
             sim._batch.bind(name)[:] = values
         # the new batch counts MuJoCo's warnings from zero; a rise from here is a divergence
-        sim._warnings_seen = sim._warnings[..., 0].copy()
+        sim._warnings_seen = warning_counts(sim._warnings).copy()
     return sim

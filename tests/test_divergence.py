@@ -21,6 +21,7 @@ from museum_mj import Scenario, make_batch
 from museum_mj.sim.backends import SimulationDiverged
 from museum_mj.sim.backends import mujoco as mujoco_backend
 from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.backends.mujoco_checks import warning_counts
 
 # Inside every documented range (museum_mj.sim.limits), yet unstable at the 16 ms timestep:
 # the stiffest velocity servo (10 N m s/rad, 100 N m) on a near-weightless wheel (1e-6 kg m^2
@@ -54,12 +55,25 @@ def test_non_finite_state_is_caught_even_if_mujoco_says_nothing():
     _corrupted(batch, 0, robot_0_x, episode=0)
     with pytest.raises(SimulationDiverged, match=r"non-finite .* episode 0 \(seed 7\) at control"):
         batch.step()
-    assert batch._warnings[..., 0].sum() == 0  # no warning counter would have told
+    assert warning_counts(batch._warnings).sum() == 0  # no warning counter would have told
 
 
-def test_silent_reset_by_mujoco_is_caught(monkeypatch):
+def test_the_checks_count_warnings_not_their_info():
+    """A warning on DOF 0 (its info 0, as at reset) is a rise: the checks read how many times
+    MuJoCo raised each warning, not the last one's info, which was 0 before."""
+    batch = make_batch(Scenario.preset("1t2r"), "mujoco", seeds=[3])
+    assert batch.index.root_qvel[0] == 0  # robot 0's free joint holds DOF 0
+    batch._qvel[0, 0] = np.nan
+    batch.step_physics()
+    bound, kind = batch.bound_arrays(), int(mujoco.mjtWarning.mjWARN_BADQVEL)
+    assert batch._warnings[0, kind, 0] == 0  # the info of the last warning: DOF 0
+    assert bound["warnings"][0, kind] == bound["warnings_seen"][0, kind] + 1
+
+
+def test_mujoco_resetting_an_unstable_simulation_is_caught_by_its_warning(monkeypatch):
     # A 1e4 N m velocity servo, beyond the configuration's ranges, set in a copy of the
-    # compiled model: MuJoCo then resets the simulation without raising its warning counters.
+    # compiled model: MuJoCo resets the simulation and counts mjWARN_BADQACC, whose info is
+    # 0 (so a check that read the info, not the count, saw only the clock go back).
     compile_world = mujoco_backend.compile_world
 
     def unstable(sc: Scenario) -> tuple[mujoco.MjModel, object]:
@@ -78,8 +92,10 @@ def test_silent_reset_by_mujoco_is_caught(monkeypatch):
             batch.step()
     message = str(info.value)
     assert "episode 0 (seed 0) at control step" in message, message
-    assert "MuJoCo reset the simulation" in message, message
-    assert batch._warnings[..., 0].sum() == 0  # the warning counters were reset with it
+    assert message.startswith("mjWARN_BADQACC in episode 0"), message
+    kind = int(mujoco.mjtWarning.mjWARN_BADQACC)
+    assert warning_counts(batch._warnings)[0, kind] == 1
+    assert batch._warnings[0, kind, 0] == 0  # its info
 
 
 def test_a_healthy_run_passes_every_check():

@@ -6,12 +6,13 @@ bound arrays and runs `scenario.substeps` physics steps of `physics_dt` on a C t
 (GIL released). After each control step three checks raise `SimulationDiverged` naming the
 episode, its seed and the control step:
 
-- MuJoCo's warning counters are compared with their previous values: any rise;
+- MuJoCo's warning counters are compared with their previous values: any rise (MuJoCo
+  answers a bad position, velocity or acceleration by resetting that simulation and counting
+  the warning);
 - every qpos and qvel (the robots' free joints and wheels) must be finite: a NaN or an
   infinity in the state is never a result;
-- the simulation time must be the control steps taken times `control_dt`: MuJoCo answers a
-  bad position, velocity or acceleration by silently resetting that simulation (time, state
-  and warning counters back to zero, then stepping on), which only the clock betrays.
+- the simulation time must be the control steps taken times `control_dt`: a reset without
+  a warning is betrayed by the clock.
 
 The compiled engine steps the batch in lanes instead (`lanes`, `mujoco_lanes`): shares of
 its episodes on one-thread batches of their own, their state copied in and back, with the
@@ -99,7 +100,7 @@ class MujocoBackend(BatchBackend):
         self._ctrl[:] = 0.0
         mujoco_checks.write_targets(self._mocap, self.index, self._target_positions)
         self._batch.forward()
-        self._warnings_seen[:] = self._warnings[..., 0]
+        self._warnings_seen[:] = mujoco_checks.warning_counts(self._warnings)
 
     def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
         """Write one control step's commands into MuJoCo, as every step does before its
@@ -138,7 +139,7 @@ class MujocoBackend(BatchBackend):
         return {"qpos": self._qpos, "ctrl": self._ctrl, "mocap": self._mocap,
                 "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
                 "target_mocap": ix.target_mocap, "qvel": self._qvel, "time": self._time,
-                "warnings": self._warnings[..., 0], "warnings_seen": self._warnings_seen,
+                "warnings": mujoco_checks.warning_counts(self._warnings), "warnings_seen": self._warnings_seen,
                 "clock_tolerance": self._clock_tolerance}  # fmt: skip
 
     def step_written(

@@ -3,12 +3,13 @@ batch (`mujoco.MujocoBackend`) and its lanes (`mujoco_lanes.Lane`).
 
 After each control step an episode fails when, in this order:
 
-- one of MuJoCo's warning counters rose above its value at reset;
+- one of MuJoCo's warning counters (how many times it raised that warning, not the info of
+  the last one: `warning_counts`) rose above its value at reset; MuJoCo answers a bad
+  position, velocity or acceleration by resetting that simulation and counting the warning;
 - a qpos or qvel (the robots' free joints and wheels) is not finite: a NaN or an infinity in
   the state is never a result;
-- the simulation time is not the control steps taken times `control_dt`: MuJoCo answers a
-  bad position, velocity or acceleration by silently resetting that simulation (time, state
-  and warning counters back to zero, then stepping on), which only the clock betrays.
+- the simulation time is not the control steps taken times `control_dt`: a simulation reset
+  without a warning (its clock back to zero, then stepping on) is betrayed by its clock.
 """
 
 from __future__ import annotations
@@ -25,6 +26,17 @@ STATE_FIELDS = (
     "time", "qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "qfrc_applied",
     "xfrc_applied", "eq_active", "mocap_pos", "mocap_quat", "userdata", "plugin_state", "plastic",
 )  # fmt: skip
+
+
+# A batch's warning array is (E, mjNWARNING, 2), mjWarningStat's fields in order: lastinfo
+# (the info of the last warning, such as a DOF's index), then number (how many were raised)
+WARNING_COUNT = 1
+
+
+def warning_counts(warning: np.ndarray) -> np.ndarray:
+    """The (E, mjNWARNING) view of how many times each warning was raised, of a batch's
+    warning array (E, mjNWARNING, 2)."""
+    return warning[..., WARNING_COUNT]
 
 
 def physics_failure(

@@ -63,7 +63,7 @@ class Lane:
         rows = slice(self.first, self.first + self.n)
         for name in STATE_FIELDS:
             self.batch.bind(name)[:] = self.sim._batch.bind(name)[rows]
-        self._warnings_seen[:] = self.batch.warning[..., 0]
+        self._warnings_seen[:] = mujoco_checks.warning_counts(self.batch.warning)
         self.step_count = self.sim.step_count
 
     def store(self) -> None:
@@ -79,7 +79,7 @@ class Lane:
         return {"qpos": b.bind("qpos"), "ctrl": b.bind("ctrl"), "mocap": b.bind("mocap_pos"),
                 "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
                 "target_mocap": ix.target_mocap, "qvel": b.bind("qvel"), "time": b.bind("time"),
-                "warnings": b.warning[..., 0], "warnings_seen": self._warnings_seen,
+                "warnings": mujoco_checks.warning_counts(b.warning), "warnings_seen": self._warnings_seen,
                 "clock_tolerance": self.sim._clock_tolerance, "first": self.first}  # fmt: skip
 
     def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
