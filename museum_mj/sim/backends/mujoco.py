@@ -139,7 +139,8 @@ class MujocoBackend(BatchBackend):
         return {"qpos": self._qpos, "ctrl": self._ctrl, "mocap": self._mocap,
                 "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
                 "target_mocap": ix.target_mocap, "qvel": self._qvel, "time": self._time,
-                "warnings": mujoco_checks.warning_counts(self._warnings), "warnings_seen": self._warnings_seen,
+                "warnings": mujoco_checks.warning_counts(self._warnings),
+                "warnings_seen": self._warnings_seen,
                 "clock_tolerance": self._clock_tolerance}  # fmt: skip
 
     def step_written(

@@ -79,7 +79,8 @@ class Lane:
         return {"qpos": b.bind("qpos"), "ctrl": b.bind("ctrl"), "mocap": b.bind("mocap_pos"),
                 "root_qpos": ix.root_qpos, "wheel_ctrl": ix.wheel_ctrl,
                 "target_mocap": ix.target_mocap, "qvel": b.bind("qvel"), "time": b.bind("time"),
-                "warnings": mujoco_checks.warning_counts(b.warning), "warnings_seen": self._warnings_seen,
+                "warnings": mujoco_checks.warning_counts(b.warning),
+                "warnings_seen": self._warnings_seen,
                 "clock_tolerance": self.sim._clock_tolerance, "first": self.first}  # fmt: skip
 
     def write_commands(self, wheel_speeds: np.ndarray, target_positions: np.ndarray) -> None:
