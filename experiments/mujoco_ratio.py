@@ -4,10 +4,11 @@ rounds cancels in each round's ratio.
 
 Per round, on 100 3t3r episodes in learning mode: a replay of the pipeline's own recorded
 commands with no controller (`museum_mj.lab.bench_mujoco.replay`) on one batch on MuJoCo's
-pool of 2 threads and in lanes (`replay_lanes`, as the compiled pipeline runs), the compiled
-pipeline on 2 MuJoCo threads, then the one-thread pair (one batch, one lane: a sweep worker's
-case). Ratios are per round, pipeline rate over replay rate; reported as medians and
-quartiles over the rounds.
+pool of 2 threads, in lanes stepped from the host (`replay_lanes`) and in lanes of blocks
+whose physics compiled code calls (`replay_blocks`, the compiled pipeline's own loop less its
+controllers), the compiled pipeline on 2 MuJoCo threads, then the one-thread runs (one
+batch, the blocks replay and the pipeline: a sweep worker's case). Ratios are per round,
+pipeline rate over replay rate; reported as medians and quartiles over the rounds.
 
     python experiments/mujoco_ratio.py [--steps N] [--rounds K]
 
@@ -26,7 +27,7 @@ import numpy as np
 from museum_mj.atomic import write_atomic
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
-from museum_mj.lab.bench_mujoco import Recorder, replay, replay_lanes, wall_time
+from museum_mj.lab.bench_mujoco import Recorder, replay, replay_blocks, replay_lanes, wall_time
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.scenario import Scenario
 
@@ -52,9 +53,11 @@ def main() -> None:
     runs = {
         "replay_one_batch": partial(replay, two, rec, steps),
         "replay_lanes": partial(replay_lanes, two, rec, steps),
+        "replay_blocks": partial(replay_blocks, two, rec, steps),
         "pipeline": partial(wall_time, partial(run_episodes, sc, "learning", two, seeds, steps,
                                             engine="compiled")),
         "replay_1_thread": partial(replay, one, rec, steps),
+        "replay_blocks_1_thread": partial(replay_blocks, one, rec, steps),
         "pipeline_1_thread": partial(wall_time, partial(run_episodes, sc, "learning", one, seeds,
                                                      steps, engine="compiled")),
     }  # fmt: skip
@@ -72,8 +75,11 @@ def main() -> None:
         "pipeline_to_replay": {
             "one_batch": spread(t["replay_one_batch"] / t["pipeline"]),
             "lanes": spread(t["replay_lanes"] / t["pipeline"]),
-            "faster": spread(np.minimum(t["replay_one_batch"], t["replay_lanes"]) / t["pipeline"]),
+            "blocks": spread(t["replay_blocks"] / t["pipeline"]),
+            "fastest": spread(np.minimum.reduce([t["replay_one_batch"], t["replay_lanes"],
+                                                 t["replay_blocks"]]) / t["pipeline"]),
             "1_thread": spread(t["replay_1_thread"] / t["pipeline_1_thread"]),
+            "blocks_1_thread": spread(t["replay_blocks_1_thread"] / t["pipeline_1_thread"]),
         },
         "thread_scaling": {
             "replay": spread(t["replay_1_thread"] / t["replay_one_batch"]),

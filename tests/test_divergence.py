@@ -9,6 +9,7 @@ simulation (its time, state and warning counters go back to zero), which only th
 from __future__ import annotations
 
 import copy
+import ctypes
 import subprocess
 import sys
 from pathlib import Path
@@ -166,20 +167,37 @@ def _corrupted(batch, at_step: int, corrupt, episode: int = 1) -> None:
     batch._batch.step = step_then_corrupt
 
 
+# mjb_step's signature: batch, ids, nid, nstep, stage -> simulations MuJoCo raised on
+_MJB_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                             ctypes.c_int, ctypes.c_int)  # fmt: skip
+
+
 def _corrupted_lanes(monkeypatch, corruptions: dict[int, tuple[int, object]]) -> None:
-    """Make every lane's physics end, at the control step corruptions[episode][0], with
-    corruptions[episode][1](arrays, row, index) applied to that episode's row of the lane."""
+    """Make every lane's physics (the function its kernel calls, `Lane.physics_step`) end,
+    at the control step corruptions[episode][0], with corruptions[episode][1](arrays, row,
+    index) applied to that episode's row of the lane."""
+    from museum_mj.sim.backends import mujoco_cbatch
     from museum_mj.sim.backends.mujoco_lanes import Lane
 
-    step = Lane.step_physics
+    mjb_step = _MJB_STEP(mujoco_cbatch.MJB_STEP)
+    make = Lane.__init__
 
-    def step_then_corrupt(lane: Lane) -> None:
-        step(lane)
-        for episode, (at_step, corrupt) in corruptions.items():
-            if lane.first <= episode < lane.first + lane.n and lane.step_count == at_step:
-                corrupt(lane.bound_arrays(), episode - lane.first, lane.sim.index)
+    def corrupting(lane: Lane, *args) -> None:
+        make(lane, *args)
 
-    monkeypatch.setattr(Lane, "step_physics", step_then_corrupt)
+        def step(*call):
+            arrays = lane.bound_arrays()
+            at = round(float(arrays["time"][0]) / lane.sim.scenario.control_dt)  # its step
+            failed = mjb_step(*call)
+            for episode, (at_step, corrupt) in corruptions.items():
+                if lane.first <= episode < lane.first + lane.n and at == at_step:
+                    corrupt(arrays, episode - lane.first, lane.sim.index)
+            return failed
+
+        lane.corrupting = _MJB_STEP(step)  # alive as long as the lane
+        lane.physics_step = ctypes.cast(lane.corrupting, ctypes.c_void_p).value
+
+    monkeypatch.setattr(Lane, "__init__", corrupting)
 
 
 def _nan_velocity(arrays, row, index) -> None:
@@ -271,22 +289,60 @@ def test_the_compiled_engine_leaves_a_healthy_batch_to_its_kernel(monkeypatch, t
 
 def test_an_error_in_one_lane_stops_every_lane_and_is_raised(monkeypatch):
     """Not a divergence (a bug, an interrupt): raised as it is, after every lane stops."""
+    from museum_mj.engine import state
+    from museum_mj.engine.world_arrays import BLOCK
     from museum_mj.episode import run_episodes
-    from museum_mj.sim.backends.mujoco_lanes import Lane
 
     sc, seeds = Scenario.preset("1t2r"), [5, 6, 7, 8, 9]
     batch = MujocoBackend(sc, seeds, 2)
-    step = Lane.step_physics
+    draw_into = state.draw_into
+    blocks = []
 
-    def broken(lane: Lane) -> None:
-        if lane.first == 0 and lane.step_count == 4:
+    def broken(d, sc, streams, learning, first=0) -> None:
+        blocks.append(first)
+        if first == 0 and blocks.count(0) == 2:  # lane 0's second block
             raise KeyError("a bug")
-        step(lane)
+        draw_into(d, sc, streams, learning, first)
 
-    monkeypatch.setattr(Lane, "step_physics", broken)
+    monkeypatch.setattr(state, "draw_into", broken)
     with pytest.raises(KeyError, match="a bug"):
-        run_episodes(sc, "apf", batch, seeds, 500, engine="compiled")
-    # the lanes stopped with it, not at step 500 (a lane may have run ahead while the failing
+        run_episodes(sc, "apf", batch, seeds, 4 * BLOCK, engine="compiled")
+    # the lanes stopped with it, not at the end (a lane may have run ahead while the failing
     # one was held: the scheduler orders only the lanes waiting for a thread)
-    assert batch.step_count <= 4
-    assert max(lane.step_count for lane in batch._lanes) < 100
+    assert batch.step_count == BLOCK
+    assert max(lane.step_count for lane in batch._lanes) < 4 * BLOCK
+
+
+def test_mujoco_raising_in_a_lane_is_named_with_its_step_and_episodes(monkeypatch):
+    """MuJoCo raising on an episode inside the lane kernel's physics (`mjb_step` counts it,
+    as its status row says): the lane stops there, and the run raises MuJoCo's error at
+    that control step, for that episode of the whole batch."""
+    from museum_mj.episode import run_episodes
+    from museum_mj.sim.backends import mujoco_cbatch
+    from museum_mj.sim.backends.mujoco_lanes import Lane
+
+    mjb_step = _MJB_STEP(mujoco_cbatch.MJB_STEP)
+    make = Lane.__init__
+
+    def raising(lane: Lane, *args) -> None:
+        make(lane, *args)
+
+        def step(*call):
+            failed = mjb_step(*call)
+            at = round(float(lane.batch.bind("time")[0]) / lane.sim.scenario.control_dt)
+            if lane.first <= 2 < lane.first + lane.n and at == 4:  # after step 3's physics
+                lane.batch.status[2 - lane.first] = 1
+                return failed + 1
+            return failed
+
+        lane.raising = _MJB_STEP(step)
+        lane.physics_step = ctypes.cast(lane.raising, ctypes.c_void_p).value
+
+    monkeypatch.setattr(Lane, "__init__", raising)
+    sc, seeds = Scenario.preset("1t2r"), [5, 6, 7, 8]
+    batch = MujocoBackend(sc, seeds, 2)
+    with pytest.raises(SimulationDiverged) as info:
+        run_episodes(sc, "apf", batch, seeds, 10, engine="compiled")
+    assert str(info.value).startswith("MuJoCo error at step 3: MuJoCo raised in 1 of 4 "
+                                      "simulations (2)"), str(info.value)  # fmt: skip
+    assert batch.step_count == 3

@@ -11,7 +11,7 @@ compiled engine does not run is refused.
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -152,30 +152,33 @@ def test_the_step_by_step_path_is_the_same_on_any_number_of_host_threads(backend
 
 @pytest.mark.parametrize("mode", ["learning", "all-adjust"])
 def test_mujoco_in_lanes_equals_one_batch_and_leaves_it_in_the_same_state(mode: str) -> None:
-    """MuJoCo on 2 and 3 threads runs in lanes, each its own one-thread batch and loop
-    (`engine.lanes`): every result and weight trace, and MuJoCo's whole state, step count and
-    last commands afterwards, as on one thread; the batch then steps on alike."""
+    """MuJoCo on 1, 2 and 3 threads runs in lanes (one, four, six), a block of control steps
+    per launch of the lane kernel, which calls each lane's physics itself (`engine.lanes`):
+    every result, and MuJoCo's whole state, step count and last commands afterwards, as one
+    batch stepped step by step from the host (the path of a weight trace); the batch then
+    steps on alike."""
     from museum_mj.sim.backends.mujoco import MujocoBackend
     from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
 
     sc = Scenario.preset("3t3r", "heterogeneous")
     seeds, steps = [4, 1, 8, 2, 6, 9, 3], BLOCK + 30  # past a block of draws
     runs = {}
-    for threads in (1, 2, 3):
-        sim = MujocoBackend(sc, seeds, threads)
-        results = run_episodes(sc, mode, sim, seeds, steps, record_trace=True,
+    for threads in (0, 1, 2, 3):  # 0: one batch, step by step
+        sim = MujocoBackend(sc, seeds, max(1, threads))
+        results = run_episodes(sc, mode, sim, seeds, steps, record_trace=threads == 0,
                                engine="compiled")  # fmt: skip
         after = {name: sim._batch.bind(name).copy() for name in STATE_FIELDS}
         after["wheels"], after["count"] = sim.wheel_speeds.copy(), sim.step_count
         sim.step()  # on, on the host: the state the lanes left is the batch's own
         after["next"] = sim.robot_poses()
         runs[threads] = results, after
-    want, want_after = runs[1]
+    want, want_after = runs[0]
     assert want_after["count"] == steps
-    for threads in (2, 3):
+    for threads in (1, 2, 3):
         got, after = runs[threads]
         for g, w in zip(got, want, strict=True):
-            assert_same_result(g, w)
+            assert g.weight_trace is None
+            assert_same_result(g, replace(w, weight_trace=None))
         for key, value in want_after.items():
             np.testing.assert_array_equal(after[key], value, err_msg=f"{key}, {threads} threads")
 

@@ -47,6 +47,25 @@ def test_the_earliest_failure_is_raised_and_no_lane_steps_past_it(threads: int) 
     assert {i for i, t in ran if t == 3} == {0, 1, 2}  # the lanes behind reach the step
 
 
+def test_lanes_of_blocks_stop_at_the_failing_block_and_raise_the_earliest_step() -> None:
+    """Lanes stepping blocks of control steps: a failure names its control step (`step`) and
+    its block (`lane_step`); the lanes behind run on to that block and none past it, and the
+    earliest control step wins, in whichever block order the lanes found them."""
+    ran: list[tuple[int, int]] = []
+
+    def step(i: int, b: int) -> None:
+        ran.append((i, b))
+        if (i, b) == (0, 2):  # control step 1100, in block 2 (blocks of 512)
+            raise LaneFailure(1100, 0, 0, "lane 0 at step 1100", lane_step=2)
+        if (i, b) == (1, 2):  # found later, an earlier step of the same block
+            raise LaneFailure(1050, 1, 5, "lane 1 at step 1050", lane_step=2)
+
+    with pytest.raises(LaneFailure, match="lane 1 at step 1050"):
+        step_lanes(3, 1, 10, step)
+    assert (2, 2) in ran  # lane 2 reached the failing block
+    assert max(b for _, b in ran) == 2  # and no lane went past it
+
+
 def test_any_other_error_stops_every_lane_and_is_raised() -> None:
     ran: list[int] = []
 

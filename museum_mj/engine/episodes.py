@@ -11,15 +11,16 @@ Two ways to run (`museum_mj.engine.step`):
 - the kinematic twin by name, without per-step hooks: in lanes (`LANES_PER_THREAD` shares
   of the episodes per thread, `museum_mj.sim.lanes`), a lane's step being its next block of
   draws and one `step_kernel` launch for that block, with no barrier between the lanes;
-- MuJoCo without a per-step hook: in lanes (`engine.lanes`), contiguous shares of the batch
-  each on a one-thread MuJoCo batch of its own, stepped by the threads of MuJoCo's pool with
-  no barrier between them; between two physics steps of a lane one `observe_act_kernel`;
-- any other backend (a batch passed in), MuJoCo with `on_step` or `until`, or the twin with
-  `record_trace` or `on_step`: per step `act_kernel`, then the backend's physics with those
-  wheels and targets, then `observe_kernel` on its poses.
+- MuJoCo without per-step hooks: in lanes (`engine.lanes`), contiguous shares of the batch
+  each on a one-thread MuJoCo C batch of its own, stepped by the threads of MuJoCo's pool
+  with no barrier between them, a lane's step being its next block of draws and one launch
+  of `lane_block_kernel`, which calls each episode's physics itself;
+- any other backend (a batch passed in), MuJoCo with `record_trace`, `on_step` or `until`,
+  or the twin with `record_trace` or `on_step`: per step `act_kernel`, then the backend's
+  physics with those wheels and targets, then `observe_kernel` on its poses.
   On MuJoCo the kernels write the commands into MuJoCo's ctrl and mocap, read the poses from
   its qpos and flag what its checks would refuse, in place (`engine.state.Link`,
-  `MujocoBackend.step_written`, `mujoco_lanes.Lane.step_written`); other backends go through
+  `MujocoBackend.step_written`, and in lanes `lane_block_kernel`); other backends go through
   `BatchBackend.step_with` and `robot_poses`. Launches are recorded once and replayed; the
   step's number and MuJoCo's clock reach them through arrays the host writes in place, and
   on Warp's CPU device the host reads and writes the engine's state in place.
@@ -127,15 +128,19 @@ def _run(
         sim.reset(seeds)
     elif backend != backend_table.twin():  # the twin itself runs in the kernels
         sim = make_batch(sc, backend, seeds)
-    blocks = sim is None and not record_trace and on_step is None  # the twin, in blocks
-    threads = kernel_threads(len(seeds), threads, per_step=not blocks)
+    # in blocks: the twin, and MuJoCo in its lanes, when nothing is asked of each step
+    blocks = (sim is None or isinstance(sim, MujocoBackend)) and not record_trace
+    blocks = blocks and on_step is None
+    threads = kernel_threads(len(seeds), threads, per_step=not blocks or sim is not None)
     learning = mode == "learning"
     poses = sim.robot_poses() if sim else None
     c, d, s, streams = _prepare(sc, seeds, steps, learning, poses, step_major=not blocks)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
-    if blocks:
+    trace = None
+    if blocks and sim is None:
         _run_blocks(*args, threads)
-        trace = None
+    elif blocks:
+        run_lanes(*args, sim)
     else:
         trace = _run_stepwise(*args, sim, record_trace, on_step, threads=threads)
     name = "kinematic" if sim is None else sim.name
@@ -259,17 +264,12 @@ def _run_stepwise(
     """One step at a time: the twin in the kernel (sim None) or the backend's physics on
     the host between act and observe, each kernel launched by `threads` threads on their
     shares of the episodes; the (steps, E, R) weight trace if asked for; stops early when
-    `until(t, views)` is True (`run_fixed_weights`). MuJoCo without a per-step hook runs in
-    lanes instead (`engine.lanes`: one launch between two physics steps, lanes on the
-    threads of MuJoCo's pool; `threads` does not apply)."""
+    `until(t, views)` is True (`run_fixed_weights`)."""
     n = len(streams)
     linked = isinstance(sim, MujocoBackend)  # the kernels read and write MuJoCo's arrays
     # a backend whose worlds take Warp arrays (MuJoCo Warp) steps on the engine's own arrays
     on_arrays = sim is not None and hasattr(sim, "step_arrays")
     trace = np.empty((steps, n, sc.n_robots), np.float32) if record_trace else None
-    if linked and on_step is None and until is None:
-        run_lanes(sc, mode, steps, c, d, s, streams, learning, sim, trace)
-        return trace
     link = st.link(sim.bound_arrays() if linked else None)
     tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # step t, its index in the draw block
     clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after the step

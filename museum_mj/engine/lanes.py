@@ -1,28 +1,26 @@
 """MuJoCo in lanes: host threads step lanes of the batch (`sim.backends.mujoco_lanes`,
-`museum_mj.sim.lanes`).
+`museum_mj.sim.lanes`), a block of control steps per launch.
 
-A lane is a contiguous share of the batch's episodes on a one-thread MuJoCo batch of its
-own. A lane's step is its physics, then one launch of `observe_act_kernel` on its episodes
-(the readings, metric sums and check flags of the step, then the next step's act and its
-commands into MuJoCo's ctrl and mocap), so each episode's state goes through the caches
-once per step; step 0's act runs alone first. The threads of MuJoCo's pool each take the
-lane furthest behind and run its next step, never waiting for the other lanes: while one
-lane's controllers run, another lane's physics does, so no core idles between MuJoCo's
-calls (with one batch on a pool, the controllers run on one core while the pool's threads
-wait for the next call). Each lane draws its episodes' numbers into their rows of the one
-`Draws` before the step that starts a block, from their own streams, so an episode's
-numbers, and with them every result, are those of one batch.
+A lane is a contiguous share of the batch's episodes on a one-thread MuJoCo C batch of its
+own (`sim.backends.mujoco_cbatch`). A lane's step is its next block of `BLOCK` control steps:
+its episodes' numbers for the block, drawn into their rows of the one `Draws` from their own
+streams, then one launch of `lane_block_kernel` (one kernel thread), which runs the block
+step after step: the lane's physics (the kernel calls MuJoCo's `mjb_step` itself), then per
+episode its readings, metric sums and checks and the next step's act. So the host does
+nothing between two physics steps, the controllers' code runs on all of a lane's episodes
+while it is warm in the core's caches, and the threads of MuJoCo's pool each take the lane
+furthest behind and never wait for the other lanes. An episode's numbers, and with them
+every result, are those of one batch.
 
-A lane whose episode fails MuJoCo's checks stops; the lanes behind it run on to that step
-and none past it, and the failure raised is the one a single batch would have raised
-(`museum_mj.sim.lanes.first_failure`).
+A step that MuJoCo raises on, or whose checks flag an episode, stops the lane there; the
+lanes behind it run on to that block and none past it, and the failure raised is the one a
+single batch would have raised (`museum_mj.sim.lanes.first_failure`, the host's checks
+naming it: `mujoco_lanes.Lane.failure`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-
-import numpy as np
 
 from museum_mj.engine import state as st
 from museum_mj.engine import step as kernel
@@ -39,57 +37,42 @@ from museum_mj.sim.scenario import Scenario
 
 def run_lanes(
     sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draws, s: st.Episodes,
-    streams: list, learning: bool, sim: MujocoBackend, trace: np.ndarray | None,
+    streams: list, learning: bool, sim: MujocoBackend,
 ) -> None:  # fmt: skip
     """`steps` control steps of every episode in lanes of `sim`: one lane on one MuJoCo
     thread, else `mujoco_lanes.LANES_PER_THREAD` per thread of its pool (`sim.nthread`),
-    scheduled by `museum_mj.sim.lanes.step_lanes`; `trace` (steps, E, R), if given, gets the
-    weights in force at every step.
-
-    A lane's step t: its physics, then one launch of `observe_act_kernel` (step t's
-    readings, metric sums and check flags, then step t + 1's act and commands), then the
-    host's checks if an episode is flagged; step 0's act runs first, alone.
+    scheduled by `museum_mj.sim.lanes.step_lanes`, a lane's step being a block of `BLOCK`
+    control steps in one launch of `lane_block_kernel`.
 
     Raises:
         SimulationDiverged: an episode failed a check (`LaneFailure`, naming it as the
             whole batch would).
     """
-    weights = s.weights.numpy()
+    blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
 
     def recorded(lane: Lane) -> Callable[[int], None]:
-        """Step t of one lane, its launches recorded here, on the calling thread (Warp
-        loads a module on its first launch, which two threads must not do at once)."""
-        link = st.link(lane.bound_arrays())
-        # the next step t + 1, its index in the draw block, whether it is run (0 or 1)
-        tick = wp.zeros(3, dtype=wp.int32, device=DEVICE)
-        clock = wp.zeros(1, dtype=wp.float64, device=DEVICE)  # s, MuJoCo's time after it
-        ticks, clocks, flagged = tick.numpy(), clock.numpy(), link.flagged.numpy()
-        first = packed(wp.launch(kernel.act_kernel, dim=lane.n, device=DEVICE, record_cmd=True,
-                                 inputs=[mode, tick, lane.first, True, c, d, s, link]))  # fmt: skip
-        inputs = [mode, clock, tick, lane.first, c, d, s, link]
-        between = packed(wp.launch(kernel.observe_act_kernel, dim=lane.n, device=DEVICE,
-                                   record_cmd=True, inputs=inputs))  # fmt: skip
+        """Block b of one lane, its launch recorded here, on the calling thread (Warp loads
+        a module on its first launch, which two threads must not do at once)."""
+        tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # the block's first step, its length
+        stopped = wp.full(1, -1, dtype=wp.int32, device=DEVICE)  # the step it stopped at
+        ticks, stops = tick.numpy(), stopped.numpy()  # in place
+        mujoco = kernel.physics(lane.physics_step, lane.batch.address, sim._substeps,
+                                sim._physics_dt)  # fmt: skip
+        inputs = [mode, tick, c, d, s, st.link(lane.bound_arrays()), mujoco, stopped]
+        launch = packed(wp.launch(kernel.lane_block_kernel, dim=1, device=DEVICE,
+                                  record_cmd=True, inputs=inputs))  # fmt: skip
         rows = slice(lane.first, lane.first + lane.n)
 
-        def observe_flagged(now: float) -> bool:
-            clocks[0] = now
-            between()
-            return bool(flagged[0])
-
-        def step(t: int) -> None:
-            if t == 0:
-                st.draw_into(d, sc, streams[rows], learning, lane.first)
-                ticks[0], ticks[1], ticks[2] = 0, 0, 1
-                first()
-                if trace is not None:
-                    trace[0, rows] = weights[rows]
-            after = t + 1
-            if after < steps and after % BLOCK == 0:  # step t has used its block
-                st.draw_into(d, sc, streams[rows], learning, lane.first)
-            ticks[0], ticks[1], ticks[2] = after, after % BLOCK, after < steps
-            lane.step_written(observe_flagged)
-            if trace is not None and after < steps:
-                trace[after, rows] = weights[rows]
+        def step(b: int) -> None:
+            t0, n = blocks[b]
+            st.draw_into(d, sc, streams[rows], learning, lane.first)
+            ticks[0], ticks[1] = t0, n
+            launch()
+            if stops[0] < 0:
+                lane.step_count = t0 + n
+                return
+            lane.step_count = int(stops[0])
+            raise lane.failure(lane.step_count, b)
 
         return step
 
@@ -98,4 +81,4 @@ def run_lanes(
     k = 1 if threads == 1 else threads * mujoco_lanes.LANES_PER_THREAD
     with sim.lanes(k, wheels, targets) as lanes:
         stepped = [recorded(lane) for lane in lanes]
-        step_lanes(len(lanes), threads, steps, lambda i, t: stepped[i](t))
+        step_lanes(len(lanes), threads, len(blocks), lambda i, b: stepped[i](b))

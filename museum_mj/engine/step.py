@@ -18,7 +18,8 @@ backend's reset and the loop's first `sense` do.
 Kernels: `step_kernel` runs the twin's steps t0 .. t0 + n_steps - 1 in one launch, for the
 episodes from e0 on (so that host threads can each run a share of a batch);
 `act_kernel` and `observe_kernel` are steps 1 and 3 of one step, around physics stepped on
-the host, for the episodes from e0 on likewise. The state is an `engine.state.Episodes`,
+the host, for the episodes from e0 on likewise; `lane_block_kernel` runs a block of MuJoCo's
+steps in a lane, calling each episode's physics itself. The state is an `engine.state.Episodes`,
 the numbers one block of `Draws` (index k0 + k within the block).
 """
 
@@ -223,17 +224,80 @@ def observe_kernel(
         observe_episode(e, c, s)
 
 
+# mjb_step(batch, NULL, 0, nstep, mjSTAGE_NONE) through its address: every simulation of the
+# batch (`int` is a macro in Warp's generated code: the C types are spelled int32_t)
+_MJB_STEP = """
+typedef int32_t (*mjb_step_t)(void*, const int32_t*, int32_t, int32_t, int32_t);
+return ((mjb_step_t)step)((void*)batch, nullptr, 0, nstep, 0);
+"""
+
+
+@wp.func_native(_MJB_STEP)
+def mjb_step(step: wp.uint64, batch: wp.uint64, nstep: wp.int32) -> wp.int32:
+    """nstep physics steps of every simulation of a MuJoCo C batch (`mujoco_cbatch.CBatch`),
+    through `step`, the address of mjb_step or of a function of its signature: how many
+    simulations MuJoCo raised on (they keep the state they had before)."""
+    ...
+
+
+@wp.struct
+class Physics:
+    """A lane's MuJoCo for its kernel (`lane_block_kernel`)."""
+
+    step: wp.uint64  # address of mjb_step (`mujoco_cbatch.MJB_STEP`), or of one of its kind
+    batch: wp.uint64  # address of the lane's C batch (`mujoco_cbatch.CBatch.address`)
+    substeps: wp.int32  # physics steps per control step
+    dt: wp.float64  # s, a physics step
+
+
+def physics(step: int, batch: int, substeps: int, dt: float) -> Physics:
+    """The `Physics` of a lane: its step function's and C batch's addresses, substeps, dt s."""
+    p = Physics()
+    p.step, p.batch, p.substeps, p.dt = step, batch, substeps, dt
+    return p
+
+
+@wp.func(inline=True)
+def act_linked(e: wp.int32, t: wp.int32, k: wp.int32, mode: wp.int32, c: Constants, d: Draws,
+               s: Episodes, link: Link):  # fmt: skip
+    """Step t's act of episode e (numbers at index k) and its commands into MuJoCo."""
+    if t == 0:
+        start_episode(e, c, s)
+    act_episode(e, mode, k, c, d, s)
+    write_commands(e, s, link)
+
+
 @wp.kernel
-def observe_act_kernel(
-    mode: wp.int32, clock: wp.array(dtype=wp.float64), tick: wp.array(dtype=wp.int32),
-    e0: wp.int32, c: Constants, d: Draws, s: Episodes, link: Link,
+def lane_block_kernel(
+    mode: wp.int32, tick: wp.array(dtype=wp.int32), c: Constants, d: Draws, s: Episodes,
+    link: Link, physics: Physics, stopped: wp.array(dtype=wp.int32),
 ):  # fmt: skip
-    """`observe_kernel` (linked) after step t's physics, then, if tick[2] is 1, step
-    t + 1 = tick[0]'s act with the numbers at index tick[1] and its commands into MuJoCo,
-    for episode e = e0 + tid: one launch between two physics steps, the episode's state
-    through the caches once. A flagged episode does not act: its step fails on the host."""
-    e = e0 + wp.tid()
-    flag = observe_linked(e, clock[0], c, s, link)
-    if tick[2] == 1 and flag == 0:
-        act_episode(e, mode, tick[1], c, d, s)
-        write_commands(e, s, link)
+    """Control steps t0 = tick[0] .. t0 + tick[1] - 1 of a MuJoCo lane, one block of numbers,
+    its episodes link.first .. link.first + n - 1 (the rows of its C batch) in a loop of this
+    one thread (launched with dim 1): step t0's act; then per step the physics of the lane
+    (`mjb_step`), and per episode the readings, metric sums and check flags from MuJoCo's
+    state (`observe_linked`) and the next step's act and commands, while the controllers'
+    code is warm. A step MuJoCo raised on, or one that flagged an episode, goes into
+    stopped[0], and the lane takes no further step (the host names the failure; a flagged
+    episode does not act). The host writes `tick` in place before each block."""
+    first = link.first
+    n = link.qpos.shape[0]
+    t0 = tick[0]
+    n_steps = tick[1]
+    for e in range(first, first + n):
+        act_linked(e, t0, 0, mode, c, d, s, link)
+    for k in range(n_steps):
+        t = t0 + k
+        if mjb_step(physics.step, physics.batch, physics.substeps) != 0:
+            stopped[0] = t
+            return
+        clock = wp.float64((t + 1) * physics.substeps) * physics.dt  # s, as `_clock(t)`
+        flagged = wp.int32(0)
+        for e in range(first, first + n):
+            if observe_linked(e, clock, c, s, link) != 0:
+                flagged = 1
+            elif k + 1 < n_steps:
+                act_linked(e, t + 1, k + 1, mode, c, d, s, link)
+        if flagged != 0:
+            stopped[0] = t
+            return

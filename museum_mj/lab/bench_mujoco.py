@@ -93,6 +93,50 @@ def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
         return seconds
 
 
+def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
+    """`replay_lanes` a block of `BLOCK` control steps per launch, each episode's physics
+    called from compiled code (`museum_mj.engine.replay.replay_block_kernel`), as the
+    compiled pipeline's lanes run: wall time, s, physics only."""
+    from museum_mj.engine import state as st
+    from museum_mj.engine import step as kernel
+    from museum_mj.engine._warp import wp
+    from museum_mj.engine.arrays import DEVICE
+    from museum_mj.engine.replay import replay_block_kernel
+    from museum_mj.engine.shares import packed
+    from museum_mj.engine.world_arrays import BLOCK
+
+    sim.reset()
+    k = sim.nthread * mujoco_lanes.LANES_PER_THREAD
+    blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
+    commands = [wp.array(a[:steps], dtype=wp.float64, device=DEVICE)
+                for a in (rec.wheels, rec.targets)]  # fmt: skip
+    stopped = wp.full(1, -1, dtype=wp.int32, device=DEVICE)  # every lane's: MuJoCo raised
+    with sim.lanes(k, rec.wheels[-1], rec.targets[-1]) as lanes:
+        launches = []
+        for lane in lanes:
+            tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)
+            physics = kernel.physics(lane.physics_step, lane.batch.address, sim._substeps,
+                                     sim._physics_dt)  # fmt: skip
+            inputs = [tick, *commands, st.link(lane.bound_arrays()), physics, stopped]
+            launch = wp.launch(replay_block_kernel, dim=1, device=DEVICE,
+                               record_cmd=True, inputs=inputs)  # fmt: skip
+            launches.append((tick.numpy(), packed(launch)))
+
+        def step(i: int, b: int) -> None:
+            ticks, launch = launches[i]
+            ticks[:] = blocks[b]
+            launch()
+
+        t0 = time.perf_counter()
+        step_lanes(len(lanes), sim.nthread, len(blocks), step)
+        seconds = time.perf_counter() - t0
+        for lane in lanes:
+            lane.step_count += steps
+    if (stopped.numpy() >= 0).any():
+        raise RuntimeError("MuJoCo raised in the replay of the pipeline's own commands")
+    return seconds
+
+
 def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int) -> dict[str, Any]:
     """Both scenarios in learning mode on mujoco, each engine, and the 3t3r replay.
 
@@ -130,11 +174,12 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             continue
         one, two = MujocoBackend(sc, seeds, 1), MujocoBackend(sc, seeds, THREADS)
         same = rec.poses is not None
-        for timed in (replay, replay_lanes):  # the warm-ups, and the check that they retrace
+        for timed in (replay, replay_lanes, replay_blocks):  # warm-ups; do they retrace?
             timed(two, rec, steps)
             same = same and np.array_equal(two.robot_poses(), rec.poses)
         replays = {"2": partial(replay, two, rec, steps),
                    "lanes": partial(replay_lanes, two, rec, steps),
+                   "blocks": partial(replay_blocks, two, rec, steps),
                    "1": partial(replay, one, rec, half)}  # fmt: skip
         if "compiled" in engines:  # the compiled pipeline on one MuJoCo thread: its scaling
             replays["pipeline_1"] = partial(wall_time, partial(
@@ -146,15 +191,17 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             for k, t in alternate_times(runs, 1).items():
                 times[k] += t
         batch_times, lane_times = times.pop("2"), times.pop("lanes")
+        block_times = times.pop("blocks")
         one_thread, pipeline_1 = times.pop("1"), times.pop("pipeline_1", None)
         pipeline_scaling = None if pipeline_1 is None else (
             steps / half * paired_ratio(pipeline_1, times["compiled"]))  # fmt: skip
         raw = {"1_thread": batch * half / float(np.median(one_thread)),
                "2_threads": batch * steps / float(np.median(batch_times)),
-               "2_lanes": batch * steps / float(np.median(lane_times))}  # fmt: skip
+               "2_lanes": batch * steps / float(np.median(lane_times)),
+               "2_lanes_blocks": batch * steps / float(np.median(block_times))}  # fmt: skip
         scaling = steps / half * paired_ratio(one_thread, batch_times)
         rated[name] = rates(times, batch * steps)
-        fastest = np.minimum(batch_times, lane_times)  # each round's faster replay
+        fastest = np.minimum.reduce([batch_times, lane_times, block_times])  # each round's
         ratio = {e: paired_ratio(fastest, times[e]) for e in engines}
         batch_ratio = {e: paired_ratio(batch_times, times[e]) for e in engines}
     sc = Scenario.preset("3t3r")

@@ -3,10 +3,10 @@ between them (`step_lanes`), and the failure of one lane's episode (`LaneFailure
 
 Each thread takes the lane furthest behind that no other thread holds and runs its next
 step, so the lanes advance together, a core that another job slows takes fewer steps, and no
-core waits at the end of a step for the slowest share. The compiled engine runs MuJoCo in
-lanes (`museum_mj.engine.lanes`, a lane's step being its physics and its controllers) and
-the kinematic twin (`museum_mj.engine.episodes`, a lane's step being its next block of draws
-and one launch of the twin's kernel for that block). An episode belongs to one lane, and its
+core waits at the end of a step for the slowest share. The compiled engine runs MuJoCo and
+the kinematic twin in lanes, a lane's step being its next block of draws and one launch for
+that block of control steps (`museum_mj.engine.lanes`: the lane's physics and controllers;
+`museum_mj.engine.episodes`: the twin's kernel). An episode belongs to one lane, and its
 steps run in order, so the results do not depend on the lanes or the threads.
 """
 
@@ -23,14 +23,17 @@ from museum_mj.sim.errors import SimulationDiverged
 
 
 class LaneFailure(SimulationDiverged):
-    """A lane's episode failed a check: at step `step`, of check `kind` (-1 MuJoCo's own
-    error, else `mujoco_checks.physics_failure`'s), for the batch's episode `episode`. The
-    lanes' failures order as one batch's checks would have found them first
-    (`first_failure`)."""
+    """A lane's episode failed a check: at control step `step`, of check `kind` (-1 MuJoCo's
+    own error, else `mujoco_checks.physics_failure`'s), for the batch's episode `episode`, in
+    the lane's step `lane_step` of `step_lanes` (the control step itself, by default; a
+    block's index for lanes that step a block of control steps at a time). The lanes'
+    failures order as one batch's checks would have found them first (`first_failure`)."""
 
-    def __init__(self, step: int, kind: int, episode: int, message: str):
+    def __init__(self, step: int, kind: int, episode: int, message: str,
+                 lane_step: int | None = None):  # fmt: skip
         super().__init__(message)
         self.step, self.kind, self.episode = step, kind, episode
+        self.lane_step = step if lane_step is None else lane_step
 
 
 def first_failure(failures: list[LaneFailure]) -> LaneFailure:
@@ -45,9 +48,10 @@ def step_lanes(n_lanes: int, threads: int, steps: int, step: Callable[[int, int]
     that is ready (not held by another thread) and runs its next step, so the lanes advance
     together and a thread slowed by another job takes fewer steps; no barrier but the end.
 
-    A step that raises `LaneFailure` stops its lane; the lanes behind it run on to that step,
-    none takes a step past it (a lane that ran ahead while the failing one was held stays
-    where it is); then the failure one batch would have raised is raised (`first_failure`).
+    A step that raises `LaneFailure` stops its lane; the lanes behind it run on to that step
+    (its `lane_step`), none takes a step past it (a lane that ran ahead while the failing one
+    was held stays where it is); then the failure one batch would have raised is raised
+    (`first_failure`).
     Any other exception stops every lane after its current step and is raised.
     """
     failures: list[LaneFailure] = []
@@ -84,7 +88,7 @@ def step_lanes(n_lanes: int, threads: int, steps: int, step: Callable[[int, int]
                 held -= 1
                 if failed is not None:
                     failures.append(failed)
-                    limit = min(limit, failed.step)
+                    limit = min(limit, failed.lane_step)
                 elif t + 1 < steps:
                     heapq.heappush(ready, (t + 1, i))
                 turn.notify_all()

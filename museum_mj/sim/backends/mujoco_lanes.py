@@ -1,23 +1,24 @@
 """A MuJoCo batch split into lanes: contiguous shares of its episodes, each on a one-thread
-`mujoco.batch.Batch` of its own, which the threads of MuJoCo's pool step with no barrier
-between them (`museum_mj.sim.lanes.step_lanes`: each takes the lane furthest behind and runs
-its next step, physics and for the compiled engine its controllers and checks).
+C batch of its own (`mujoco_cbatch.CBatch`), which the threads of MuJoCo's pool step with no
+barrier between them (`museum_mj.sim.lanes.step_lanes`: each takes the lane furthest behind
+and runs its next step). For the compiled engine a lane's step is a block of control steps in
+one launch of its lane kernel, which calls each episode's physics itself
+(`museum_mj.engine.lanes`); the bench's replay steps a lane's physics from the host
+(`Lane.step_physics`).
 
 `MujocoBackend.lanes(k)` copies the batch's state rows into the lanes on entry and back on
 exit, so the backend holds each episode's state after the run as if it had stepped it itself:
-a non-persistent batch carries nothing else from one call to the next (`STATE_FIELDS`), so a
+a non-persistent batch carries nothing but its state rows from one call to the next, so a
 lane steps each episode exactly as the whole batch would, bit for bit.
 
 Why: MuJoCo's own pool splits every call over its threads and waits for the slowest, and the
-host's work between calls (the compiled controllers) runs on one core while the others wait.
-In lanes, one lane's controllers run while another lane's physics does, and with two lanes
-per thread (`LANES_PER_THREAD`) a thread that another job slows takes fewer steps instead of
-holding the others back.
+host's work between calls (the controllers) runs on one core while the others wait. Lanes
+never wait for each other, and with two lanes per thread (`LANES_PER_THREAD`) a thread that
+another job slows takes fewer steps instead of holding the others back.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, Protocol
 
 import mujoco
@@ -25,7 +26,7 @@ import mujoco.batch
 import numpy as np
 
 from museum_mj.sim.backends import mujoco_checks
-from museum_mj.sim.backends.mujoco_checks import STATE_FIELDS
+from museum_mj.sim.backends.mujoco_cbatch import MJB_STEP, CBatch
 from museum_mj.sim.lanes import LaneFailure
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import WorldIndex
@@ -43,6 +44,7 @@ class LanedBackend(Protocol):
     _batch: mujoco.batch.Batch
     _clock_tolerance: float
     _substeps: int  # physics steps per control step
+    _physics_dt: float  # s
 
     def _where(self, episode: int, step: int | None = None) -> str: ...
 
@@ -54,23 +56,22 @@ class Lane:
 
     def __init__(self, sim: LanedBackend, first: int, n: int):
         self.sim, self.first, self.n = sim, first, n
-        self.batch = mujoco.batch.Batch(sim.model, n, 1)
+        self.batch = CBatch(sim.model, n)
+        # what the lane's kernel calls for each episode's physics: mjb_step, or a function of
+        # its signature (a test's, that corrupts a step)
+        self.physics_step = MJB_STEP
         self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
         self.step_count = 0
 
     def load(self) -> None:
         """The backend's state rows of this lane's episodes into the lane."""
-        rows = slice(self.first, self.first + self.n)
-        for name in STATE_FIELDS:
-            self.batch.bind(name)[:] = self.sim._batch.bind(name)[rows]
+        self.batch.state[:] = self.sim._batch.state[self.first : self.first + self.n]
         self._warnings_seen[:] = mujoco_checks.warning_counts(self.batch.warning)
         self.step_count = self.sim.step_count
 
     def store(self) -> None:
         """The lane's state rows back into the backend."""
-        rows = slice(self.first, self.first + self.n)
-        for name in STATE_FIELDS:
-            self.sim._batch.bind(name)[rows] = self.batch.bind(name)
+        self.sim._batch.state[self.first : self.first + self.n] = self.batch.state
 
     def bound_arrays(self) -> dict[str, Any]:
         """`MujocoBackend.bound_arrays` of the lane (row i is the backend's episode first + i),
@@ -89,34 +90,31 @@ class Lane:
                                      self.sim.index, wheel_speeds, target_positions)  # fmt: skip
 
     def step_physics(self) -> None:
-        """`scenario.substeps` physics steps of the lane's episodes, nothing else."""
+        """`scenario.substeps` physics steps of the lane's episodes, nothing else (the bench's
+        replay; the compiled engine's lane kernel calls `physics_step` itself)."""
         self.batch.step(nstep=self.sim._substeps)
 
-    def step_written(self, flagged: Callable[[float], bool] | None = None) -> None:
-        """`MujocoBackend.step_written` for the lane: physics on the commands already written
-        into its arrays, the checks (only when an episode is flagged, as there) and the lane's step
-        count. Raises `LaneFailure`, which names the backend's episode."""
-        sim, step = self.sim, self.step_count
-        try:
-            self.step_physics()
-        except mujoco.batch.SimulationError as err:
-            ids = np.asarray(err.ids) + self.first  # as the whole batch names them
-            whole = mujoco.batch.SimulationError(ids, self.batch.error(int(err.ids[0])),
+    def failure(self, step: int, lane_step: int) -> LaneFailure:
+        """The failure of the lane stopped by its kernel after its physics at control step
+        `step` (MuJoCo raised, or the kernel flagged an episode), as one batch's checks name
+        it: MuJoCo's error first, then the host's checks (`mujoco_checks.physics_failure`).
+        `lane_step`: the scheduler's step of the lane that stopped (its block)."""
+        sim = self.sim
+        raised = np.flatnonzero(self.batch.status)
+        if raised.size:
+            ids = raised + self.first  # as the whole batch names them
+            whole = mujoco.batch.SimulationError(ids, self.batch.error(int(raised[0])),
                                                  sim.n_episodes)  # fmt: skip
             message = f"MuJoCo error at step {step}: {whole}"
-            raise LaneFailure(step, -1, int(ids[0]), message) from err
-        clock = sim._clock(step)
-        if flagged is None or flagged(clock):
-            found = mujoco_checks.physics_failure(self.bound_arrays(), clock,
-                                    lambda e: sim._where(self.first + e, step))  # fmt: skip
-            if found is not None:
-                raise LaneFailure(step, found[0], self.first + found[1], found[2])
-            if flagged is not None:  # the kernel's flag and the checks test the same things
-                raise RuntimeError(
-                    f"an episode was flagged at control step {step} but passes "
-                    "every check: the kernel's checks and the host's disagree"
-                )
-        self.step_count += 1
+            return LaneFailure(step, -1, int(ids[0]), message, lane_step)
+        found = mujoco_checks.physics_failure(self.bound_arrays(), sim._clock(step),
+                                lambda e: sim._where(self.first + e, step))  # fmt: skip
+        if found is None:  # the kernel's flag and the checks test the same things
+            raise RuntimeError(
+                f"an episode was flagged at control step {step} but passes every check: "
+                "the kernel's checks and the host's disagree"
+            )
+        return LaneFailure(step, found[0], self.first + found[1], found[2], lane_step)
 
 
 LANES_PER_THREAD = 2  # lanes per thread: a thread slowed by another job takes fewer steps

@@ -1,0 +1,59 @@
+"""MuJoCo's C batch through ctypes (`museum_mj.sim.backends.mujoco_cbatch`), which a lane's
+kernel steps: the same simulations as `mujoco.batch.Batch`, bit for bit, laid out alike, and
+its memory kept as long as any view of it."""
+
+from __future__ import annotations
+
+import gc
+import weakref
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from museum_mj.sim.backends.mujoco import MujocoBackend
+from museum_mj.sim.backends.mujoco_cbatch import CBatch
+from museum_mj.sim.scenario import Scenario
+
+FIELDS = ("time", "qpos", "qvel", "ctrl", "mocap_pos")
+
+
+def _moving_backend() -> MujocoBackend:
+    sim = MujocoBackend(Scenario.preset("1t2r"), [3, 4, 5], 1)
+    sim.set_wheel_speeds(np.linspace(-8.0, 8.0, 12).reshape(3, 2, 2))
+    for _ in range(20):
+        sim.step()
+    return sim
+
+
+def test_a_c_batch_steps_as_mujocos_python_batch_bit_for_bit() -> None:
+    sim = _moving_backend()
+    ours, theirs = CBatch(sim.model, 3), mujoco.batch.Batch(sim.model, 3, 1)
+    assert ours.state.shape == theirs.state.shape
+    ours.state[:] = sim._batch.state
+    theirs.state[:] = sim._batch.state
+    for name in FIELDS:  # views of the state rows, shaped as the Python batch's
+        np.testing.assert_array_equal(ours.bind(name), theirs.bind(name), err_msg=name)
+        assert np.shares_memory(ours.bind(name), ours.state), name
+    ours.bind("qvel")[1, 0] = theirs.bind("qvel")[1, 0] = np.nan  # a warning, on DOF 0
+    ours.step(7)
+    theirs.step(nstep=7)
+    np.testing.assert_array_equal(ours.state, theirs.state)
+    np.testing.assert_array_equal(ours.warning, theirs.warning)
+    assert ours.warning[1, int(mujoco.mjtWarning.mjWARN_BADQVEL), 1] == 1  # its count
+    np.testing.assert_array_equal(ours.status, theirs.status)
+    assert ours.error(1) == theirs.error(1) == ""
+
+
+def test_a_c_batch_is_freed_only_when_no_view_of_it_is_left() -> None:
+    batch = CBatch(_moving_backend().model, 2)
+    alive = weakref.ref(batch.memory)
+    qpos, state = batch.bind("qpos"), batch.state[:, :]
+    del batch
+    gc.collect()
+    assert alive() is not None  # a view keeps the C memory it shows
+    qpos[:] = 1.0  # which is still the batch's state rows
+    assert (state[:, 1:8] == 1.0).all()
+    del qpos, state
+    gc.collect()
+    assert alive() is None
