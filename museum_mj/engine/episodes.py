@@ -134,7 +134,10 @@ def _run(
     threads = kernel_threads(len(seeds), threads, per_step=not blocks or sim is not None)
     learning = mode == "learning"
     poses = sim.robot_poses() if sim else None
-    c, d, s, streams = _prepare(sc, seeds, steps, learning, poses, step_major=not blocks)
+    # the twin's block kernel walks one episode's steps; everything else, MuJoCo's lanes
+    # too, one step of every episode
+    step_major = not blocks or sim is not None
+    c, d, s, streams = _prepare(sc, seeds, steps, learning, poses, step_major)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
     trace = None
     if blocks and sim is None:
