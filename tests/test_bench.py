@@ -72,9 +72,10 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     replay = mj["replay"]
     assert replay["same_trajectory"] is True  # the replay retraces the pipeline's motion
     raw = replay["control_steps_per_s"]
-    assert positive(raw["1_thread"]) and positive(raw["2_threads"]) and positive(raw["2_lanes"])
+    assert raw.keys() == {"1_thread", "2_threads", "2_lanes", "2_lanes_blocks"}
+    assert all(positive(rate) for rate in raw.values())
     assert replay["thread_scaling"] == pytest.approx(raw["2_threads"] / raw["1_thread"])
-    fastest = max(raw["2_threads"], raw["2_lanes"])  # one round: its faster replay
+    fastest = max(raw["2_threads"], raw["2_lanes"], raw["2_lanes_blocks"])  # one round's
     assert positive(mj["pipeline_thread_scaling"])
     for e, ratio in mj["pipeline_to_replay_ratio"].items():
         assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / fastest)

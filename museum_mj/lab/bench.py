@@ -8,9 +8,10 @@ on the very episodes then timed (a difference: one line, exit 1), then timed alt
   batch (`museum_mj.lab.grid.BATCH_EPISODES`), compiled (on a host thread per core, and on
   one; its timed runs `LONG_RUN` times longer) beside reference (`museum_mj.lab.bench_twin`);
 - mujoco: both scenarios at batch 100 on 2 threads, and the 3t3r pipeline against a replay of
-  its own recorded commands with no controller, physics only, on one batch and in lanes as
-  the compiled pipeline runs (pipeline / the faster replay; the one-batch replay's and the
-  compiled pipeline's thread scaling from 1 to 2 threads; `museum_mj.lab.bench_mujoco`);
+  its own recorded commands with no controller, physics only, on one batch, in lanes stepped
+  from the host and in lanes of blocks as the compiled pipeline runs (pipeline / the fastest
+  replay; the one-batch replay's and the compiled pipeline's thread scaling from 1 to 2
+  threads; `museum_mj.lab.bench_mujoco`);
 - paper grid: the estimated wall time of the paper's grid (12 configurations x 100 episodes x
   20000 steps) per backend and engine, from the rates of both scenarios: on the twin with
   the sweep's worker processes at its batch, on mujoco from one process's rates;

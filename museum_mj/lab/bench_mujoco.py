@@ -6,12 +6,14 @@ contacts than the robots' own motion, so its rate is no fair denominator. Here t
 pipeline runs once recording every step's wheel speeds and target positions (`on_step`);
 the replay then steps a fresh `MujocoBackend` of the same seeds (the same start state) with
 those commands and no controller: per control step `write_commands` and `step_physics`
-only. It runs two ways: on one batch stepped by MuJoCo's own pool ("2_threads"), and in
-lanes ("2_lanes": each thread steps its own share of the episodes on a one-thread batch,
-`MujocoBackend.lanes`, with no barrier between them), the way the compiled pipeline runs.
-Both end on the pipeline's very poses (reported as "same_trajectory"), so pipeline / replay,
-against the faster of the two in each round, is what the controllers, checks and
-bookkeeping cost on top of MuJoCo, on the same batch size and threads. Thread scaling is
+only. It runs three ways: on one batch stepped by MuJoCo's own pool ("2_threads"), in lanes
+stepped from the host ("2_lanes": each thread steps its own share of the episodes on a
+one-thread batch, `MujocoBackend.lanes`, with no barrier between them), and in lanes of
+blocks whose physics compiled code calls ("2_lanes_blocks", `replay_blocks`: the compiled
+pipeline's own loop less its controllers). All end on the pipeline's very poses (reported as
+"same_trajectory"), so pipeline / replay, against the fastest of the three in each round, is
+what the controllers, checks and bookkeeping cost on top of MuJoCo, on the same batch size
+and threads. Thread scaling is
 the one-batch replay's, on 1 and 2 threads, and the compiled pipeline's own.
 """
 
@@ -145,8 +147,8 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             run (the 1-thread replay runs half); repeats: rounds, timed alternately.
     Returns: the "mujoco" section of the bench's JSON: rates in episode-steps/s of one
         process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads of
-        one batch and on 2 lanes, "thread_scaling", "same_trajectory"},
-        "pipeline_to_replay_ratio" per engine against each round's faster replay, and
+        one batch, in lanes and in lanes of blocks, "thread_scaling", "same_trajectory"},
+        "pipeline_to_replay_ratio" per engine against each round's fastest replay, and
         "pipeline_to_batch_replay_ratio" against the one-batch replay, and
         "pipeline_thread_scaling": the compiled 3t3r pipeline on 2 MuJoCo threads over 1
         (None without the compiled engine); the ratios are medians of each round's ratio,
@@ -240,11 +242,13 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
         f"{raw['2_threads']:.0f} control steps/s on one batch of 2 threads,"
     )
     lines.append(
-        f"    {raw['2_lanes']:.0f} in lanes on 2 threads, {raw['1_thread']:.0f} on 1 thread "
-        f"({m['replay']['thread_scaling']:.2f}x); same trajectory as the pipeline: {same}"
+        f"    {raw['2_lanes']:.0f} in lanes stepped from the host, {raw['2_lanes_blocks']:.0f} in "
+        f"lanes of blocks (the pipeline's loop), {raw['1_thread']:.0f} on 1 thread "
+        f"({m['replay']['thread_scaling']:.2f}x)"
     )
+    lines.append(f"    same trajectory as the pipeline: {same}")
     lines.append(
-        "  pipeline / replay (the faster): " + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items())
+        "  pipeline / replay (the fastest): " + ", ".join(f"{e} {r:.3f}" for e, r in ratio.items())
     )
     lines.append(
         "  pipeline / one-batch replay: "
