@@ -13,6 +13,8 @@ function on the inline chain).
 
     python experiments/kernel_profile.py [--seconds S] [--workloads twin mujoco]
 
+A run of some workloads keeps the others' figures in the results file.
+
 Needs `perf` (Debian's linux-perf) and `addr2line` (binutils), and permission to record
 (root, or kernel.perf_event_paranoid <= 1). Writes experiments/results/kernel_profile.json:
 per workload the share of the samples by component and their CPU time in microseconds per
@@ -229,6 +231,9 @@ def main() -> None:
 
     result: dict = {"episodes": EPISODES, "scenario": "3t3r", "mode": "learning",
                     "seconds": args.seconds, "machine": machine()}  # fmt: skip
+    if OUT.exists():  # the workloads not rerun keep their figures
+        kept = json.loads(OUT.read_text())
+        result.update({w: kept[w] for w in ("twin", "mujoco") if w in kept})
     with tempfile.TemporaryDirectory() as tmp:
         for workload in args.workloads:
             data = os.path.join(tmp, f"{workload}.data")
