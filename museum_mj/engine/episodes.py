@@ -14,7 +14,7 @@ Two ways to run (`museum_mj.engine.step`):
 - MuJoCo without per-step hooks: in lanes (`engine.lanes`), contiguous shares of the batch
   each on a one-thread MuJoCo C batch of its own, stepped by the threads of MuJoCo's pool
   with no barrier between them, a lane's step being its next block of draws and one launch
-  of `lane_block_kernel`, which calls each episode's physics itself;
+  of `lane_block_kernel`, which calls the lane's physics itself;
 - any other backend (a batch passed in), MuJoCo with `record_trace`, `on_step` or `until`,
   or the twin with `record_trace` or `on_step`: per step `act_kernel`, then the backend's
   physics with those wheels and targets, then `observe_kernel` on its poses.

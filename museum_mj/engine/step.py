@@ -19,7 +19,7 @@ Kernels: `step_kernel` runs the twin's steps t0 .. t0 + n_steps - 1 in one launc
 episodes from e0 on (so that host threads can each run a share of a batch);
 `act_kernel` and `observe_kernel` are steps 1 and 3 of one step, around physics stepped on
 the host, for the episodes from e0 on likewise; `lane_block_kernel` runs a block of MuJoCo's
-steps in a lane, calling each episode's physics itself. The state is an `engine.state.Episodes`,
+steps in a lane, calling the lane's physics itself. The state is an `engine.state.Episodes`,
 the numbers one block of `Draws` (index k0 + k within the block).
 """
 

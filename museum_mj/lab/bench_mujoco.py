@@ -96,7 +96,7 @@ def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
 
 
 def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
-    """`replay_lanes` a block of `BLOCK` control steps per launch, each episode's physics
+    """`replay_lanes` a block of `BLOCK` control steps per launch, each lane's physics
     called from compiled code (`museum_mj.engine.replay.replay_block_kernel`), as the
     compiled pipeline's lanes run: wall time, s, physics only."""
     from museum_mj.engine import state as st

@@ -3,7 +3,7 @@ wheel's own libmujoco), for a lane (`mujoco_lanes.Lane`) whose physics compiled 
 
 `CBatch` is what `mujoco.batch.Batch(model, n, 1)` is, the same C object under it, with one
 thing more: the address of the C batch (`address`) and of `mjb_step` (`MJB_STEP`), so that the
-compiled engine's lane kernel (`museum_mj.engine.step.lane_block_kernel`) steps each episode's
+compiled engine's lane kernel (`museum_mj.engine.step.lane_block_kernel`) steps the lane's
 physics itself, a block of control steps per launch, with no call back into Python between
 them. Its state rows, warning counters and per-simulation status are the C batch's own memory,
 seen as NumPy arrays in place, laid out as `mujoco.batch.Batch`'s (`bind`, `warning`,

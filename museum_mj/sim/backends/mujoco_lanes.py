@@ -91,7 +91,7 @@ class Lane:
 
     def step_physics(self) -> None:
         """`scenario.substeps` physics steps of the lane's episodes, nothing else (the bench's
-        replay; the compiled engine's lane kernel calls `physics_step` itself)."""
+        replay from the host; the compiled engine's lane kernel calls `physics_step`)."""
         self.batch.step(nstep=self.sim._substeps)
 
     def failure(self, step: int, lane_step: int) -> LaneFailure:
