@@ -102,7 +102,8 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     assert positive(report["render_fps"]) or report["render_fps"] is None
     text = bench.format_report(report)
     for line in ("results equal on every configuration timed", "3t3r  batch     3",
-                 "same trajectory as the pipeline: yes", "pipeline / replay (the fastest): compiled",
+                 "same trajectory as the pipeline: yes",
+                 "pipeline / replay (the fastest): compiled",
                  "kinematic (2 sweep workers, batch of 3)", "R  3:", "pipeline on 2 threads over 1",
                  "up to the bound of 32"):  # fmt: skip
         assert line in text, line
