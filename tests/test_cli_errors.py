@@ -213,6 +213,10 @@ def test_bench_failed_write_is_exit_1_and_leaves_no_file(tmp_path):
 
 
 def test_ctrl_c_is_one_line_and_exit_130(scratch):
+    # Ctrl-C as a terminal sends it: to a process whose SIGINT is at its default. A process
+    # that inherits SIGINT ignored (started in the background by a non-interactive shell, as
+    # a CI job may be) keeps ignoring it, as every Unix program and Python itself do; one CI
+    # run's pytest worker had it so, and the run then went on for the test's whole minute.
     proc = subprocess.Popen(
         [sys.executable, "-m", "museum_mj.run", "--mode", "spy_policy:Spy"]
         + ["--backend", "kinematic", "--steps", "10000000", "--out", "o"],
@@ -220,6 +224,7 @@ def test_ctrl_c_is_one_line_and_exit_130(scratch):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         deadline = time.monotonic() + 120
