@@ -2,8 +2,9 @@
 episode, its seed and the control step, and `python -m museum_mj.run` exits 1 with one line.
 
 Three ways a MuJoCo episode stops being physics, each caught after every control step:
-a warning counter rises; qpos/qvel hold a NaN or an infinity; MuJoCo silently reset the
-simulation (its time, state and warning counters go back to zero), which only the clock shows.
+a warning counter rises (MuJoCo resets an unstable simulation and counts the warning);
+qpos/qvel hold a NaN or an infinity; the simulation was reset without a warning, which only
+the clock shows.
 """
 
 from __future__ import annotations
@@ -172,32 +173,45 @@ _MJB_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, cty
                              ctypes.c_int, ctypes.c_int)  # fmt: skip
 
 
-def _corrupted_lanes(monkeypatch, corruptions: dict[int, tuple[int, object]]) -> None:
-    """Make every lane's physics (the function its kernel calls, `Lane.physics_step`) end,
-    at the control step corruptions[episode][0], with corruptions[episode][1](arrays, row,
-    index) applied to that episode's row of the lane."""
+def _lanes_physics(monkeypatch, make_step) -> None:
+    """Every lane's kernel steps its physics through make_step(lane, mjb_step), a Python
+    function of mjb_step's arguments, as a ctypes callback (`Lane.physics_step`)."""
     from museum_mj.sim.backends import mujoco_cbatch
     from museum_mj.sim.backends.mujoco_lanes import Lane
 
     mjb_step = _MJB_STEP(mujoco_cbatch.MJB_STEP)
     make = Lane.__init__
 
-    def corrupting(lane: Lane, *args) -> None:
+    def through(lane: Lane, *args) -> None:
         make(lane, *args)
+        lane.callback = _MJB_STEP(make_step(lane, mjb_step))  # alive as long as the lane
+        lane.physics_step = ctypes.cast(lane.callback, ctypes.c_void_p).value
 
+    monkeypatch.setattr(Lane, "__init__", through)
+
+
+def _control_step(lane) -> int:
+    """The control step a lane's next physics call takes (from its episodes' clock)."""
+    return round(float(lane.batch.bind("time")[0]) / lane.sim.scenario.control_dt)
+
+
+def _corrupted_lanes(monkeypatch, corruptions: dict[int, tuple[int, object]]) -> None:
+    """Make every lane's physics (the function its kernel calls) end, at the control step
+    corruptions[episode][0], with corruptions[episode][1](arrays, row, index) applied to
+    that episode's row of the lane."""
+
+    def make_step(lane, mjb_step):
         def step(*call):
-            arrays = lane.bound_arrays()
-            at = round(float(arrays["time"][0]) / lane.sim.scenario.control_dt)  # its step
+            at = _control_step(lane)
             failed = mjb_step(*call)
             for episode, (at_step, corrupt) in corruptions.items():
                 if lane.first <= episode < lane.first + lane.n and at == at_step:
-                    corrupt(arrays, episode - lane.first, lane.sim.index)
+                    corrupt(lane.bound_arrays(), episode - lane.first, lane.sim.index)
             return failed
 
-        lane.corrupting = _MJB_STEP(step)  # alive as long as the lane
-        lane.physics_step = ctypes.cast(lane.corrupting, ctypes.c_void_p).value
+        return step
 
-    monkeypatch.setattr(Lane, "__init__", corrupting)
+    _lanes_physics(monkeypatch, make_step)
 
 
 def _nan_velocity(arrays, row, index) -> None:
@@ -318,27 +332,19 @@ def test_mujoco_raising_in_a_lane_is_named_with_its_step_and_episodes(monkeypatc
     as its status row says): the lane stops there, and the run raises MuJoCo's error at
     that control step, for that episode of the whole batch."""
     from museum_mj.episode import run_episodes
-    from museum_mj.sim.backends import mujoco_cbatch
-    from museum_mj.sim.backends.mujoco_lanes import Lane
 
-    mjb_step = _MJB_STEP(mujoco_cbatch.MJB_STEP)
-    make = Lane.__init__
-
-    def raising(lane: Lane, *args) -> None:
-        make(lane, *args)
-
+    def make_step(lane, mjb_step):
         def step(*call):
+            at = _control_step(lane)
             failed = mjb_step(*call)
-            at = round(float(lane.batch.bind("time")[0]) / lane.sim.scenario.control_dt)
-            if lane.first <= 2 < lane.first + lane.n and at == 4:  # after step 3's physics
+            if lane.first <= 2 < lane.first + lane.n and at == 3:  # episode 2, step 3
                 lane.batch.status[2 - lane.first] = 1
                 return failed + 1
             return failed
 
-        lane.raising = _MJB_STEP(step)
-        lane.physics_step = ctypes.cast(lane.raising, ctypes.c_void_p).value
+        return step
 
-    monkeypatch.setattr(Lane, "__init__", raising)
+    _lanes_physics(monkeypatch, make_step)
     sc, seeds = Scenario.preset("1t2r"), [5, 6, 7, 8]
     batch = MujocoBackend(sc, seeds, 2)
     with pytest.raises(SimulationDiverged) as info:
