@@ -225,10 +225,15 @@ def observe_kernel(
 
 
 # mjb_step(batch, NULL, 0, nstep, mjSTAGE_NONE) through its address: every simulation of the
-# batch (`int` is a macro in Warp's generated code: the C types are spelled int32_t)
+# batch (`int` is a macro in Warp's generated code: the C types are spelled int32_t). MuJoCo's
+# C batch lives on the host: compiled for a GPU, the call is left out and reports a failure
 _MJB_STEP = """
+#if defined(__CUDA_ARCH__)
+return -1;
+#else
 typedef int32_t (*mjb_step_t)(void*, const int32_t*, int32_t, int32_t, int32_t);
 return ((mjb_step_t)step)((void*)batch, nullptr, 0, nstep, 0);
+#endif
 """
 
 
