@@ -54,6 +54,7 @@ from museum_mj.engine.arrays import DEVICE
 from museum_mj.engine.lanes import run_lanes
 from museum_mj.engine.shares import Shares, kernel_threads
 from museum_mj.engine.world_arrays import BLOCK
+from museum_mj.engine.world_arrays import blocks as draw_blocks
 from museum_mj.metric_table import check_compiled
 from museum_mj.metrics import EpisodeMetrics
 from museum_mj.outcome import EpisodeResult, StepView, episode_result
@@ -128,15 +129,16 @@ def _run(
         sim.reset(seeds)
     elif backend != backend_table.twin():  # the twin itself runs in the kernels
         sim = make_batch(sc, backend, seeds)
-    # in blocks: the twin, and MuJoCo in its lanes, when nothing is asked of each step
+    # in blocks: the twin, and MuJoCo in its lanes (on MuJoCo's threads), when nothing is
+    # asked of each step
     blocks = (sim is None or isinstance(sim, MujocoBackend)) and not record_trace
     blocks = blocks and on_step is None
-    threads = kernel_threads(len(seeds), threads, per_step=not blocks or sim is not None)
-    learning = mode == "learning"
-    poses = sim.robot_poses() if sim else None
     # the twin's block kernel walks one episode's steps; everything else, MuJoCo's lanes
     # too, one step of every episode
     step_major = not blocks or sim is not None
+    threads = kernel_threads(len(seeds), threads, per_step=step_major)
+    learning = mode == "learning"
+    poses = sim.robot_poses() if sim else None
     c, d, s, streams = _prepare(sc, seeds, steps, learning, poses, step_major)
     args = (sc, MODES[mode], steps, c, d, s, streams, learning)
     trace = None
@@ -241,7 +243,7 @@ def _run_blocks(sc: Scenario, mode: int, steps: int, c: st.Constants, d: st.Draw
     episodes' draws for the block into their rows of `d`, then one launch of `step_kernel`
     on them. Each thread takes the lane furthest behind, so no thread waits for another at
     the end of a block, and the draws run on every thread beside the other lanes' kernels."""
-    blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
+    blocks = draw_blocks(steps)
     bounds = lane_bounds(len(streams), threads * LANES_PER_THREAD)
     launches = [wp.launch(kernel.step_kernel, dim=n, device=DEVICE, record_cmd=True,
                           inputs=[mode, 0, 0, 1, first, c, d, s])

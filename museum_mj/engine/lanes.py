@@ -27,12 +27,18 @@ from museum_mj.engine import step as kernel
 from museum_mj.engine._warp import wp
 from museum_mj.engine.arrays import DEVICE
 from museum_mj.engine.shares import packed
-from museum_mj.engine.world_arrays import BLOCK
+from museum_mj.engine.world_arrays import blocks as draw_blocks
 from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.backends.mujoco_lanes import Lane
 from museum_mj.sim.lanes import step_lanes
 from museum_mj.sim.scenario import Scenario
+
+
+def lane_physics(lane: Lane) -> kernel.Physics:
+    """A lane's MuJoCo for its kernels: its physics function, C batch, substeps and dt."""
+    sim = lane.sim
+    return kernel.physics(lane.physics_step, lane.batch.address, sim._substeps, sim._physics_dt)
 
 
 def run_lanes(
@@ -48,7 +54,7 @@ def run_lanes(
         SimulationDiverged: an episode failed a check (`LaneFailure`, naming it as the
             whole batch would).
     """
-    blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
+    blocks = draw_blocks(steps)
 
     def recorded(lane: Lane) -> Callable[[int], None]:
         """Block b of one lane, its launch recorded here, on the calling thread (Warp loads
@@ -56,9 +62,7 @@ def run_lanes(
         tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)  # the block's first step, its length
         stopped = wp.full(1, -1, dtype=wp.int32, device=DEVICE)  # the step it stopped at
         ticks, stops = tick.numpy(), stopped.numpy()  # in place
-        mujoco = kernel.physics(lane.physics_step, lane.batch.address, sim._substeps,
-                                sim._physics_dt)  # fmt: skip
-        inputs = [mode, tick, c, d, s, st.link(lane.bound_arrays()), mujoco, stopped]
+        inputs = [mode, tick, c, d, s, st.link(lane.bound_arrays()), lane_physics(lane), stopped]
         launch = packed(wp.launch(kernel.lane_block_kernel, dim=1, device=DEVICE,
                                   record_cmd=True, inputs=inputs))  # fmt: skip
         rows = slice(lane.first, lane.first + lane.n)

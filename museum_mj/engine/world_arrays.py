@@ -27,6 +27,11 @@ from museum_mj.sim.seeding import BlockNoise
 BLOCK = inspect.signature(BlockNoise).parameters["block"].default  # steps per refill
 
 
+def blocks(steps: int) -> list[tuple[int, int]]:
+    """(first step, length) of each block of draws in a run of `steps` control steps."""
+    return [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
+
+
 def draw_block(
     generators: Sequence[np.random.Generator],
     shape: tuple[int, ...],

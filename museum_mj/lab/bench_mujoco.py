@@ -100,16 +100,16 @@ def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
     called from compiled code (`museum_mj.engine.replay.replay_block_kernel`), as the
     compiled pipeline's lanes run: wall time, s, physics only."""
     from museum_mj.engine import state as st
-    from museum_mj.engine import step as kernel
     from museum_mj.engine._warp import wp
     from museum_mj.engine.arrays import DEVICE
+    from museum_mj.engine.lanes import lane_physics
     from museum_mj.engine.replay import replay_block_kernel
     from museum_mj.engine.shares import packed
-    from museum_mj.engine.world_arrays import BLOCK
+    from museum_mj.engine.world_arrays import blocks as draw_blocks
 
     sim.reset()
     k = sim.nthread * mujoco_lanes.LANES_PER_THREAD
-    blocks = [(t0, min(BLOCK, steps - t0)) for t0 in range(0, steps, BLOCK)]
+    blocks = draw_blocks(steps)
     commands = [wp.array(a[:steps], dtype=wp.float64, device=DEVICE)
                 for a in (rec.wheels, rec.targets)]  # fmt: skip
     stopped = wp.full(1, -1, dtype=wp.int32, device=DEVICE)  # every lane's: MuJoCo raised
@@ -117,9 +117,7 @@ def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
         launches = []
         for lane in lanes:
             tick = wp.zeros(2, dtype=wp.int32, device=DEVICE)
-            physics = kernel.physics(lane.physics_step, lane.batch.address, sim._substeps,
-                                     sim._physics_dt)  # fmt: skip
-            inputs = [tick, *commands, st.link(lane.bound_arrays()), physics, stopped]
+            inputs = [tick, *commands, st.link(lane.bound_arrays()), lane_physics(lane), stopped]
             launch = wp.launch(replay_block_kernel, dim=1, device=DEVICE,
                                record_cmd=True, inputs=inputs)  # fmt: skip
             launches.append((tick.numpy(), packed(launch)))
