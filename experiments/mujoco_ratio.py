@@ -7,10 +7,19 @@ commands with no controller (`museum_mj.lab.bench_mujoco.replay`) on one batch o
 pool of 2 threads, in lanes stepped from the host (`replay_lanes`) and in lanes of blocks
 whose physics compiled code calls (`replay_blocks`, the compiled pipeline's own loop less its
 controllers), the compiled pipeline on 2 MuJoCo threads, then the one-thread runs (one
-batch, the blocks replay and the pipeline: a sweep worker's case). Ratios are per round,
-pipeline rate over replay rate; reported as medians and quartiles over the rounds.
+batch, the blocks replay and the pipeline: a sweep worker's case), and "controllers": the
+pipeline with no physics, each lane's kernel calling a function that only moves its clock on
+(`idle_physics`), so the robots stand and the controllers, the draws and the run's fixed
+costs run in full. Per round, pipeline - blocks replay - controllers is what MuJoCo and the
+controllers cost each other beside one another (caches), reported as a share of the
+pipeline's time ("decomposition"). Ratios are per round,
+pipeline rate over replay rate; reported as medians and quartiles over the rounds, by wall
+time and by the process's CPU time (both threads). The runs alternate their order from round
+to round (A B, B A, ...), so that a drift within a round cancels too. Runs are as long as the
+bench's (4096 steps): a run's fixed costs (streams, reset, results, ~0.1 s for 100 episodes)
+are under 1 % of it, where they were 3-4 % of a 1024-step run.
 
-    python experiments/mujoco_ratio.py [--steps N] [--rounds K]
+    python experiments/mujoco_ratio.py [--steps N] [--rounds K] [--runs NAME ...]
 
 Writes experiments/results/mujoco_ratio.json.
 """
@@ -18,7 +27,10 @@ Writes experiments/results/mujoco_ratio.json.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
+import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -41,49 +53,116 @@ def spread(ratios: np.ndarray) -> dict[str, float]:
     return {"median": float(q2), "q1": float(q1), "q3": float(q3)}
 
 
+# ratio name: (replay, pipeline) runs, pipeline rate over replay rate
+RATIOS = {
+    "one_batch": ("replay_one_batch", "pipeline"),
+    "lanes": ("replay_lanes", "pipeline"),
+    "blocks": ("replay_blocks", "pipeline"),
+    "1_thread": ("replay_1_thread", "pipeline_1_thread"),
+    "blocks_1_thread": ("replay_blocks_1_thread", "pipeline_1_thread"),
+}
+SCALING = {"replay": ("replay_1_thread", "replay_one_batch"),
+           "pipeline": ("pipeline_1_thread", "pipeline")}  # fmt: skip
+RUNS = ("replay_one_batch", "replay_lanes", "replay_blocks", "replay_1_thread",
+        "replay_blocks_1_thread", "pipeline_1_thread", "controllers")  # fmt: skip
+
+
+def ratios(t: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """`spread` of each of `RATIOS` whose runs were timed (seconds per round in t), and of
+    the fastest of the 2-thread replays timed."""
+    out = {name: spread(t[replay] / t[pipe]) for name, (replay, pipe) in RATIOS.items()
+           if replay in t and pipe in t}  # fmt: skip
+    fastest = [t[k] for k in ("replay_one_batch", "replay_lanes", "replay_blocks") if k in t]
+    if fastest:
+        out["fastest"] = spread(np.minimum.reduce(fastest) / t["pipeline"])
+    return out
+
+
+# mjb_step's signature: int mjb_step(batch, status, nstatus, nstep, stage)
+_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                         ctypes.c_int, ctypes.c_int)  # fmt: skip
+
+
+def idle_physics(sim: MujocoBackend, sc: Scenario, seeds: list[int]) -> None:
+    """Make every lane of `sim` (made here by a short run) step no physics: its kernel calls
+    a function that adds the steps' time to its simulations' clocks and nothing more, so the
+    checks pass and the robots stand still."""
+    run_episodes(sc, "learning", sim, seeds, 2, engine="compiled")
+    for lane in sim._lanes:
+        clock = lane.batch.bind("time")
+
+        def tick(batch, status, nstatus, nstep, stage, clock=clock) -> int:
+            clock[:] += nstep * sim._physics_dt
+            return 0
+
+        lane.idle = _STEP(tick)  # alive as long as the lane
+        lane.physics_step = ctypes.cast(lane.idle, ctypes.c_void_p).value
+
+
+def decomposition(t: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Shares of the pipeline's time per round: the controllers alone, and the rest over the
+    blocks replay (pipeline - replay - controllers: MuJoCo and the controllers slowing each
+    other), when both were timed."""
+    if "controllers" not in t or "replay_blocks" not in t:
+        return {}
+    rest = t["pipeline"] - t["replay_blocks"] - t["controllers"]
+    return {"controllers": spread(t["controllers"] / t["pipeline"]),
+            "beside_one_another": spread(rest / t["pipeline"])}  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=1024, help="control steps per run")
+    parser.add_argument("--steps", type=int, default=4096, help="control steps per run")
     parser.add_argument("--rounds", type=int, default=12, help="alternated rounds")
+    parser.add_argument("--runs", nargs="+", choices=RUNS, default=list(RUNS),
+                        help="the runs to time (default: all); the pipeline always")  # fmt: skip
     args = parser.parse_args()
     sc, seeds, steps = Scenario.preset("3t3r"), list(range(EPISODES)), args.steps
     one, two = MujocoBackend(sc, seeds, 1), MujocoBackend(sc, seeds, 2)
     rec = Recorder(sc, EPISODES, steps)
     run_episodes(sc, "learning", two, seeds, steps, engine="compiled", on_step=rec)
+
+    def pipeline(sim: MujocoBackend) -> Callable[[], float]:
+        return partial(wall_time, partial(run_episodes, sc, "learning", sim, seeds, steps,
+                                          engine="compiled"))  # fmt: skip
+
     runs = {
         "replay_one_batch": partial(replay, two, rec, steps),
         "replay_lanes": partial(replay_lanes, two, rec, steps),
         "replay_blocks": partial(replay_blocks, two, rec, steps),
-        "pipeline": partial(wall_time, partial(run_episodes, sc, "learning", two, seeds, steps,
-                                            engine="compiled")),
+        "pipeline": pipeline(two),
         "replay_1_thread": partial(replay, one, rec, steps),
         "replay_blocks_1_thread": partial(replay_blocks, one, rec, steps),
-        "pipeline_1_thread": partial(wall_time, partial(run_episodes, sc, "learning", one, seeds,
-                                                     steps, engine="compiled")),
-    }  # fmt: skip
+        "pipeline_1_thread": pipeline(one),
+    }
+    if "controllers" in args.runs:
+        idle = MujocoBackend(sc, seeds, 2)
+        idle_physics(idle, sc, seeds)
+        runs["controllers"] = pipeline(idle)
+    runs = {k: v for k, v in runs.items() if k in args.runs or k == "pipeline"}
     for run in runs.values():  # warm-up: compiled kernels, MuJoCo's buffers
         run()
-    times: dict[str, list[float]] = {k: [] for k in runs}
-    for _ in range(args.rounds):
-        for key, run in runs.items():
-            times[key].append(run())
-    t = {k: np.array(v) for k, v in times.items()}
+    wall: dict[str, list[float]] = {k: [] for k in runs}
+    cpu: dict[str, list[float]] = {k: [] for k in runs}
+    for i in range(args.rounds):
+        for key in list(runs) if i % 2 == 0 else list(runs)[::-1]:
+            c0 = time.process_time()
+            wall[key].append(runs[key]())
+            cpu[key].append(time.process_time() - c0)
+        print(f"round {i + 1}/{args.rounds}: " + ", ".join(
+            f"{k} {v[-1]:.2f} s" for k, v in wall.items()), flush=True)  # fmt: skip
+    t = {k: np.array(v) for k, v in wall.items()}
+    c = {k: np.array(v) for k, v in cpu.items()}
     out = {
         "scenario": "3t3r", "mode": "learning", "episodes": EPISODES, "steps": steps,
         "rounds": args.rounds, "machine": machine(),
         "us_per_control_step": {k: 1e6 * float(np.median(v)) / steps for k, v in t.items()},
-        "pipeline_to_replay": {
-            "one_batch": spread(t["replay_one_batch"] / t["pipeline"]),
-            "lanes": spread(t["replay_lanes"] / t["pipeline"]),
-            "blocks": spread(t["replay_blocks"] / t["pipeline"]),
-            "fastest": spread(np.minimum.reduce([t["replay_one_batch"], t["replay_lanes"],
-                                                 t["replay_blocks"]]) / t["pipeline"]),
-            "1_thread": spread(t["replay_1_thread"] / t["pipeline_1_thread"]),
-            "blocks_1_thread": spread(t["replay_blocks_1_thread"] / t["pipeline_1_thread"]),
-        },
+        "pipeline_to_replay": ratios(t),
+        "pipeline_to_replay_cpu_time": ratios(c),
+        "decomposition": decomposition(t),
         "thread_scaling": {
-            "replay": spread(t["replay_1_thread"] / t["replay_one_batch"]),
-            "pipeline": spread(t["pipeline_1_thread"] / t["pipeline"]),
+            name: spread(t[slow] / t[fast]) for name, (slow, fast) in SCALING.items()
+            if slow in t and fast in t
         },
     }  # fmt: skip
     write_atomic(OUT, json.dumps(out, indent=1) + "\n")

@@ -75,7 +75,9 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     assert raw.keys() == {"1_thread", "2_threads", "2_lanes", "2_lanes_blocks"}
     assert all(positive(rate) for rate in raw.values())
     assert replay["thread_scaling"] == pytest.approx(raw["2_threads"] / raw["1_thread"])
-    fastest = max(raw["2_threads"], raw["2_lanes"], raw["2_lanes_blocks"])  # one round's
+    ways = ("2_threads", "2_lanes", "2_lanes_blocks")
+    assert replay["fastest"] == max(ways, key=raw.get)  # one round: its lowest time
+    fastest = raw[replay["fastest"]]
     assert positive(mj["pipeline_thread_scaling"])
     for e, ratio in mj["pipeline_to_replay_ratio"].items():
         assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / fastest)

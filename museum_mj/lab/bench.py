@@ -10,7 +10,7 @@ on the very episodes then timed (a difference: one line, exit 1), then timed alt
 - mujoco: both scenarios at batch 100 on 2 threads, and the 3t3r pipeline against a replay of
   its own recorded commands with no controller, physics only, on one batch, in lanes stepped
   from the host and in lanes of blocks as the compiled pipeline runs (pipeline / the fastest
-  replay; the one-batch replay's and the compiled pipeline's thread scaling from 1 to 2
+  replay way; the one-batch replay's and the compiled pipeline's thread scaling from 1 to 2
   threads; `museum_mj.lab.bench_mujoco`);
 - paper grid: the estimated wall time of the paper's grid (12 configurations x 100 episodes x
   20000 steps) per backend and engine, from the rates of both scenarios: on the twin with

@@ -11,10 +11,12 @@ stepped from the host ("2_lanes": each thread steps its own share of the episode
 one-thread batch, `MujocoBackend.lanes`, with no barrier between them), and in lanes of
 blocks whose physics compiled code calls ("2_lanes_blocks", `replay_blocks`: the compiled
 pipeline's own loop less its controllers). All end on the pipeline's very poses (reported as
-"same_trajectory"), so pipeline / replay, against the fastest of the three in each round, is
-what the controllers, checks and bookkeeping cost on top of MuJoCo, on the same batch size
-and threads. Thread scaling is
-the one-batch replay's, on 1 and 2 threads, and the compiled pipeline's own.
+"same_trajectory"), so pipeline / replay, against the fastest of the three ways (the lowest
+median time, `fastest_way`), is what the controllers, checks and bookkeeping cost on top of
+MuJoCo, on the same batch size and threads. The rounds run the replays and the pipelines in
+one order, then in the reverse, so that a drift of the machine within a round cancels.
+Thread scaling is the one-batch replay's, on 1 and 2 threads, and the compiled pipeline's
+own.
 """
 
 from __future__ import annotations
@@ -57,10 +59,10 @@ class Recorder:
 
 
 def replay(sim: Any, rec: Recorder, steps: int) -> float:
-    """Wall time, s, of `steps` control steps of `sim` (a `MujocoBackend`, reset here to its
-    seeds' start) under the recorded commands, physics only."""
-    sim.reset()
+    """Wall time, s, of `steps` control steps of `sim` (a `MujocoBackend`) under the recorded
+    commands, physics only, from its reset to its seeds' start (a run's, as the pipeline's)."""
     t0 = time.perf_counter()
+    sim.reset()
     for k in range(steps):
         sim.write_commands(rec.wheels[k], rec.targets[k])
         sim.step_physics()
@@ -77,7 +79,9 @@ def wall_time(run: Any) -> float:
 def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
     """`replay` in lanes, as the compiled pipeline runs: wall time, s, of `LANES_PER_THREAD`
     lanes per thread of `sim` (`sim.nthread` threads) stepping their episodes under the
-    recorded commands (`museum_mj.sim.lanes.step_lanes`), physics only."""
+    recorded commands (`museum_mj.sim.lanes.step_lanes`), physics only, from the reset on
+    (`replay`)."""
+    t0 = time.perf_counter()
     sim.reset()
     k = sim.nthread * mujoco_lanes.LANES_PER_THREAD
     with sim.lanes(k, rec.wheels[-1], rec.targets[-1]) as lanes:
@@ -87,18 +91,17 @@ def replay_lanes(sim: Any, rec: Recorder, steps: int) -> float:
             lanes[i].write_commands(rec.wheels[t, rows[i]], rec.targets[t, rows[i]])
             lanes[i].step_physics()
 
-        t0 = time.perf_counter()
         step_lanes(len(lanes), sim.nthread, steps, step)
-        seconds = time.perf_counter() - t0
         for lane in lanes:
             lane.step_count += steps
-        return seconds
+    return time.perf_counter() - t0
 
 
 def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
     """`replay_lanes` a block of `BLOCK` control steps per launch, each lane's physics
     called from compiled code (`museum_mj.engine.replay.replay_block_kernel`), as the
-    compiled pipeline's lanes run: wall time, s, physics only."""
+    compiled pipeline's lanes run: wall time, s, physics only, from the reset on (`replay`;
+    the recorded commands copied into Warp arrays before)."""
     from museum_mj.engine import state as st
     from museum_mj.engine._warp import wp
     from museum_mj.engine.arrays import DEVICE
@@ -107,11 +110,12 @@ def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
     from museum_mj.engine.shares import packed
     from museum_mj.engine.world_arrays import blocks as draw_blocks
 
+    commands = [wp.array(a[:steps], dtype=wp.float64, device=DEVICE)
+                for a in (rec.wheels, rec.targets)]  # fmt: skip
+    t0 = time.perf_counter()
     sim.reset()
     k = sim.nthread * mujoco_lanes.LANES_PER_THREAD
     blocks = draw_blocks(steps)
-    commands = [wp.array(a[:steps], dtype=wp.float64, device=DEVICE)
-                for a in (rec.wheels, rec.targets)]  # fmt: skip
     stopped = wp.full(1, -1, dtype=wp.int32, device=DEVICE)  # every lane's: MuJoCo raised
     with sim.lanes(k, rec.wheels[-1], rec.targets[-1]) as lanes:
         launches = []
@@ -127,14 +131,20 @@ def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
             ticks[:] = blocks[b]
             launch()
 
-        t0 = time.perf_counter()
         step_lanes(len(lanes), sim.nthread, len(blocks), step)
-        seconds = time.perf_counter() - t0
         for lane in lanes:
             lane.step_count += steps
+    seconds = time.perf_counter() - t0
     if (stopped.numpy() >= 0).any():
         raise RuntimeError("MuJoCo raised in the replay of the pipeline's own commands")
     return seconds
+
+
+def fastest_way(times: dict[str, Sequence[float]]) -> str:
+    """The replay way of the lowest median time over the rounds: the raw physics the
+    pipeline is measured against, one way for every round. (Each round's fastest of three
+    would pick the luckiest of three noisy runs and understate the ratio.)"""
+    return min(times, key=lambda k: float(np.median(times[k])))
 
 
 def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int) -> dict[str, Any]:
@@ -146,7 +156,8 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
     Returns: the "mujoco" section of the bench's JSON: rates in episode-steps/s of one
         process on `THREADS` threads, "replay" {"control_steps_per_s" on 1 and 2 threads of
         one batch, in lanes and in lanes of blocks, "thread_scaling", "same_trajectory"},
-        "pipeline_to_replay_ratio" per engine against each round's fastest replay, and
+        "pipeline_to_replay_ratio" per engine against the fastest replay way
+        (`fastest_way`, named in "replay"'s "fastest"), and
         "pipeline_to_batch_replay_ratio" against the one-batch replay, and
         "pipeline_thread_scaling": the compiled 3t3r pipeline on 2 MuJoCo threads over 1
         (None without the compiled engine); the ratios are medians of each round's ratio,
@@ -185,11 +196,12 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             replays["pipeline_1"] = partial(wall_time, partial(
                 run_episodes, sc, "learning", one, seeds, half, engine="compiled"))  # fmt: skip
         times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
-        for _ in range(repeats):  # rounds: the replays (timed by `replay`), then the pipelines
-            for k, timed in replays.items():
-                times[k].append(timed())
-            for k, t in alternate_times(runs, 1).items():
-                times[k] += t
+        for i in range(repeats):  # rounds: the replays then the pipelines, then back again
+            order = [*replays.items(), *runs.items()]
+            for k, timed in order if i % 2 == 0 else order[::-1]:
+                t0 = time.perf_counter()
+                timed()
+                times[k].append(time.perf_counter() - t0)
         batch_times, lane_times = times.pop("2"), times.pop("lanes")
         block_times = times.pop("blocks")
         one_thread, pipeline_1 = times.pop("1"), times.pop("pipeline_1", None)
@@ -201,8 +213,9 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
                "2_lanes_blocks": batch * steps / float(np.median(block_times))}  # fmt: skip
         scaling = steps / half * paired_ratio(one_thread, batch_times)
         rated[name] = rates(times, batch * steps)
-        fastest = np.minimum.reduce([batch_times, lane_times, block_times])  # each round's
-        ratio = {e: paired_ratio(fastest, times[e]) for e in engines}
+        ways = {"2_threads": batch_times, "2_lanes": lane_times, "2_lanes_blocks": block_times}
+        fastest = fastest_way(ways)
+        ratio = {e: paired_ratio(ways[fastest], times[e]) for e in engines}
         batch_ratio = {e: paired_ratio(batch_times, times[e]) for e in engines}
     sc = Scenario.preset("3t3r")
     return {
@@ -219,6 +232,7 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
             "control_steps_per_s": raw,
             "thread_scaling": scaling,
             "same_trajectory": bool(same),
+            "fastest": fastest,
         },
         "pipeline_thread_scaling": pipeline_scaling,
         "pipeline_to_replay_ratio": ratio,

@@ -57,8 +57,8 @@ class Lane:
     def __init__(self, sim: LanedBackend, first: int, n: int):
         self.sim, self.first, self.n = sim, first, n
         self.batch = CBatch(sim.model, n)
-        # what the lane's kernel calls for each episode's physics: mjb_step, or a function of
-        # its signature (a test's, that corrupts a step)
+        # what the lane's kernel calls for the physics of all its episodes: mjb_step, or a
+        # function of its signature (a test's, that corrupts a step)
         self.physics_step = MJB_STEP
         self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
         self.step_count = 0
