@@ -39,7 +39,8 @@ import numpy as np
 from museum_mj.atomic import write_atomic
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
-from museum_mj.lab.bench_mujoco import Recorder, replay, replay_blocks, replay_lanes, wall_time
+from museum_mj.lab.bench_mujoco import Recorder, fastest_way, replay, replay_blocks, replay_lanes
+from museum_mj.lab.bench_twin import alternate_seconds, wall_time
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.scenario import Scenario
 
@@ -67,14 +68,13 @@ RUNS = ("replay_one_batch", "replay_lanes", "replay_blocks", "replay_1_thread",
         "replay_blocks_1_thread", "pipeline_1_thread", "controllers")  # fmt: skip
 
 
-def ratios(t: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
-    """`spread` of each of `RATIOS` whose runs were timed (seconds per round in t), and of
-    the fastest of the 2-thread replays timed."""
+def ratios(t: dict[str, np.ndarray], fastest: str | None) -> dict[str, dict[str, float]]:
+    """`spread` of each of `RATIOS` whose runs were timed (seconds per round in t), and
+    against the `fastest` 2-thread replay (`fastest_way` of those timed), if any."""
     out = {name: spread(t[replay] / t[pipe]) for name, (replay, pipe) in RATIOS.items()
            if replay in t and pipe in t}  # fmt: skip
-    fastest = [t[k] for k in ("replay_one_batch", "replay_lanes", "replay_blocks") if k in t]
-    if fastest:
-        out["fastest"] = spread(np.minimum.reduce(fastest) / t["pipeline"])
+    if fastest is not None:
+        out["fastest"] = spread(t[fastest] / t["pipeline"])
     return out
 
 
@@ -123,6 +123,7 @@ def main() -> None:
     run_episodes(sc, "learning", two, seeds, steps, engine="compiled", on_step=rec)
 
     def pipeline(sim: MujocoBackend) -> Callable[[], float]:
+        """The compiled pipeline's run on `sim`: its wall time, s."""
         return partial(wall_time, partial(run_episodes, sc, "learning", sim, seeds, steps,
                                           engine="compiled"))  # fmt: skip
 
@@ -142,23 +143,36 @@ def main() -> None:
     runs = {k: v for k, v in runs.items() if k in args.runs or k == "pipeline"}
     for run in runs.values():  # warm-up: compiled kernels, MuJoCo's buffers
         run()
-    wall: dict[str, list[float]] = {k: [] for k in runs}
     cpu: dict[str, list[float]] = {k: [] for k in runs}
-    for i in range(args.rounds):
-        for key in list(runs) if i % 2 == 0 else list(runs)[::-1]:
+    latest: dict[str, float] = {}  # each run's last wall time, s, for the progress lines
+
+    def timed(key: str) -> Callable[[], float]:
+        """Run `key`, keeping its CPU time: its wall time, s."""
+
+        def run() -> float:
             c0 = time.process_time()
-            wall[key].append(runs[key]())
+            latest[key] = runs[key]()
             cpu[key].append(time.process_time() - c0)
-        print(f"round {i + 1}/{args.rounds}: " + ", ".join(
-            f"{k} {v[-1]:.2f} s" for k, v in wall.items()), flush=True)  # fmt: skip
+            return latest[key]
+
+        return run
+
+    def report(i: int) -> None:
+        done = ", ".join(f"{k} {latest[k]:.2f} s" for k in runs)
+        print(f"round {i + 1}/{args.rounds}: {done}", flush=True)
+
+    wall = alternate_seconds({k: timed(k) for k in runs}, args.rounds, report)
     t = {k: np.array(v) for k, v in wall.items()}
     c = {k: np.array(v) for k, v in cpu.items()}
+    ways = [k for k in ("replay_one_batch", "replay_lanes", "replay_blocks") if k in t]
+    fastest = fastest_way({k: t[k] for k in ways}) if ways else None
     out = {
         "scenario": "3t3r", "mode": "learning", "episodes": EPISODES, "steps": steps,
         "rounds": args.rounds, "machine": machine(),
         "us_per_control_step": {k: 1e6 * float(np.median(v)) / steps for k, v in t.items()},
-        "pipeline_to_replay": ratios(t),
-        "pipeline_to_replay_cpu_time": ratios(c),
+        "fastest_replay": fastest,
+        "pipeline_to_replay": ratios(t, fastest),
+        "pipeline_to_replay_cpu_time": ratios(c, fastest),
         "decomposition": decomposition(t),
         "thread_scaling": {
             name: spread(t[slow] / t[fast]) for name, (slow, fast) in SCALING.items()

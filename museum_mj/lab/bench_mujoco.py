@@ -32,10 +32,12 @@ from museum_mj.episode import StepView
 from museum_mj.lab.bench_twin import (
     SCENARIOS,
     _vs,
+    alternate_seconds,
     alternate_times,
     check_equal,
     paired_ratio,
     rates,
+    wall_time,
 )
 from museum_mj.sim.backends import mujoco_lanes
 from museum_mj.sim.lanes import step_lanes
@@ -66,13 +68,6 @@ def replay(sim: Any, rec: Recorder, steps: int) -> float:
     for k in range(steps):
         sim.write_commands(rec.wheels[k], rec.targets[k])
         sim.step_physics()
-    return time.perf_counter() - t0
-
-
-def wall_time(run: Any) -> float:
-    """Wall time, s, of run()."""
-    t0 = time.perf_counter()
-    run()
     return time.perf_counter() - t0
 
 
@@ -195,13 +190,8 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         if "compiled" in engines:  # the compiled pipeline on one MuJoCo thread: its scaling
             replays["pipeline_1"] = partial(wall_time, partial(
                 run_episodes, sc, "learning", one, seeds, half, engine="compiled"))  # fmt: skip
-        times: dict[str, list[float]] = {k: [] for k in (*replays, *runs)}
-        for i in range(repeats):  # rounds: the replays then the pipelines, then back again
-            order = [*replays.items(), *runs.items()]
-            for k, timed in order if i % 2 == 0 else order[::-1]:
-                t0 = time.perf_counter()
-                timed()
-                times[k].append(time.perf_counter() - t0)
+        pipelines = {e: partial(wall_time, run) for e, run in runs.items()}
+        times = alternate_seconds({**replays, **pipelines}, repeats)  # replays time themselves
         batch_times, lane_times = times.pop("2"), times.pop("lanes")
         block_times = times.pop("blocks")
         one_thread, pipeline_1 = times.pop("1"), times.pop("pipeline_1", None)

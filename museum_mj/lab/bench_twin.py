@@ -94,15 +94,33 @@ def check_equal(results: dict[str, list], what: str) -> None:
         )
 
 
-def alternate_times(runs: dict[str, Run], repeats: int) -> dict[str, list[float]]:
-    """Wall time, s, of each run in each of `repeats` rounds, run in the dict's order."""
-    times: dict[str, list[float]] = {k: [] for k in runs}
-    for _ in range(repeats):
-        for name, run in runs.items():
-            t0 = time.perf_counter()
-            run()
-            times[name].append(time.perf_counter() - t0)
+def wall_time(run: Run) -> float:
+    """Wall time, s, of run()."""
+    t0 = time.perf_counter()
+    run()
+    return time.perf_counter() - t0
+
+
+def alternate_seconds(
+    timed: dict[str, Callable[[], float]], repeats: int,
+    after_round: Callable[[int], None] | None = None,
+) -> dict[str, list[float]]:  # fmt: skip
+    """The seconds each of `timed` returns (it times itself), in each of `repeats` rounds:
+    the rounds run the dict's order and its reverse in turn, so that a drift of the machine
+    within a round cancels in the rounds' ratios; after_round(i) after round i, if given."""
+    times: dict[str, list[float]] = {k: [] for k in timed}
+    order = list(timed)
+    for i in range(repeats):
+        for name in order if i % 2 == 0 else order[::-1]:
+            times[name].append(timed[name]())
+        if after_round is not None:
+            after_round(i)
     return times
+
+
+def alternate_times(runs: dict[str, Run], repeats: int) -> dict[str, list[float]]:
+    """Wall time, s, of each run in each of `repeats` rounds (`alternate_seconds`)."""
+    return alternate_seconds({k: partial(wall_time, run) for k, run in runs.items()}, repeats)
 
 
 # the compiled twin's kernels on one host thread (its draws still on a second), beside its default
