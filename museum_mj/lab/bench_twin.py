@@ -4,7 +4,8 @@ compile time.
 - `side_by_side`: one configuration's run on each engine; the first, untimed run of each
   (also the warm-up) must give the same results on both (`same_results`), else
   `EngineMismatch` (one line, exit 1 through `museum_mj.lab.cli`) and nothing is timed; then
-  the runs are timed alternately (compiled, reference, compiled, ...) in this process.
+  the runs are timed alternately (compiled, reference; then reference, compiled; ...) in this
+  process.
 - `twin_engines`: 1t2r and 3t3r learning on the kinematic twin at each batch size asked for
   (the bench: 100 and the sweep's `BATCH_EPISODES`), episode-steps/s of one process: the
   compiled engine on its host threads (one per core) and on one;
