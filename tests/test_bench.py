@@ -189,6 +189,34 @@ def test_ratios_are_medians_of_paired_rounds():
     assert r["ratio"] == pytest.approx(20 / 3)  # rounds: 30, 5, 6.67; the medians' ratio: 10
 
 
+def test_rounds_alternate_their_order_and_keep_each_runs_own_seconds():
+    """A drift of the machine within a round cancels over two rounds: the second runs the
+    first's order backwards. Each run's seconds are what it returns (a replay times itself)."""
+    calls, rounds = [], []
+
+    def run(name: str, seconds: float):
+        return lambda: calls.append(name) or seconds
+
+    times = bench_twin.alternate_seconds(
+        {"a": run("a", 1.0), "b": run("b", 2.0), "c": run("c", 3.0)}, 3, rounds.append
+    )
+    assert calls == ["a", "b", "c", "c", "b", "a", "a", "b", "c"]
+    assert rounds == [0, 1, 2]
+    assert times == {"a": [1.0] * 3, "b": [2.0] * 3, "c": [3.0] * 3}
+
+
+def test_the_replay_rated_against_is_the_one_of_the_lowest_median_time():
+    """Not each round's fastest: the lucky round of one way must not become the denominator."""
+    from museum_mj.lab.bench_mujoco import fastest_way
+
+    times = {
+        "2_threads": [1.0, 5.0, 5.0],
+        "2_lanes": [4.0, 4.0, 4.0],
+        "2_lanes_blocks": [6.0, 1.0, 6.0],
+    }
+    assert fastest_way(times) == "2_lanes"
+
+
 def test_a_ratio_of_runs_of_different_lengths_is_one_of_rates():
     """The compiled twin's runs do `LONG_RUN` times the reference's work: each round's ratio
     is of the two rates, not of the two times."""
