@@ -27,7 +27,6 @@ Writes experiments/results/mujoco_ratio.json.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import time
 from collections.abc import Callable
@@ -78,11 +77,6 @@ def ratios(t: dict[str, np.ndarray], fastest: str | None) -> dict[str, dict[str,
     return out
 
 
-# mjb_step's signature: int mjb_step(batch, status, nstatus, nstep, stage)
-_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                         ctypes.c_int, ctypes.c_int)  # fmt: skip
-
-
 def idle_physics(sim: MujocoBackend, sc: Scenario, seeds: list[int]) -> None:
     """Make every lane of `sim` (made here by a short run) step no physics: its kernel calls
     a function that adds the steps' time to its simulations' clocks and nothing more, so the
@@ -95,8 +89,7 @@ def idle_physics(sim: MujocoBackend, sc: Scenario, seeds: list[int]) -> None:
             clock[:] += nstep * sim._physics_dt
             return 0
 
-        lane.idle = _STEP(tick)  # alive as long as the lane
-        lane.physics_step = ctypes.cast(lane.idle, ctypes.c_void_p).value
+        lane.step_through(tick)
 
 
 def decomposition(t: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:

@@ -10,7 +10,6 @@ the clock shows.
 from __future__ import annotations
 
 import copy
-import ctypes
 import subprocess
 import sys
 from pathlib import Path
@@ -169,23 +168,18 @@ def _corrupted(batch, at_step: int, corrupt, episode: int = 1) -> None:
 
 
 # mjb_step's signature: batch, ids, nid, nstep, stage -> simulations MuJoCo raised on
-_MJB_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                             ctypes.c_int, ctypes.c_int)  # fmt: skip
-
-
 def _lanes_physics(monkeypatch, make_step) -> None:
     """Every lane's kernel steps its physics through make_step(lane, mjb_step), a Python
-    function of mjb_step's arguments, as a ctypes callback (`Lane.physics_step`)."""
+    function of mjb_step's arguments (`Lane.step_through`)."""
     from museum_mj.sim.backends import mujoco_cbatch
     from museum_mj.sim.backends.mujoco_lanes import Lane
 
-    mjb_step = _MJB_STEP(mujoco_cbatch.MJB_STEP)
+    mjb_step = mujoco_cbatch.STEP_FUNCTION(mujoco_cbatch.MJB_STEP)
     make = Lane.__init__
 
     def through(lane: Lane, *args) -> None:
         make(lane, *args)
-        lane.callback = _MJB_STEP(make_step(lane, mjb_step))  # alive as long as the lane
-        lane.physics_step = ctypes.cast(lane.callback, ctypes.c_void_p).value
+        lane.step_through(make_step(lane, mjb_step))
 
     monkeypatch.setattr(Lane, "__init__", through)
 

@@ -65,6 +65,9 @@ def _library() -> ctypes.CDLL:
 
 _LIB = _library()
 MJB_STEP: int = ctypes.cast(_LIB.mjb_step, ctypes.c_void_p).value or 0  # mjb_step's address
+# the C type of mjb_step(batch, status, nstatus, nstep, stage), and of a function in its place
+STEP_FUNCTION = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                 ctypes.c_int, ctypes.c_int)  # fmt: skip
 _NWARNING = mujoco.mjtWarning.mjNWARNING.value
 
 

@@ -2,7 +2,7 @@
 C batch of its own (`mujoco_cbatch.CBatch`), which the threads of MuJoCo's pool step with no
 barrier between them (`museum_mj.sim.lanes.step_lanes`: each takes the lane furthest behind
 and runs its next step). For the compiled engine a lane's step is a block of control steps in
-one launch of its lane kernel, which calls each episode's physics itself
+one launch of its lane kernel, which calls the lane's physics itself
 (`museum_mj.engine.lanes`); the bench's replay steps a lane's physics from the host
 (`Lane.step_physics`).
 
@@ -19,6 +19,8 @@ another job slows takes fewer steps instead of holding the others back.
 
 from __future__ import annotations
 
+import ctypes
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import mujoco
@@ -26,7 +28,7 @@ import mujoco.batch
 import numpy as np
 
 from museum_mj.sim.backends import mujoco_checks
-from museum_mj.sim.backends.mujoco_cbatch import MJB_STEP, CBatch
+from museum_mj.sim.backends.mujoco_cbatch import MJB_STEP, STEP_FUNCTION, CBatch
 from museum_mj.sim.lanes import LaneFailure
 from museum_mj.sim.scenario import Scenario
 from museum_mj.sim.world import WorldIndex
@@ -57,11 +59,19 @@ class Lane:
     def __init__(self, sim: LanedBackend, first: int, n: int):
         self.sim, self.first, self.n = sim, first, n
         self.batch = CBatch(sim.model, n)
-        # what the lane's kernel calls for the physics of all its episodes: mjb_step, or a
-        # function of its signature (a test's, that corrupts a step)
+        # the address of what the lane's kernel calls for the physics of all its episodes:
+        # mjb_step, or a function in its place (`step_through`)
         self.physics_step = MJB_STEP
         self._warnings_seen = np.zeros((n, mujoco.mjtWarning.mjNWARNING.value), dtype=np.int64)
         self.step_count = 0
+
+    def step_through(self, function: Callable[[int, int, int, int, int], int]) -> None:
+        """Make the lane's kernel call `function` for its physics in place of mjb_step: a
+        Python function of mjb_step's arguments (batch, status, nstatus, nstep, stage) that
+        returns how many simulations failed, as it does (a test's that corrupts a step, an
+        experiment's that steps none). The callback lives as long as the lane."""
+        self._stand_in = STEP_FUNCTION(function)
+        self.physics_step = ctypes.cast(self._stand_in, ctypes.c_void_p).value
 
     def load(self) -> None:
         """The backend's state rows of this lane's episodes into the lane."""
