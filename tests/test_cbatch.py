@@ -12,7 +12,7 @@ import mujoco.batch
 import numpy as np
 
 from museum_mj.sim.backends.mujoco import MujocoBackend
-from museum_mj.sim.backends.mujoco_cbatch import CBatch
+from museum_mj.sim.backends.mujoco_cbatch import CBatch, stage_timers
 from museum_mj.sim.scenario import Scenario
 
 FIELDS = ("time", "qpos", "qvel", "ctrl", "mocap_pos")
@@ -57,3 +57,31 @@ def test_a_c_batch_is_freed_only_when_no_view_of_it_is_left() -> None:
     del qpos, state
     gc.collect()
     assert alive() is None
+
+
+def _driven(model: mujoco.MjModel, steps: int) -> mujoco.MjData:
+    """Data of `model` after `steps` physics steps with its wheels driven."""
+    data = mujoco.MjData(model)
+    data.ctrl[:] = np.linspace(-6.0, 8.0, data.ctrl.size)
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return data
+
+
+def test_stage_timers_only_time_the_stages_and_the_backend_turns_them_off() -> None:
+    step = mujoco.mjtTimer.mjTIMER_STEP
+    try:
+        stage_timers(True)
+        model = MujocoBackend(Scenario.preset("1t2r"), [3], 1).model  # turns them off
+        built = _driven(model, 30)
+        stage_timers(True)
+        on = _driven(model, 30)
+        stage_timers(False)
+        off = _driven(model, 30)
+    finally:
+        stage_timers(False)
+    assert built.timer[step].number == on.timer[step].number == off.timer[step].number == 30
+    assert on.timer[step].duration > 0.0  # only with the package's clock are they timed
+    assert built.timer[step].duration == off.timer[step].duration == 0.0
+    for name in ("time", "qpos", "qvel"):  # and the physics is the same, bit for bit
+        np.testing.assert_array_equal(getattr(on, name), getattr(off, name), err_msg=name)

@@ -1,12 +1,18 @@
 """The drive law of one robot, as `museum_mj.control.drive.drive` with
 `museum_mj.sim.diffdrive.body_to_wheels` and `saturate`, operation for operation; a division
-whose result is known exactly without it (a share or a scale of 1) is left out."""
+whose result is known exactly without it (a share or a scale of 1) is left out, and so is
+the cosine of a heading error past a quarter turn, whose positive part is exactly 0."""
 
 from __future__ import annotations
 
 from museum_mj.engine._warp import wp
 from museum_mj.engine.geometry import hypot
 from museum_mj.sim.params import DriveParams
+
+# A heading error (rad) past which cos is negative by far more than its rounding (cos(1.5708)
+# is -3.7e-6), so max(cos, 0) is 0 without it; formed in Python, as Warp makes literals
+# float32
+_PAST_QUARTER_TURN = 1.5708
 
 
 @wp.struct
@@ -51,7 +57,10 @@ def drive_robot(
         share = one
         if not (magnitude >= law.force_saturation):  # else magnitude / saturation >= 1
             share = wp.min(magnitude / law.force_saturation, one)
-        v = v_max * share * wp.max(wp.cos(phi), zero)
+        ahead = zero
+        if wp.abs(phi) < wp.float64(_PAST_QUARTER_TURN):
+            ahead = wp.max(wp.cos(phi), zero)
+        v = v_max * share * ahead
         yaw_rate = law.turn_gain * phi
     half = yaw_rate * axle_length / wp.float64(2.0)
     left = (v - half) / wheel_radius

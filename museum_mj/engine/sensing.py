@@ -17,16 +17,21 @@ from museum_mj.engine.geometry import blocked, nearest_on_segment, rotate_into, 
 
 @wp.func
 def read_offset(
-    dx: wp.float64, dy: wp.float64, c: wp.float64, s: wp.float64, sensing_range: wp.float64
-) -> tuple[wp.bool, wp.float64, wp.float64]:
-    """(seen, forward [m], left [m]) of a world offset (dx, dy) [m] from a robot whose yaw has
-    cosine c and sine s: seen within `sensing_range` m, boundary included; zero if unseen.
-    `hypot` decides only near the boundary (`engine.geometry.within`)."""
-    seen = within(dx, dy, sensing_range)
-    if seen:
+    dx: wp.float64, dy: wp.float64, yaw: wp.float64, c: wp.float64, s: wp.float64,
+    turned: wp.bool, sensing_range: wp.float64,
+) -> tuple[wp.bool, wp.float64, wp.float64, wp.float64, wp.float64, wp.bool]:  # fmt: skip
+    """(seen, forward [m], left [m], c, s, turned) of a world offset (dx, dy) [m] from a robot
+    of yaw `yaw` rad: seen within `sensing_range` m, boundary included; zero if unseen. c and
+    s are the yaw's cosine and sine once `turned`, computed here at the robot's first object
+    seen (a robot that senses nothing needs neither). `hypot` decides only near the boundary
+    (`engine.geometry.within`)."""
+    if within(dx, dy, sensing_range):
+        if not turned:
+            c = wp.cos(yaw)
+            s = wp.sin(yaw)
         lx, ly = rotate_into(dx, dy, c, s)
-        return True, lx, ly
-    return False, wp.float64(0.0), wp.float64(0.0)
+        return True, lx, ly, c, s, True
+    return False, wp.float64(0.0), wp.float64(0.0), c, s, turned
 
 
 @wp.func
@@ -57,11 +62,14 @@ def sense_robot(
     """
     x = poses[e, r, 0]
     y = poses[e, r, 1]
-    c = wp.cos(poses[e, r, 2])
-    s = wp.sin(poses[e, r, 2])
+    yaw = poses[e, r, 2]
+    c = wp.float64(0.0)  # cos and sin of the yaw, from the first object seen (`read_offset`)
+    s = wp.float64(0.0)
+    turned = wp.bool(False)
     n_seen = wp.int32(0)
     for m in range(targets.shape[1]):
-        seen, lx, ly = read_offset(targets[e, m, 0] - x, targets[e, m, 1] - y, c, s, sensing_range)
+        seen, lx, ly, c, s, turned = read_offset(targets[e, m, 0] - x, targets[e, m, 1] - y, yaw,
+                                                 c, s, turned, sensing_range)  # fmt: skip
         if seen and blocked(x, y, targets[e, m, 0], targets[e, m, 1], obstacles):
             seen = False
             lx = wp.float64(0.0)
@@ -76,8 +84,8 @@ def sense_robot(
         lx = wp.float64(0.0)
         ly = wp.float64(0.0)
         if j != r:
-            seen, lx, ly = read_offset(poses[e, j, 0] - x, poses[e, j, 1] - y, c, s,
-                                       sensing_range)  # fmt: skip
+            seen, lx, ly, c, s, turned = read_offset(poses[e, j, 0] - x, poses[e, j, 1] - y,
+                                                     yaw, c, s, turned, sensing_range)  # fmt: skip
             if seen and obstacles.shape[0] > 0:
                 lo = wp.min(r, j)
                 hi = wp.max(r, j)
@@ -91,7 +99,8 @@ def sense_robot(
         robot_xy[e, r, j, 1] = ly
     for w in range(walls.shape[0]):
         qx, qy = nearest_on_segment(x, y, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
-        seen, lx, ly = read_offset(qx - x, qy - y, c, s, sensing_range)
+        seen, lx, ly, c, s, turned = read_offset(qx - x, qy - y, yaw, c, s, turned,
+                                                 sensing_range)  # fmt: skip
         wall_seen[e, r, w] = seen
         wall_xy[e, r, w, 0] = lx
         wall_xy[e, r, w, 1] = ly

@@ -178,15 +178,17 @@ def physics_flag(e: wp.int32, clock: wp.float64, link: Link) -> wp.int32:
     a warning counter above its value at reset (the host's checks then name it).
 
     Branch-free over the state: v * 0 is 0 for a finite v and NaN for a NaN or an infinity,
-    so the sum of every v * 0 is 0 exactly when every value is finite (NaN != 0 holds)."""
+    so the sum of every v * 0 is 0 exactly when every value is finite (NaN != 0 holds); two
+    sums, qpos's and qvel's, so that neither waits on the other's additions."""
     zero = wp.float64(0.0)
-    probe = zero
+    positions = zero
     for i in range(link.qpos.shape[1]):
-        probe = probe + link.qpos[e, i] * zero
+        positions = positions + link.qpos[e, i] * zero
+    velocities = zero
     for i in range(link.qvel.shape[1]):
-        probe = probe + link.qvel[e, i] * zero
+        velocities = velocities + link.qvel[e, i] * zero
     flag = wp.int32(0)
-    if probe != zero or wp.abs(link.time[e] - clock) > link.clock_tolerance:
+    if positions + velocities != zero or wp.abs(link.time[e] - clock) > link.clock_tolerance:
         flag = 1
     for k in range(link.warnings.shape[1]):
         if wp.int64(link.warnings[e, k]) > link.warnings_seen[e, k]:

@@ -69,6 +69,24 @@ MJB_STEP: int = ctypes.cast(_LIB.mjb_step, ctypes.c_void_p).value or 0  # mjb_st
 STEP_FUNCTION = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                  ctypes.c_int, ctypes.c_int)  # fmt: skip
 _NWARNING = mujoco.mjtWarning.mjNWARNING.value
+# MuJoCo's clock for its per-stage timers (mjData.timer), as the `mujoco` package installed it
+# at import (its own C function, which Python's `mujoco.get_mjcb_time` does not show)
+_TIMER = ctypes.c_void_p.in_dll(_LIB, "mjcb_time")
+_PACKAGE_CLOCK = _TIMER.value
+
+
+def stage_timers(on: bool) -> None:
+    """MuJoCo's per-stage timers (the durations in mjData.timer) on or off in this process.
+
+    The `mujoco` package installs a clock as MuJoCo's `mjcb_time` when imported, and MuJoCo
+    then reads it twice around each stage of every physics step: about 5 % of a museum
+    step on a 2-core KVM machine (`clock_gettime`, measured by sampling, and as the step's
+    CPU time with the timers off over on: 0.945 as the median of 30 alternated runs). Off,
+    mjcb_time is NULL: the stages' call counts still advance, their durations stay 0, and the
+    physics is the same bit for bit. `MujocoBackend` turns them off, since nothing in
+    museum_mj reads the durations; `stage_timers(True)` gives the package's clock back (for
+    MuJoCo's viewer profiler, say)."""
+    _TIMER.value = _PACKAGE_CLOCK if on else None
 
 
 class CBatch:
