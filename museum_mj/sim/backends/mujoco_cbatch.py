@@ -79,13 +79,12 @@ def stage_timers(on: bool) -> None:
     """MuJoCo's per-stage timers (the durations in mjData.timer) on or off in this process.
 
     The `mujoco` package installs a clock as MuJoCo's `mjcb_time` when imported, and MuJoCo
-    then reads it twice around each stage of every physics step: about 5 % of a museum
-    step on a 2-core KVM machine (`clock_gettime`, measured by sampling, and as the step's
-    CPU time with the timers off over on: 0.945 as the median of 30 alternated runs). Off,
-    mjcb_time is NULL: the stages' call counts still advance, their durations stay 0, and the
-    physics is the same bit for bit. `MujocoBackend` turns them off, since nothing in
-    museum_mj reads the durations; `stage_timers(True)` gives the package's clock back (for
-    MuJoCo's viewer profiler, say)."""
+    then reads it twice around each stage of every physics step: in CPU samples of a museum
+    batch, 4.6 % in `clock_gettime` and 1.6 % in the package's clock function (README,
+    Performance). Off, mjcb_time is NULL: the stages' call counts still advance, their
+    durations stay 0, and the physics is the same bit for bit. `MujocoBackend` turns them
+    off, since nothing in museum_mj reads the durations; `stage_timers(True)` gives the
+    package's clock back (for MuJoCo's viewer profiler, say)."""
     _TIMER.value = _PACKAGE_CLOCK if on else None
 
 
