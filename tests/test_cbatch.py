@@ -4,7 +4,9 @@ its memory kept as long as any view of it."""
 
 from __future__ import annotations
 
+import ctypes
 import gc
+import itertools
 import weakref
 
 import mujoco
@@ -85,3 +87,16 @@ def test_stage_timers_only_time_the_stages_and_the_backend_turns_them_off() -> N
     assert built.timer[step].duration == off.timer[step].duration == 0.0
     for name in ("time", "qpos", "qvel"):  # and the physics is the same, bit for bit
         np.testing.assert_array_equal(getattr(on, name), getattr(off, name), err_msg=name)
+
+
+def test_the_backend_keeps_a_clock_of_the_users() -> None:
+    ticks = itertools.count()
+    clock = ctypes.CFUNCTYPE(ctypes.c_double)(lambda: float(next(ticks)))  # a C callback
+    try:
+        mujoco.set_mjcb_time(clock)
+        model = MujocoBackend(Scenario.preset("1t2r"), [3], 1).model
+        timed = _driven(model, 3)
+    finally:
+        mujoco.set_mjcb_time(None)  # the package's clock again
+        stage_timers(False)
+    assert timed.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0

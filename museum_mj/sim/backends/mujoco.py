@@ -32,7 +32,7 @@ import numpy as np
 from museum_mj.sim.backend_table import Capabilities
 from museum_mj.sim.backends import mujoco_checks
 from museum_mj.sim.backends.base import BatchBackend, SimulationDiverged
-from museum_mj.sim.backends.mujoco_cbatch import stage_timers
+from museum_mj.sim.backends.mujoco_cbatch import drop_package_clock
 from museum_mj.sim.backends.mujoco_lanes import Lane
 from museum_mj.sim.diffdrive import free_joint_tilt, free_joint_to_pose, pose_to_free_joint
 from museum_mj.sim.lanes import lane_bounds
@@ -51,7 +51,7 @@ class MujocoBackend(BatchBackend):
     def __init__(
         self, scenario: Scenario, seeds: int | Sequence[int] = 0, nthread: int | None = None
     ):
-        stage_timers(False)  # nothing here reads them: MuJoCo steps ~5 % faster
+        drop_package_clock()  # MuJoCo's stage timers, which nothing here reads: ~5 % of a step
         self.model, self.index = compile_world(scenario)
         n = len(seeds) if not isinstance(seeds, int | np.integer) else 1
         self._batch = mujoco.batch.Batch(self.model, n, nthread or default_threads(n))

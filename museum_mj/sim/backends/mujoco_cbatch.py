@@ -83,9 +83,16 @@ def stage_timers(on: bool) -> None:
     batch, 4.6 % in `clock_gettime` and 1.6 % in the package's clock function (README,
     Performance). Off, mjcb_time is NULL: the stages' call counts still advance, their
     durations stay 0, and the physics is the same bit for bit. `MujocoBackend` turns them
-    off, since nothing in museum_mj reads the durations; `stage_timers(True)` gives the
-    package's clock back (for MuJoCo's viewer profiler, say)."""
+    off (`drop_package_clock`), since nothing in museum_mj reads the durations;
+    `stage_timers(True)` gives the package's clock back (for MuJoCo's viewer profiler, say)."""
     _TIMER.value = _PACKAGE_CLOCK if on else None
+
+
+def drop_package_clock() -> None:
+    """`stage_timers(False)` if MuJoCo's clock is the one the `mujoco` package installed; a
+    clock of the user's (`mujoco.set_mjcb_time`) is kept, and times the stages."""
+    if _TIMER.value == _PACKAGE_CLOCK:
+        stage_timers(False)
 
 
 class CBatch:
