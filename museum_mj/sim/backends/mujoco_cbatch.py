@@ -69,8 +69,9 @@ MJB_STEP: int = ctypes.cast(_LIB.mjb_step, ctypes.c_void_p).value or 0  # mjb_st
 STEP_FUNCTION = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                  ctypes.c_int, ctypes.c_int)  # fmt: skip
 _NWARNING = mujoco.mjtWarning.mjNWARNING.value
-# MuJoCo's clock for its per-stage timers (mjData.timer), as the `mujoco` package installed it
-# at import (its own C function, which Python's `mujoco.get_mjcb_time` does not show)
+# MuJoCo's clock for its per-stage timers (mjData.timer) as this module found it: the one the
+# `mujoco` package installs at its import (a C function of its own, which Python's
+# `mujoco.get_mjcb_time` does not show), unless a user had set one before
 _TIMER = ctypes.c_void_p.in_dll(_LIB, "mjcb_time")
 _PACKAGE_CLOCK = _TIMER.value
 
@@ -89,9 +90,10 @@ def stage_timers(on: bool) -> None:
 
 
 def drop_package_clock() -> None:
-    """`stage_timers(False)` if MuJoCo's clock is the one the `mujoco` package installed; a
-    clock of the user's (`mujoco.set_mjcb_time`) is kept, and times the stages."""
-    if _TIMER.value == _PACKAGE_CLOCK:
+    """`stage_timers(False)` if MuJoCo's clock is the one the `mujoco` package installed
+    (none of the user's is set); a clock of the user's (`mujoco.set_mjcb_time`) is kept, and
+    times the stages."""
+    if mujoco.get_mjcb_time() is None:
         stage_timers(False)
 
 
