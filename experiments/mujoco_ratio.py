@@ -38,7 +38,14 @@ import numpy as np
 from museum_mj.atomic import write_atomic
 from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
-from museum_mj.lab.bench_mujoco import Recorder, fastest_way, replay, replay_blocks, replay_lanes
+from museum_mj.lab.bench_mujoco import (
+    Recorder,
+    fastest_way,
+    idle_physics,
+    replay,
+    replay_blocks,
+    replay_lanes,
+)
 from museum_mj.lab.bench_twin import alternate_seconds, wall_time
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.scenario import Scenario
@@ -75,21 +82,6 @@ def ratios(t: dict[str, np.ndarray], fastest: str | None) -> dict[str, dict[str,
     if fastest is not None:
         out["fastest"] = spread(t[fastest] / t["pipeline"])
     return out
-
-
-def idle_physics(sim: MujocoBackend, sc: Scenario, seeds: list[int]) -> None:
-    """Make every lane of `sim` (made here by a short run) step no physics: its kernel calls
-    a function that adds the steps' time to its simulations' clocks and nothing more, so the
-    checks pass and the robots stand still."""
-    run_episodes(sc, "learning", sim, seeds, 2, engine="compiled")
-    for lane in sim._lanes:
-        clock = lane.batch.bind("time")
-
-        def tick(batch, status, nstatus, nstep, stage, clock=clock) -> int:
-            clock[:] += nstep * sim._physics_dt
-            return 0
-
-        lane.step_through(tick)
 
 
 def decomposition(t: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:

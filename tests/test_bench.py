@@ -13,7 +13,7 @@ from museum_mj.episode import ENGINES
 from museum_mj.lab import bench, bench_twin
 from museum_mj.lab import grid as grids
 from museum_mj.lab.bench import paper_grid_minutes
-from museum_mj.lab.bench_mujoco import mujoco_engines
+from museum_mj.lab.bench_mujoco import idle_physics, mujoco_engines
 from museum_mj.sim.scenario import Scenario
 
 TOP = {"quick", "repeats", "machine", "engines", "results_equal", "twin", "mujoco",
@@ -79,6 +79,7 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
     assert replay["fastest"] == max(ways, key=raw.get)  # one round: its lowest time
     fastest = raw[replay["fastest"]]
     assert positive(mj["pipeline_thread_scaling"])
+    assert positive(mj["controllers_share"])  # the controllers alone over the pipeline
     for e, ratio in mj["pipeline_to_replay_ratio"].items():
         assert ratio == pytest.approx(mj["episode_steps_per_s"]["3t3r"][e] / fastest)
         assert mj["pipeline_to_batch_replay_ratio"][e] == pytest.approx(
@@ -107,7 +108,7 @@ def test_quick_bench_json_is_complete_and_consistent(tiny, tmp_path, capsys):
                  "same trajectory as the pipeline: yes",
                  "pipeline / replay (the fastest): compiled",
                  "kinematic (2 sweep workers, batch of 3)", "R  3:", "pipeline on 2 threads over 1",
-                 "up to the bound of 32"):  # fmt: skip
+                 "up to the bound of 32", "of the pipeline's time"):  # fmt: skip
         assert line in text, line
 
 
@@ -118,6 +119,7 @@ def test_one_engine_alone_has_no_ratios(tiny, capsys):
         check_rates(r, ["reference"])
     assert report["mujoco"]["pipeline_to_replay_ratio"].keys() == {"reference"}
     assert report["mujoco"]["pipeline_thread_scaling"] is None  # a compiled figure
+    assert report["mujoco"]["controllers_share"] is None  # so is this one
     assert report["team_scaling"] is None  # the team-size section measures the compiled engine
     assert "team size" not in bench.format_report(report)
 
@@ -242,3 +244,17 @@ def test_first_call_reports_the_kernel_cache_it_used(tmp_path):
     assert used == tmp_path / filled.name and not probe["kernel_cache_empty"]
     assert positive(probe["seconds"])
     assert sorted(e.name for e in used.iterdir()) == copied  # the probe compiled nothing
+
+
+def test_idle_physics_moves_only_the_clocks_on():
+    from museum_mj.episode import run_episodes
+    from museum_mj.sim.backends.mujoco import MujocoBackend
+
+    sc, seeds = Scenario.preset("1t2r"), [0, 1, 2]
+    sim = MujocoBackend(sc, seeds, 2)
+    idle_physics(sim, sc, seeds)
+    run_episodes(sc, "learning", sim, seeds, 1, engine="compiled")
+    start = sim.robot_poses().copy()  # where the episodes start
+    run_episodes(sc, "learning", sim, seeds, 7, engine="compiled")  # the checks pass
+    np.testing.assert_array_equal(sim.robot_poses(), start)  # nobody moved
+    np.testing.assert_allclose(sim._batch.bind("time"), 7 * sc.substeps * sc.physics_dt)

@@ -135,6 +135,25 @@ def replay_blocks(sim: Any, rec: Recorder, steps: int) -> float:
     return seconds
 
 
+def idle_physics(sim: Any, sc: Scenario, seeds: list[int]) -> None:
+    """Make every lane of `sim` (a `MujocoBackend`, its lanes made here by a short run) step
+    no physics: its kernel calls a function that adds the steps' time to its simulations'
+    clocks and nothing more, so the checks pass and the robots stand still, while the
+    controllers, the draws and a run's fixed costs run in full."""
+    from museum_mj.episode import run_episodes
+
+    run_episodes(sc, "learning", sim, seeds, 2, engine="compiled")
+    for lane in sim._lanes:
+        clock = lane.batch.bind("time")
+
+        def tick(batch: int, status: int, nstatus: int, nstep: int, stage: int,
+                 clock: np.ndarray = clock) -> int:  # fmt: skip
+            clock[:] += nstep * sim._physics_dt
+            return 0
+
+        lane.step_through(tick)
+
+
 def fastest_way(times: dict[str, Sequence[float]]) -> str:
     """The replay way of the lowest median time over the rounds: the raw physics the
     pipeline is measured against, one way for every round. (Each round's fastest of three
@@ -155,7 +174,9 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         (`fastest_way`, named in "replay"'s "fastest"), and
         "pipeline_to_batch_replay_ratio" against the one-batch replay, and
         "pipeline_thread_scaling": the compiled 3t3r pipeline on 2 MuJoCo threads over 1
-        (None without the compiled engine); the ratios are medians of each round's ratio,
+        (None without the compiled engine), and "controllers_share": the compiled 3t3r
+        pipeline's controllers alone (`idle_physics`) over the pipeline, in time (None
+        without the compiled engine); the ratios are medians of each round's ratio,
         `paired_ratio`.
     Raises:
         EngineMismatch: the engines' results differ on a scenario.
@@ -190,11 +211,17 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         if "compiled" in engines:  # the compiled pipeline on one MuJoCo thread: its scaling
             replays["pipeline_1"] = partial(wall_time, partial(
                 run_episodes, sc, "learning", one, seeds, half, engine="compiled"))  # fmt: skip
+            idle = MujocoBackend(sc, seeds, THREADS)  # the controllers alone
+            idle_physics(idle, sc, seeds)
+            replays["controllers"] = partial(wall_time, partial(
+                run_episodes, sc, "learning", idle, seeds, steps, engine="compiled"))  # fmt: skip
         pipelines = {e: partial(wall_time, run) for e, run in runs.items()}
         times = alternate_seconds({**replays, **pipelines}, repeats)  # replays time themselves
         batch_times, lane_times = times.pop("2"), times.pop("lanes")
         block_times = times.pop("blocks")
         one_thread, pipeline_1 = times.pop("1"), times.pop("pipeline_1", None)
+        controllers = times.pop("controllers", None)
+        share = None if controllers is None else paired_ratio(controllers, times["compiled"])
         pipeline_scaling = None if pipeline_1 is None else (
             steps / half * paired_ratio(pipeline_1, times["compiled"]))  # fmt: skip
         raw = {"1_thread": batch * half / float(np.median(one_thread)),
@@ -227,6 +254,7 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
         "pipeline_thread_scaling": pipeline_scaling,
         "pipeline_to_replay_ratio": ratio,
         "pipeline_to_batch_replay_ratio": batch_ratio,
+        "controllers_share": share,
     }
 
 
@@ -259,5 +287,10 @@ def format_mujoco(m: dict[str, Any]) -> list[str]:
     if m["pipeline_thread_scaling"] is not None:
         lines.append(
             f"  the compiled pipeline on 2 threads over 1: {m['pipeline_thread_scaling']:.2f}x"
+        )
+    if m.get("controllers_share") is not None:
+        lines.append(
+            f"  the compiled controllers alone (physics that only moves the clocks on): "
+            f"{100 * m['controllers_share']:.1f} % of the pipeline's time"
         )
     return lines  # fmt: skip
