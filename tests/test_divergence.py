@@ -167,7 +167,6 @@ def _corrupted(batch, at_step: int, corrupt, episode: int = 1) -> None:
     batch._batch.step = step_then_corrupt
 
 
-# mjb_step's signature: batch, ids, nid, nstep, stage -> simulations MuJoCo raised on
 def _lanes_physics(monkeypatch, make_step) -> None:
     """Every lane's kernel steps its physics through make_step(lane, mjb_step), a Python
     function of mjb_step's arguments (`Lane.step_through`)."""
