@@ -40,13 +40,14 @@ from museum_mj.episode import run_episodes
 from museum_mj.lab.bench_machine import machine
 from museum_mj.lab.bench_mujoco import (
     Recorder,
+    compiled_pipeline,
     fastest_way,
     idle_physics,
     replay,
     replay_blocks,
     replay_lanes,
 )
-from museum_mj.lab.bench_twin import alternate_seconds, wall_time
+from museum_mj.lab.bench_twin import alternate_seconds
 from museum_mj.sim.backends.mujoco import MujocoBackend
 from museum_mj.sim.scenario import Scenario
 
@@ -106,11 +107,7 @@ def main() -> None:
     one, two = MujocoBackend(sc, seeds, 1), MujocoBackend(sc, seeds, 2)
     rec = Recorder(sc, EPISODES, steps)
     run_episodes(sc, "learning", two, seeds, steps, engine="compiled", on_step=rec)
-
-    def pipeline(sim: MujocoBackend) -> Callable[[], float]:
-        """The compiled pipeline's run on `sim`: its wall time, s."""
-        return partial(wall_time, partial(run_episodes, sc, "learning", sim, seeds, steps,
-                                          engine="compiled"))  # fmt: skip
+    pipeline = partial(compiled_pipeline, sc, seeds=seeds, steps=steps)  # of a backend
 
     runs = {
         "replay_one_batch": partial(replay, two, rec, steps),

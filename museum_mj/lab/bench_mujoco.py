@@ -22,7 +22,7 @@ own.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
@@ -154,6 +154,15 @@ def idle_physics(sim: Any, sc: Scenario, seeds: list[int]) -> None:
         lane.step_through(tick)
 
 
+def compiled_pipeline(sc: Scenario, sim: Any, seeds: list[int], steps: int) -> Callable[[], float]:
+    """The compiled pipeline's learning run of `steps` control steps on `sim` (a
+    `MujocoBackend`) as a timed entry: its wall time, s."""
+    from museum_mj.episode import run_episodes
+
+    return partial(wall_time, partial(run_episodes, sc, "learning", sim, seeds, steps,
+                                      engine="compiled"))  # fmt: skip
+
+
 def fastest_way(times: dict[str, Sequence[float]]) -> str:
     """The replay way of the lowest median time over the rounds: the raw physics the
     pipeline is measured against, one way for every round. (Each round's fastest of three
@@ -209,12 +218,10 @@ def mujoco_engines(engines: Sequence[str], batch: int, steps: int, repeats: int)
                    "blocks": partial(replay_blocks, two, rec, steps),
                    "1": partial(replay, one, rec, half)}  # fmt: skip
         if "compiled" in engines:  # the compiled pipeline on one MuJoCo thread: its scaling
-            replays["pipeline_1"] = partial(wall_time, partial(
-                run_episodes, sc, "learning", one, seeds, half, engine="compiled"))  # fmt: skip
+            replays["pipeline_1"] = compiled_pipeline(sc, one, seeds, half)
             idle = MujocoBackend(sc, seeds, THREADS)  # the controllers alone
             idle_physics(idle, sc, seeds)
-            replays["controllers"] = partial(wall_time, partial(
-                run_episodes, sc, "learning", idle, seeds, steps, engine="compiled"))  # fmt: skip
+            replays["controllers"] = compiled_pipeline(sc, idle, seeds, steps)
         pipelines = {e: partial(wall_time, run) for e, run in runs.items()}
         times = alternate_seconds({**replays, **pipelines}, repeats)  # replays time themselves
         batch_times, lane_times = times.pop("2"), times.pop("lanes")
