@@ -1,6 +1,7 @@
 """Where the compiled engine's CPU time goes, by sampling (issue 14): `perf` on the twin's
-blocks and on the MuJoCo pipeline in lanes, every sample attributed to MuJoCo, a Warp
-kernel's own function, libm, Python, NumPy or the OS kernel.
+blocks, on the MuJoCo pipeline in lanes and on the replay of the pipeline's own commands in
+the same loop less its controllers (`bench_mujoco.replay_blocks`), every sample attributed
+to MuJoCo, a Warp kernel's own function, libm (by function), Python, NumPy or the OS kernel.
 
 Wall-clock splits on a shared machine move with the machine; sample shares are ratios within
 one run. Warp compiles its CPU kernels in memory, so `perf` sees their samples as bare
@@ -11,15 +12,24 @@ its kernels were loaded, and `addr2line` names the Warp function of every sample
 functions inlined into it (self: the innermost of the engine's functions; inclusive: every
 function on the inline chain).
 
-    python experiments/kernel_profile.py [--seconds S] [--workloads twin mujoco]
+The pipeline and the replay step the same physics (the same trajectory, so the same MuJoCo
+work per episode-step), so the controllers' own samples are the pipeline's less the replay's,
+the replay scaled to the pipeline's MuJoCo samples: per component c, `controllers` holds
+pipeline[c] - replay[c] * pipeline[MuJoCo] / replay[MuJoCo], as shares of the pipeline's
+samples (with libm by function), their sum, the pipeline / replay ratio in CPU time it
+implies (1 - that sum), and in microseconds per episode-step what the 0.97 target allows
+the controllers (3 % of the pipeline's CPU) against what they take.
+
+    python experiments/kernel_profile.py [--seconds S] [--workloads twin mujoco replay]
 
 A run of some workloads keeps the others' figures in the results file.
 
 Needs `perf` (Debian's linux-perf) and `addr2line` (binutils), and permission to record
 (root, or kernel.perf_event_paranoid <= 1). Writes experiments/results/kernel_profile.json:
 per workload the share of the samples by component and their CPU time in microseconds per
-episode-step (samples / `FREQUENCY` over the episode-steps run while sampling), and the
-kernels' samples by Warp function.
+episode-step (samples / `FREQUENCY` over the episode-steps run while sampling), libm's
+samples by function, and the kernels' samples by Warp function; and `controllers` (above)
+once the mujoco and replay workloads are both in the file.
 """
 
 from __future__ import annotations
@@ -41,6 +51,13 @@ OUT = Path(__file__).parent / "results" / "kernel_profile.json"
 LINE_TABLES = " -debug-info-kind=line-tables-only -dwarf-version=4"
 EPISODES = 100
 FREQUENCY = 2000  # samples per CPU-second of each thread
+TARGET = 0.97  # issue 14: pipeline / raw physics
+WORKLOADS = {
+    "twin": "the twin's blocks in lanes, 2 threads",
+    "mujoco": "the MuJoCo pipeline in lanes, 2 MuJoCo threads",
+    "replay": "the pipeline's recorded commands replayed in its own loop less its "
+              "controllers (lanes of blocks, 2 MuJoCo threads)",
+}  # fmt: skip
 COMPONENTS = (  # (name, substring of perf's dso), first match wins
     ("MuJoCo", "libmujoco"),
     ("MuJoCo", "site-packages/mujoco/"),  # its Python bindings' native modules
@@ -65,6 +82,8 @@ def child(workload: str, seconds: float) -> None:
 
     sc, seeds = Scenario.preset("3t3r"), list(range(EPISODES))
     from museum_mj.engine import lanes as engine_lanes
+    from museum_mj.engine import shares
+    from museum_mj.lab.bench_mujoco import Recorder, replay_blocks
 
     launches: dict[str, object] = {}  # one launch of each kernel, to read its address
     original, pack = warp.Launch.launch, engine_lanes.packed
@@ -79,20 +98,35 @@ def child(workload: str, seconds: float) -> None:
 
     warp.Launch.launch = spy  # type: ignore[method-assign]
     engine_lanes.packed = spy_packed
+    shares.packed = spy_packed  # the replay's launches (`replay_blocks` imports it per call)
+    steps = 4096
     if workload == "twin":
         backend: object = "kinematic"
-        steps, threads = 4096, 2
+        threads = 2
     else:
         from museum_mj.sim.backends.mujoco import MujocoBackend
 
         backend = MujocoBackend(sc, seeds, 2)
-        steps, threads = 4096, None
-    run_episodes(sc, "learning", backend, seeds, 600, engine="compiled", threads=threads)
+        threads = None
+    if workload == "replay":
+        rec = Recorder(sc, EPISODES, steps)
+        run_episodes(sc, "learning", backend, seeds, steps, engine="compiled", on_step=rec)
+        replay_blocks(backend, rec, steps)
+
+        def run() -> None:
+            replay_blocks(backend, rec, steps)
+    else:
+        run_episodes(sc, "learning", backend, seeds, 600, engine="compiled", threads=threads)
+
+        def run() -> None:
+            run_episodes(sc, "learning", backend, seeds, steps, engine="compiled",
+                         threads=threads)  # fmt: skip
+
     print("READY", flush=True)
     sys.stdin.readline()
     runs, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        run_episodes(sc, "learning", backend, seeds, steps, engine="compiled", threads=threads)
+        run()
         runs += 1
     wall = time.perf_counter() - t0
     where = []
@@ -152,19 +186,23 @@ def object_file(module: str, kernel: str) -> tuple[str, int]:
 
 def attribute(data: str, found: dict) -> dict:
     """Shares of the samples by component, and of the kernels' samples by Warp function."""
-    script = subprocess.run(["perf", "script", "-i", data, "-F", "ip,dso"], capture_output=True,
-                            text=True, check=True).stdout  # fmt: skip
+    script = subprocess.run(["perf", "script", "-i", data, "-F", "ip,sym,dso"],
+                            capture_output=True, text=True, check=True).stdout  # fmt: skip
     bases = []  # (load address of the module's .text, object file)
     for k in found["kernels"]:
         obj, offset = object_file(k["module"], k["kernel"])
         bases.append((k["address"] - offset, obj))
     parts: collections.Counter[str] = collections.Counter()
+    libm: collections.Counter[str] = collections.Counter()
     jit: dict[str, collections.Counter[int]] = collections.defaultdict(collections.Counter)
     for line in script.splitlines():
         fields = line.split(None, 1)
-        if len(fields) != 2:
+        if len(fields) != 2 or "(" not in fields[1]:
             continue
-        ip, dso = int(fields[0], 16), fields[1]
+        ip = int(fields[0], 16)
+        sym, _, dso = fields[1].rpartition("(")
+        if "libm.so" in dso:
+            libm[sym.strip()] += 1
         if "perf-" in dso or "unknown" in dso:  # code with no file: Warp's kernels
             base, obj = max(((b, o) for b, o in bases if b <= ip), default=(0, ""))
             if obj:
@@ -188,6 +226,7 @@ def attribute(data: str, found: dict) -> dict:
         "samples": total,
         "by_component": {k: round(v / total, 4) for k, v in parts.most_common()},
         "cpu_us_per_episode_step": {k: round(v * us, 3) for k, v in parts.most_common()},
+        "libm_by_function": {k: round(v / total, 4) for k, v in libm.most_common(8)},
         "kernels_by_function_self": {k: round(v / kernels, 4) for k, v in own.most_common(25)},
         "kernels_by_function_inclusive": {
             k: round(v / kernels, 4) for k, v in within.most_common(25)
@@ -213,12 +252,36 @@ def _chains(obj: str, offsets: list[int]) -> list[list[tuple[str, str]]]:
     return chains
 
 
+def controllers(pipeline: dict, replay: dict) -> dict:
+    """The pipeline's samples less the replay's, scaled to the same MuJoCo work (module
+    docstring): shares of the pipeline's samples by component and libm function, their sum,
+    the CPU-time ratio pipeline / replay it implies, and the 0.97 target's budget."""
+    scale = pipeline["by_component"]["MuJoCo"] / replay["by_component"]["MuJoCo"]
+
+    def less(ours: dict, theirs: dict) -> dict:
+        keys = list(dict.fromkeys([*ours, *theirs]))
+        return {k: round(ours.get(k, 0.0) - theirs.get(k, 0.0) * scale, 4) for k in keys}
+
+    by_component = less(pipeline["by_component"], replay["by_component"])
+    by_component.pop("MuJoCo")
+    share = sum(by_component.values())
+    total_us = sum(pipeline["cpu_us_per_episode_step"].values())
+    return {
+        "by_component": by_component,
+        "libm_by_function": less(pipeline["libm_by_function"], replay["libm_by_function"]),
+        "share": round(share, 4),
+        "pipeline_to_replay_cpu_ratio": round(1.0 - share, 4),
+        "cpu_us_per_episode_step": round(share * total_us, 3),
+        "target": TARGET,
+        "budget_us_per_episode_step": round((1.0 - TARGET) * total_us, 3),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="sampled wall time, s")
-    parser.add_argument("--workloads", nargs="+", default=["twin", "mujoco"],
-                        choices=["twin", "mujoco"])  # fmt: skip
-    parser.add_argument("--child", choices=["twin", "mujoco"], help=argparse.SUPPRESS)
+    parser.add_argument("--workloads", nargs="+", default=list(WORKLOADS), choices=WORKLOADS)
+    parser.add_argument("--child", choices=WORKLOADS, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         child(args.child, args.seconds)
@@ -233,18 +296,21 @@ def main() -> None:
                     "seconds": args.seconds, "machine": machine()}  # fmt: skip
     if OUT.exists():  # the workloads not rerun keep their figures
         kept = json.loads(OUT.read_text())
-        result.update({w: kept[w] for w in ("twin", "mujoco") if w in kept})
+        result.update({w: kept[w] for w in WORKLOADS if w in kept})
     with tempfile.TemporaryDirectory() as tmp:
         for workload in args.workloads:
             data = os.path.join(tmp, f"{workload}.data")
             found = record(workload, args.seconds, data)
             result[workload] = {
-                "what": {"twin": "the twin's blocks in lanes, 2 threads",
-                         "mujoco": "the MuJoCo pipeline in lanes, 2 MuJoCo threads"}[workload],
+                "what": WORKLOADS[workload],
                 "episode_steps_per_s": found["episode_steps"] / found["wall_s"],
                 **attribute(data, found),
             }  # fmt: skip
             print(json.dumps({workload: result[workload]}, indent=1), flush=True)
+    result.pop("controllers", None)
+    if "mujoco" in result and "replay" in result:
+        result["controllers"] = controllers(result["mujoco"], result["replay"])
+        print(json.dumps({"controllers": result["controllers"]}, indent=1), flush=True)
     write_atomic(OUT, json.dumps(result, indent=1) + "\n")
 
 
