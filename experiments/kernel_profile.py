@@ -21,8 +21,12 @@ implies (1 - that sum), and in microseconds per episode-step what the 0.97 targe
 the controllers (3 % of the pipeline's CPU) against what they take.
 
     python experiments/kernel_profile.py [--seconds S] [--workloads twin mujoco replay]
+        [--physics-dt S] [--out FILE]
 
-A run of some workloads keeps the others' figures in the results file.
+A run of some workloads keeps the others' figures in the results file (those of the same
+physics_dt). `--physics-dt` sets MuJoCo's timestep (s; the scenario's 0.016 by default, two
+physics steps per 32 ms control step): the controllers' work is per control step, MuJoCo's
+per physics step, so their share shrinks as the physics steps shorten.
 
 Needs `perf` (Debian's linux-perf) and `addr2line` (binutils), and permission to record
 (root, or kernel.perf_event_paranoid <= 1). Writes experiments/results/kernel_profile.json:
@@ -71,7 +75,7 @@ COMPONENTS = (  # (name, substring of perf's dso), first match wins
 )
 
 
-def child(workload: str, seconds: float) -> None:
+def child(workload: str, seconds: float, physics_dt: float | None) -> None:
     """The workload, warmed up (compiled), then run on a signal for `seconds`; prints the
     load address of each engine module's kernels as JSON."""
     import warp
@@ -80,7 +84,8 @@ def child(workload: str, seconds: float) -> None:
     from museum_mj.episode import run_episodes
     from museum_mj.sim.scenario import Scenario
 
-    sc, seeds = Scenario.preset("3t3r"), list(range(EPISODES))
+    dt = {} if physics_dt is None else {"physics_dt": physics_dt}
+    sc, seeds = Scenario.preset("3t3r", **dt), list(range(EPISODES))
     from museum_mj.engine import lanes as engine_lanes
     from museum_mj.engine import shares
     from museum_mj.lab.bench_mujoco import Recorder, replay_blocks
@@ -139,10 +144,11 @@ def child(workload: str, seconds: float) -> None:
                                  "wall_s": wall}), flush=True)  # fmt: skip
 
 
-def record(workload: str, seconds: float, data: str) -> dict:
+def record(workload: str, seconds: float, physics_dt: float | None, data: str) -> dict:
     """Runs `child` under `perf record` (from its signal on), returns what it printed."""
+    dt = [] if physics_dt is None else ["--physics-dt", str(physics_dt)]
     proc = subprocess.Popen([sys.executable, __file__, "--child", workload, "--seconds",
-                             str(seconds)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             str(seconds), *dt], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             text=True)  # fmt: skip
     assert proc.stdout is not None and proc.stdin is not None
     for line in proc.stdout:
@@ -281,26 +287,38 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="sampled wall time, s")
     parser.add_argument("--workloads", nargs="+", default=list(WORKLOADS), choices=WORKLOADS)
+    parser.add_argument("--physics-dt", type=float, default=None,
+                        help="MuJoCo's timestep, s (default: the scenario's)")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=OUT, help="results file (JSON)")
     parser.add_argument("--child", choices=WORKLOADS, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        child(args.child, args.seconds)
+        child(args.child, args.seconds, args.physics_dt)
         return
     for tool in ("perf", "addr2line", "nm"):
         if shutil.which(tool) is None:
             parser.exit(2, f"kernel_profile: needs {tool} (Debian: linux-perf, binutils)\n")
     from museum_mj.atomic import write_atomic
     from museum_mj.lab.bench_machine import machine
+    from museum_mj.sim.errors import ConfigError
+    from museum_mj.sim.scenario import Scenario
 
+    dt = {} if args.physics_dt is None else {"physics_dt": args.physics_dt}
+    try:
+        physics_dt = Scenario.preset("3t3r", **dt).physics_dt
+    except ConfigError as err:
+        parser.exit(2, f"kernel_profile: --physics-dt: {err}\n")
     result: dict = {"episodes": EPISODES, "scenario": "3t3r", "mode": "learning",
-                    "seconds": args.seconds, "machine": machine()}  # fmt: skip
-    if OUT.exists():  # the workloads not rerun keep their figures
-        kept = json.loads(OUT.read_text())
-        result.update({w: kept[w] for w in WORKLOADS if w in kept})
+                    "physics_dt": physics_dt, "seconds": args.seconds,
+                    "machine": machine()}  # fmt: skip
+    if args.out.exists():  # the workloads not rerun keep their figures, at the same timestep
+        kept = json.loads(args.out.read_text())
+        if kept.get("physics_dt", 0.016) == physics_dt:
+            result.update({w: kept[w] for w in WORKLOADS if w in kept})
     with tempfile.TemporaryDirectory() as tmp:
         for workload in args.workloads:
             data = os.path.join(tmp, f"{workload}.data")
-            found = record(workload, args.seconds, data)
+            found = record(workload, args.seconds, args.physics_dt, data)
             result[workload] = {
                 "what": WORKLOADS[workload],
                 "episode_steps_per_s": found["episode_steps"] / found["wall_s"],
@@ -311,7 +329,7 @@ def main() -> None:
     if "mujoco" in result and "replay" in result:
         result["controllers"] = controllers(result["mujoco"], result["replay"])
         print(json.dumps({"controllers": result["controllers"]}, indent=1), flush=True)
-    write_atomic(OUT, json.dumps(result, indent=1) + "\n")
+    write_atomic(args.out, json.dumps(result, indent=1) + "\n")
 
 
 if __name__ == "__main__":
