@@ -33,7 +33,8 @@ Needs `perf` (Debian's linux-perf) and `addr2line` (binutils), and permission to
 per workload the share of the samples by component and their CPU time in microseconds per
 episode-step (samples / `FREQUENCY` over the episode-steps run while sampling), libm's
 samples by function, and the kernels' samples by Warp function; and `controllers` (above)
-once the mujoco and replay workloads are both in the file.
+from a run that profiled both the mujoco and the replay workloads (a run of only one of
+them drops it).
 """
 
 from __future__ import annotations
@@ -311,10 +312,10 @@ def main() -> None:
     result: dict = {"episodes": EPISODES, "scenario": "3t3r", "mode": "learning",
                     "physics_dt": physics_dt, "seconds": args.seconds,
                     "machine": machine()}  # fmt: skip
-    if args.out.exists():  # the workloads not rerun keep their figures, at the same timestep
-        kept = json.loads(args.out.read_text())
-        if kept.get("physics_dt", 0.016) == physics_dt:
-            result.update({w: kept[w] for w in WORKLOADS if w in kept})
+    kept = json.loads(args.out.read_text()) if args.out.exists() else {}
+    if kept.get("physics_dt", Scenario.preset("3t3r").physics_dt) != physics_dt:
+        kept = {}  # another timestep's figures: none kept
+    result.update({w: kept[w] for w in WORKLOADS if w in kept})  # the workloads not rerun
     with tempfile.TemporaryDirectory() as tmp:
         for workload in args.workloads:
             data = os.path.join(tmp, f"{workload}.data")
@@ -325,10 +326,12 @@ def main() -> None:
                 **attribute(data, found),
             }  # fmt: skip
             print(json.dumps({workload: result[workload]}, indent=1), flush=True)
-    result.pop("controllers", None)
-    if "mujoco" in result and "replay" in result:
+    pair = {"mujoco", "replay"} & set(args.workloads)
+    if len(pair) == 2:  # from this run's two profiles only, never one of them and a kept one
         result["controllers"] = controllers(result["mujoco"], result["replay"])
         print(json.dumps({"controllers": result["controllers"]}, indent=1), flush=True)
+    elif not pair and "controllers" in kept:
+        result["controllers"] = kept["controllers"]
     write_atomic(args.out, json.dumps(result, indent=1) + "\n")
 
 
