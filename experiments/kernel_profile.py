@@ -76,7 +76,7 @@ COMPONENTS = (  # (name, substring of perf's dso), first match wins
 )
 
 
-def child(workload: str, seconds: float, physics_dt: float | None) -> None:
+def child(workload: str, seconds: float, physics_dt: float) -> None:
     """The workload, warmed up (compiled), then run on a signal for `seconds`; prints the
     load address of each engine module's kernels as JSON."""
     import warp
@@ -85,8 +85,7 @@ def child(workload: str, seconds: float, physics_dt: float | None) -> None:
     from museum_mj.episode import run_episodes
     from museum_mj.sim.scenario import Scenario
 
-    dt = {} if physics_dt is None else {"physics_dt": physics_dt}
-    sc, seeds = Scenario.preset("3t3r", **dt), list(range(EPISODES))
+    sc, seeds = Scenario.preset("3t3r", physics_dt=physics_dt), list(range(EPISODES))
     from museum_mj.engine import lanes as engine_lanes
     from museum_mj.engine import shares
     from museum_mj.lab.bench_mujoco import Recorder, replay_blocks
@@ -145,12 +144,11 @@ def child(workload: str, seconds: float, physics_dt: float | None) -> None:
                                  "wall_s": wall}), flush=True)  # fmt: skip
 
 
-def record(workload: str, seconds: float, physics_dt: float | None, data: str) -> dict:
+def record(workload: str, seconds: float, physics_dt: float, data: str) -> dict:
     """Runs `child` under `perf record` (from its signal on), returns what it printed."""
-    dt = [] if physics_dt is None else ["--physics-dt", str(physics_dt)]
     proc = subprocess.Popen([sys.executable, __file__, "--child", workload, "--seconds",
-                             str(seconds), *dt], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True)  # fmt: skip
+                             str(seconds), "--physics-dt", repr(physics_dt)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)  # fmt: skip
     assert proc.stdout is not None and proc.stdin is not None
     for line in proc.stdout:
         if line.startswith("READY"):
@@ -304,22 +302,23 @@ def main() -> None:
     from museum_mj.sim.errors import ConfigError
     from museum_mj.sim.scenario import Scenario
 
-    dt = {} if args.physics_dt is None else {"physics_dt": args.physics_dt}
+    default = Scenario.preset("3t3r").physics_dt
+    physics_dt = default if args.physics_dt is None else args.physics_dt
     try:
-        physics_dt = Scenario.preset("3t3r", **dt).physics_dt
+        Scenario.preset("3t3r", physics_dt=physics_dt)
     except ConfigError as err:
         parser.exit(2, f"kernel_profile: --physics-dt: {err}\n")
     result: dict = {"episodes": EPISODES, "scenario": "3t3r", "mode": "learning",
                     "physics_dt": physics_dt, "seconds": args.seconds,
                     "machine": machine()}  # fmt: skip
     kept = json.loads(args.out.read_text()) if args.out.exists() else {}
-    if kept.get("physics_dt", Scenario.preset("3t3r").physics_dt) != physics_dt:
+    if kept.get("physics_dt", default) != physics_dt:
         kept = {}  # another timestep's figures: none kept
     result.update({w: kept[w] for w in WORKLOADS if w in kept})  # the workloads not rerun
     with tempfile.TemporaryDirectory() as tmp:
         for workload in args.workloads:
             data = os.path.join(tmp, f"{workload}.data")
-            found = record(workload, args.seconds, args.physics_dt, data)
+            found = record(workload, args.seconds, physics_dt, data)
             result[workload] = {
                 "what": WORKLOADS[workload],
                 "episode_steps_per_s": found["episode_steps"] / found["wall_s"],
